@@ -1,0 +1,77 @@
+# SMA damage-identification test rig: venv + colcon workspace + tests.
+#
+#   make test   build everything from scratch if needed, then run pytest
+#   make demo   build everything from scratch if needed, then run the paper campaign
+#   make venv   only (re)build .venv and ros2_ws/install
+#   make clean  remove every generated file (.venv, ros2_ws/{build,install,log}, out/, caches)
+#
+# Stamp files make repeated calls cheap: pip only runs again when
+# requirements.txt or a setup.py/setup.cfg changes, colcon only when that or a
+# package.xml / config yaml changes.
+
+SHELL := /bin/bash
+.SHELLFLAGS := -euo pipefail -c
+.DEFAULT_GOAL := venv
+.DELETE_ON_ERROR:
+
+PYTHON ?= python3
+VENV := .venv
+VENV_ABS := $(CURDIR)/$(VENV)
+VPY := $(VENV)/bin/python
+WS := ros2_ws
+WS_INSTALL := $(CURDIR)/$(WS)/install
+PKGS := sma_nodes sma_msgs_py
+
+PIP_STAMP := $(VENV)/.stamp-requirements
+COLCON_STAMP := $(WS)/install/.stamp-colcon
+
+PKG_SETUP := $(foreach p,$(PKGS),$(p)/setup.py $(p)/setup.cfg)
+PKG_META := $(foreach p,$(PKGS),$(p)/package.xml $(p)/resource/$(p)) \
+	$(wildcard sma_nodes/sma_nodes/config/*.yaml)
+
+# The ROS wheels put their ament prefix (share/ament_index, share/<pkg>) at the
+# venv root; the colcon install prefixes of our packages come first.
+AMENT_PATH := $(WS_INSTALL)/sma_nodes:$(WS_INSTALL)/sma_msgs_py:$(VENV_ABS)
+RUN_ENV := OMP_NUM_THREADS=1 \
+	AMENT_PREFIX_PATH="$(AMENT_PATH)$${AMENT_PREFIX_PATH:+:$$AMENT_PREFIX_PATH}" \
+	PATH="$(VENV_ABS)/bin:$$PATH"
+
+DEMO_CONFIG ?= sma_nodes/sma_nodes/config/paper.yaml
+DEMO_OUT ?= out/paper
+PYTEST_ARGS ?=
+
+.PHONY: venv demo test clean
+
+venv: $(PIP_STAMP) $(COLCON_STAMP)
+
+# editable_mode=compat puts sma_nodes/ and sma_msgs_py/ on sys.path via a .pth.
+# The default (an import-hook finder that runs after the normal path search)
+# loses to the ROS package dirs themselves whenever the repo root is on
+# sys.path (`python -m pytest`, `python -c` run from here): `import sma_nodes`
+# then finds ./sma_nodes/ (no __init__.py) as an empty namespace package.
+$(PIP_STAMP): requirements.txt $(PKG_SETUP)
+	@test -x $(VPY) || { echo "creating $(VENV) with $$($(PYTHON) --version)"; $(PYTHON) -m venv $(VENV); }
+	$(VPY) -m pip install --disable-pip-version-check -r requirements.txt
+	$(VPY) -m pip install --disable-pip-version-check --no-deps --no-build-isolation \
+		--config-settings editable_mode=compat -e sma_nodes -e sma_msgs_py
+	touch $@
+
+# colcon does not need AMENT_PREFIX_PATH to build pure ament_python packages;
+# pointing it at the venv root only makes it warn that there is no local_setup.*.
+$(COLCON_STAMP): $(PIP_STAMP) $(PKG_SETUP) $(PKG_META)
+	cd $(WS) && env -u AMENT_PREFIX_PATH -u COLCON_PREFIX_PATH PATH="$(VENV_ABS)/bin:$$PATH" \
+		OMP_NUM_THREADS=1 $(VENV_ABS)/bin/colcon build --symlink-install
+	test -x $(WS)/install/sma_nodes/lib/sma_nodes/sma-rig
+	touch $@
+
+demo: venv
+	$(RUN_ENV) $(VENV)/bin/sma-rig campaign --config $(DEMO_CONFIG) --out $(DEMO_OUT)
+
+# pytest exits 5 when it collects no test; make turns any non-zero into failure.
+test: venv
+	$(RUN_ENV) $(VPY) -m pytest $(PYTEST_ARGS)
+
+clean:
+	rm -rf $(VENV) $(WS)/build $(WS)/install $(WS)/log out .pytest_cache
+	rm -rf $(foreach p,$(PKGS),$(p)/*.egg-info $(p)/build $(p)/dist)
+	find . -path ./.git -prune -o -name __pycache__ -type d -prune -exec rm -rf {} +

@@ -1,0 +1,1 @@
+"""Pure-Python message helpers and conversions for the SMA test rig."""

@@ -1,0 +1,88 @@
+"""``sma-rig``: the rig's command line.
+
+``sma-rig campaign --config FILE --out DIR`` runs the paper's experiment
+offline and writes ``DIR/results.json``.
+"""
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+from .core.campaign import default_jobs, run_campaign
+from .core.config import load_config
+from .core.errors import SmaError
+from .report.table import results_table
+
+__all__ = ["main"]
+
+
+def _progress_printer(stream):
+    interactive = stream.isatty()
+    last = {"line": 0.0}
+
+    def show(case, population, trial, trials, rate, eta):
+        text = f"{case:>10} {population:<8} trial {trial:>3}/{trials:<3} {rate:9.0f} samples/s  ETA {eta:5.0f} s"
+        if interactive:
+            stream.write("\r" + text)
+            if trial == trials:
+                stream.write("\n")
+        elif trial == trials or time.monotonic() - last["line"] > 10:
+            stream.write(text + "\n")
+            last["line"] = time.monotonic()
+        stream.flush()
+
+    return show
+
+
+def _campaign(args) -> int:
+    config = load_config(args.config)
+    overrides = {k: v for k, v in (("samples", args.samples), ("trials", args.trials), ("seed", args.seed)) if v is not None}
+    if overrides:
+        config = config.replace(trial=overrides)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    print(f"campaign: {config.trial.trials} trials x {config.trial.samples} samples per population, "
+          f"cases {', '.join(config.control.cases)}, {args.jobs} worker(s)", file=sys.stderr)
+    start = time.monotonic()
+    document = run_campaign(config, progress=_progress_printer(sys.stderr), jobs=args.jobs)
+    document["wall_time_s"] = time.monotonic() - start
+    path = out / "results.json"
+    partial = path.with_suffix(".json.partial")
+    partial.write_text(json.dumps(document, indent=1, allow_nan=False))
+    os.replace(partial, path)  # never leave a half-written results.json
+    print(results_table(document))
+    print(f"\nwall time {document['wall_time_s']:.1f} s; results in {path}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="sma-rig", description="SMA damage-identification test rig")
+    commands = parser.add_subparsers(dest="command", required=True)
+    campaign = commands.add_parser("campaign", help="run the paper's experiment offline")
+    campaign.add_argument("--config", required=True, help="campaign YAML (see sma_nodes/config/paper.yaml)")
+    campaign.add_argument("--out", required=True, help="output directory for results.json")
+    campaign.add_argument("--jobs", type=int, default=default_jobs(), help="worker processes (default: %(default)s)")
+    campaign.add_argument("--samples", type=int, help="override trial.samples")
+    campaign.add_argument("--trials", type=int, help="override trial.trials")
+    campaign.add_argument("--seed", type=int, help="override trial.seed")
+    campaign.set_defaults(run=_campaign)
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return args.run(args)
+    except SmaError as exc:
+        print(f"sma-rig: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("sma-rig: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,285 @@
+"""The paper's experiment, offline, over the same steppers the nodes wrap.
+
+1. Healthy open-loop trials are identified and their M, D, K averaged.
+2. The SMA gains are designed from that average.
+3. Every case runs a healthy and a damaged population; the identified and
+   the true effective stiffness of each are compared by the pooled t test.
+
+Every trial has its own random streams, keyed by (population, trial,
+stream): the cases of one population share structures, excitation and noise
+draws (common random numbers), so their T values differ only through the
+loop. Healthy and damaged populations are independent draws.
+"""
+
+import math
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import CampaignConfig
+from .controller import ControllerStepper, ExcitationGenerator, feedback_outputs
+from .design import check_loop, closed_loop, design_gain, effective_structure
+from .era import EraSettings
+from .errors import SmaError
+from .identify import IdentificationSettings, identify
+from .plant import PlantStepper, stationary_rms
+from .simulate import run_trial
+from .statespace import sampled_structure
+from .stats import pooled_t
+from .structure import Structure, chain_structure, damage_springs, scatter_springs
+
+__all__ = [
+    "POPULATIONS",
+    "trial_streams",
+    "trial_springs",
+    "trial_structure",
+    "identification_settings",
+    "noise_levels",
+    "make_plant",
+    "make_controller",
+    "TrialResult",
+    "run_population_trial",
+    "run_campaign",
+]
+
+#: ``design`` is the healthy open-loop population the gains are designed from.
+POPULATIONS = ("design", "healthy", "damaged")
+_STREAMS = ("scatter", "measurement", "process", "excitation")
+
+
+def trial_streams(seed: int, population: str, trial: int) -> dict:
+    """The four independent generators of one trial: scatter, measurement, process, excitation."""
+    key = POPULATIONS.index(population)
+    return {
+        name: np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(key, trial, index)))
+        for index, name in enumerate(_STREAMS)
+    }
+
+
+def trial_springs(config: CampaignConfig, population: str, trial: int) -> np.ndarray:
+    """The true springs of a trial: nominal, plus scatter, minus damage."""
+    s = config.structure
+    springs = np.broadcast_to(np.asarray(s.stiffness, float), (s.dofs,))
+    if s.scatter == "per_trial" and s.stiffness_std > 0:
+        springs = scatter_springs(springs, s.stiffness_std, trial_streams(config.trial.seed, population, trial)["scatter"])
+    if population == "damaged":
+        springs = damage_springs(springs, config.damage.spring, config.damage.fraction)
+    return np.array(springs)
+
+
+def trial_structure(config: CampaignConfig, springs) -> Structure:
+    s = config.structure
+    return chain_structure(s.mass, springs, s.damping_alpha, s.damping_beta, dofs=s.dofs)
+
+
+def identification_settings(config: CampaignConfig) -> IdentificationSettings:
+    i = config.identification
+    era = EraSettings(
+        rows=i.hankel_rows,
+        cols=i.hankel_cols,
+        validation_orders=tuple(i.validation_orders),
+        method=i.era_method,
+        eigenvalue_tolerance=i.eigenvalue_tolerance,
+        mac_threshold=i.mac_threshold,
+        residue_tolerance=i.residue_tolerance,
+    )
+    return IdentificationSettings(observer_order=i.observer_order, era=era)
+
+
+def noise_levels(config: CampaignConfig, mode: str, gain):
+    """Absolute noise stds ``(measurement (2N,), process (r,))`` of a case.
+
+    The signal RMS is the analytic stationary one of the nominal healthy
+    structure under the excitation: in the case's own loop
+    (``loop_signal``) or in open loop (``open_loop_signal``).
+    """
+    nominal = sampled_structure(trial_structure(config, np.broadcast_to(config.structure.stiffness, (config.structure.dofs,))), config.dt)
+    if config.sensors.noise_reference == "open_loop_signal":
+        mode, gain = "open_loop", None
+    loop = closed_loop(nominal, gain, mode)
+    rms = stationary_rms(loop.A, loop.B, nominal.C, config.trial.excitation_std)
+    return config.sensors.measurement_noise * rms, np.full(nominal.B.shape[1], config.sensors.process_noise * config.trial.excitation_std)
+
+
+def make_plant(config: CampaignConfig, population: str, trial: int, measurement_std, process_std) -> PlantStepper:
+    """The plant stepper of one trial, with its own noise streams."""
+    streams = trial_streams(config.trial.seed, population, trial)
+    model = sampled_structure(trial_structure(config, trial_springs(config, population, trial)), config.dt)
+    return PlantStepper(model, measurement_std, process_std, streams["measurement"], streams["process"])
+
+
+def make_controller(config: CampaignConfig, mode: str, gain, population: str, trial: int) -> ControllerStepper:
+    """The controller stepper of one trial, with its own excitation stream."""
+    streams = trial_streams(config.trial.seed, population, trial)
+    dofs = config.structure.dofs
+    excitation = ExcitationGenerator(dofs, config.trial.excitation_std, streams["excitation"])
+    limit = config.control.force_limit if config.control.force_limit is not None else math.inf
+    return ControllerStepper(mode, gain, excitation, dofs, force_limit=limit)
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """Identified and true effective structure of one trial."""
+
+    trial: int
+    quality: str
+    note: str
+    M: np.ndarray
+    D: np.ndarray
+    K: np.ndarray
+    K_true: np.ndarray
+
+    @property
+    def ok(self) -> bool:
+        return self.quality != "failed"
+
+    def to_dict(self) -> dict:
+        def plain(a):
+            return None if a is None else np.asarray(a).tolist()
+
+        return {"trial": self.trial, "quality": self.quality, "note": self.note, "M": plain(self.M), "D": plain(self.D), "K": plain(self.K), "K_true": plain(self.K_true)}
+
+
+def run_population_trial(config: CampaignConfig, mode: str, gain, population: str, trial: int, noise) -> TrialResult:
+    """Simulate one trial through the steppers and identify it.
+
+    An identification failure is recorded in the result (quality ``failed``),
+    not raised, so one bad trial does not lose a campaign.
+    """
+    plant = make_plant(config, population, trial, *noise)
+    record = run_trial(plant, make_controller(config, mode, gain, population, trial), config.trial.samples)
+    K_true = effective_structure(plant.model, gain, mode).K
+    try:
+        ident = identify(record.excitation, record.displacements, config.dt, identification_settings(config))
+    except SmaError as exc:
+        return TrialResult(trial, "failed", str(exc), None, None, None, K_true)
+    m = ident.model
+    return TrialResult(trial, ident.quality, ident.era.note, m.M, m.D, m.K, K_true)
+
+
+def _population_summary(results) -> dict:
+    good = [r for r in results if r.ok]
+    errors = [np.linalg.norm(r.K - r.K_true) / np.linalg.norm(r.K_true) for r in good]
+    return {
+        "K_diag": [np.diag(r.K).tolist() for r in good],
+        "K_diag_true": [np.diag(r.K_true).tolist() for r in good],
+        "fallbacks": sum(r.quality == "fallback" for r in results),
+        "failed": sum(not r.ok for r in results),
+        "K_error_mean": float(np.mean(errors)) if errors else None,
+        "trials": [r.to_dict() for r in results],
+    }
+
+
+def _finite_or_none(values):
+    return [float(v) if np.isfinite(v) else None for v in np.ravel(values)]
+
+
+def _compare(healthy: dict, damaged: dict) -> dict:
+    stats = pooled_t(healthy["K_diag"], damaged["K_diag"])
+    truth = pooled_t(healthy["K_diag_true"], damaged["K_diag_true"])
+    return {"T": _finite_or_none(stats.T), "p": _finite_or_none(stats.p), "T_true": _finite_or_none(truth.T), "p_true": _finite_or_none(truth.p)}
+
+
+class _Progress:
+    """Calls ``callback(case, population, done, total, samples_per_s, eta_s)``."""
+
+    def __init__(self, callback, total_trials, samples):
+        self.callback, self.total, self.samples = callback, total_trials, samples
+        self.done, self.start = 0, time.monotonic()
+
+    def tick(self, case, population, index, size):
+        self.done += 1
+        if self.callback is None:
+            return
+        elapsed = max(time.monotonic() - self.start, 1e-9)
+        rate = self.done * self.samples / elapsed
+        eta = (self.total - self.done) * elapsed / self.done
+        self.callback(case, population, index, size, rate, eta)
+
+
+def _run_population(pool, config, mode, gain, population, noise, progress, case):
+    n = config.trial.trials
+    args = [(config, mode, gain, population, trial, noise) for trial in range(n)]
+    futures = [pool.submit(run_population_trial, *a) for a in args] if pool else None
+    results = []
+    for trial in range(n):
+        results.append(futures[trial].result() if pool else run_population_trial(*args[trial]))
+        progress.tick(case, population, trial + 1, n)
+    return results
+
+
+def run_campaign(config: CampaignConfig, progress=None, jobs: int = 1) -> dict:
+    """Run the whole experiment and return the ``results.json`` document.
+
+    Parameters
+    ----------
+    config : CampaignConfig
+    progress : callable, optional
+        ``progress(case, population, trial, trials, samples_per_s, eta_s)``
+        after every trial.
+    jobs : int
+        Worker processes for the trials (results do not depend on it).
+
+    Raises
+    ------
+    DesignError
+        If a gain cannot be designed or would destabilise the nominal loop.
+    """
+    cases = list(config.control.cases)
+    n = config.trial.trials
+    tracker = _Progress(progress, n * (1 + 2 * len(cases)), config.trial.samples)
+    pool = ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else None
+    try:
+        open_noise = noise_levels(config, "open_loop", None)
+        design_trials = _run_population(pool, config, "open_loop", None, "design", open_noise, tracker, "design")
+        good = [r for r in design_trials if r.ok]
+        if not good:
+            raise SmaError("no design trial could be identified: " + design_trials[0].note)
+        dofs = config.structure.dofs
+        model = Structure(
+            M=np.mean([r.M for r in good], axis=0),
+            D=np.mean([r.D for r in good], axis=0),
+            K=np.mean([r.K for r in good], axis=0),
+            B=np.eye(dofs),
+        )
+        designs = {
+            mode: design_gain(model, config.dt, mode, config.control.target_stiffness_fraction)
+            for mode in cases
+            if mode != "open_loop"
+        }
+        document = {
+            "config": config.to_dict(),
+            "design": {
+                "M": model.M.tolist(),
+                "D": model.D.tolist(),
+                "K": model.K.tolist(),
+                "population": _population_summary(design_trials),
+                "gains": {mode: d.gain.tolist() for mode, d in designs.items()},
+                "achieved": {mode: {"M": d.achieved.M.tolist(), "D": d.achieved.D.tolist(), "K": d.achieved.K.tolist(), "stiffness_error": d.stiffness_error(), "spectral_radius": d.spectral_radius} for mode, d in designs.items()},
+            },
+            "cases": {},
+        }
+        for mode in cases:
+            gain = designs[mode].gain if mode in designs else None
+            nominal = sampled_structure(trial_structure(config, np.broadcast_to(config.structure.stiffness, (dofs,))), config.dt)
+            check_loop(nominal, gain, mode)
+            noise = noise_levels(config, mode, gain)
+            populations = {pop: _population_summary(_run_population(pool, config, mode, gain, pop, noise, tracker, mode)) for pop in ("healthy", "damaged")}
+            document["cases"][mode] = {
+                **populations,
+                **_compare(populations["healthy"], populations["damaged"]),
+                "noise": {"measurement_std": noise[0].tolist(), "process_std": noise[1].tolist()},
+                "fed_back_channels": int(feedback_outputs(mode, dofs).shape[0]),
+            }
+        return document
+    finally:
+        if pool:
+            pool.shutdown(cancel_futures=True)
+
+
+def default_jobs() -> int:
+    """Worker processes for a campaign: the available cores, at most 2 per the rig's machine."""
+    return max(1, min(2, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1))

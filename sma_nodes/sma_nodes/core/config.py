@@ -1,0 +1,246 @@
+"""The campaign configuration: its YAML schema, defaults and validation.
+
+Every key is checked; an unknown key, a wrong type or a value out of range
+raises :class:`ConfigError` naming the file, the key and the problem.
+"""
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+from .controller import FEEDBACK_MODES
+from .era import ERA_METHODS
+from .errors import ConfigError
+from .okid import minimum_samples
+
+__all__ = [
+    "StructureConfig",
+    "SensorConfig",
+    "TrialConfig",
+    "DamageConfig",
+    "ControlConfig",
+    "IdentificationConfig",
+    "CampaignConfig",
+    "load_config",
+    "config_from_dict",
+    "NOISE_REFERENCES",
+]
+
+#: ``open_loop_signal`` (default): each sensor's noise std is the fraction
+#: times that channel's RMS in the healthy open loop, in every loop: a fixed
+#: sensor noise floor, as a real sensor has. ``loop_signal``: the fraction
+#: times the RMS in the loop being run, so the noise grows with the larger
+#: closed-loop motion.
+NOISE_REFERENCES = ("open_loop_signal", "loop_signal")
+
+
+def _number(low=None, high=None, low_open=False, high_open=False, integer=False):
+    def check(value):
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or (integer and not isinstance(value, int)):
+            raise ValueError(f"expected {'an integer' if integer else 'a number'}, got {value!r}")
+        if low is not None and (value <= low if low_open else value < low):
+            raise ValueError(f"must be {'>' if low_open else '>='} {low}, got {value}")
+        if high is not None and (value >= high if high_open else value > high):
+            raise ValueError(f"must be {'<' if high_open else '<='} {high}, got {value}")
+        return value
+
+    return check
+
+
+def _positive_or_list(value):
+    items = value if isinstance(value, list) else [value]
+    for item in items:
+        _number(0, low_open=True)(item)
+    return value
+
+
+def _choice(options):
+    def check(value):
+        if value not in options:
+            raise ValueError(f"expected one of {', '.join(options)}, got {value!r}")
+        return value
+
+    return check
+
+
+def _cases(value):
+    if not isinstance(value, list) or not value:
+        raise ValueError(f"expected a non-empty list of cases, got {value!r}")
+    for item in value:
+        _choice(FEEDBACK_MODES)(item)
+    if len(set(value)) != len(value):
+        raise ValueError(f"cases repeat: {value}")
+    return tuple(value)
+
+
+def _orders(value):
+    if not isinstance(value, list) or len(value) != 2:
+        raise ValueError(f"expected two model orders [low, high], got {value!r}")
+    for item in value:
+        _number(1, integer=True)(item)
+    if value[0] >= value[1]:
+        raise ValueError(f"orders must increase, got {value}")
+    return tuple(value)
+
+
+def _optional(check):
+    return lambda value: None if value is None else check(value)
+
+
+def _key(default, check, doc):
+    return field(default=default, metadata={"check": check, "doc": doc})
+
+
+@dataclass(frozen=True)
+class StructureConfig:
+    dofs: int = _key(3, _number(1, integer=True), "number of masses")
+    mass: float = _key(1.0, _positive_or_list, "mass of each DOF in kg (a number or a list)")
+    stiffness: float = _key(10.0, _positive_or_list, "nominal spring constants in N/m (a number or a list)")
+    damping_alpha: float = _key(0.0, _number(0), "D = alpha M + beta K")
+    damping_beta: float = _key(0.05, _number(0), "D = alpha M + beta K")
+    stiffness_std: float = _key(0.1, _number(0), "per-trial normal scatter of every spring in N/m")
+    scatter: str = _key("per_trial", _choice(("per_trial", "fixed")), "per_trial draws, fixed uses the nominal structure")
+
+
+@dataclass(frozen=True)
+class SensorConfig:
+    rate_hz: float = _key(5.0, _number(0, low_open=True), "sample rate of the digital loop")
+    process_noise: float = _key(0.005, _number(0), "force noise std as a fraction of the excitation RMS")
+    measurement_noise: float = _key(0.005, _number(0), "sensor noise std as a fraction of the signal RMS")
+    noise_reference: str = _key("open_loop_signal", _choice(NOISE_REFERENCES), "which signal RMS the noise fractions refer to")
+
+
+@dataclass(frozen=True)
+class TrialConfig:
+    samples: int = _key(10000, _number(1, integer=True), "samples per trial")
+    trials: int = _key(20, _number(2, integer=True), "trials per population")
+    seed: int = _key(2004, _number(0, integer=True), "root seed of every random stream")
+    excitation_std: float = _key(1.0, _number(0, low_open=True), "std of the white excitation u_c in N")
+
+
+@dataclass(frozen=True)
+class DamageConfig:
+    spring: int = _key(3, _number(1, integer=True), "damaged spring, 1-based (spring 1 is grounded)")
+    fraction: float = _key(0.01, _number(0, 1, high_open=True), "fractional stiffness loss")
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    target_stiffness_fraction: float = _key(0.05, _number(0, 1, low_open=True), "gamma in Kbar = gamma K")
+    cases: tuple = _key(("open_loop", "full_state", "position"), _cases, "feedback cases to run")
+    force_limit: float = _key(None, _optional(_number(0, low_open=True)), "actuator saturation in N (null: none)")
+
+
+@dataclass(frozen=True)
+class IdentificationConfig:
+    observer_order: int = _key(10, _number(1, integer=True), "OKID observer order p")
+    hankel_rows: int = _key(60, _number(1, integer=True), "ERA block rows")
+    hankel_cols: int = _key(60, _number(1, integer=True), "ERA block columns")
+    validation_orders: tuple = _key((12, 16), _orders, "the two higher ERA orders compared")
+    era_method: str = _key("minimal", _choice(ERA_METHODS), "minimal (validated) or extracted (paper's literal step)")
+    eigenvalue_tolerance: float = _key(0.05, _number(0, low_open=True), "mode matching: relative eigenvalue distance")
+    mac_threshold: float = _key(0.9, _number(0, 1), "mode matching: smallest input/output MAC")
+    residue_tolerance: float = _key(0.2, _number(0, low_open=True), "mode matching: relative residue size")
+
+
+@dataclass(frozen=True)
+class CampaignConfig:
+    structure: StructureConfig = field(default_factory=StructureConfig)
+    sensors: SensorConfig = field(default_factory=SensorConfig)
+    trial: TrialConfig = field(default_factory=TrialConfig)
+    damage: DamageConfig = field(default_factory=DamageConfig)
+    control: ControlConfig = field(default_factory=ControlConfig)
+    identification: IdentificationConfig = field(default_factory=IdentificationConfig)
+
+    @property
+    def dt(self) -> float:
+        return 1.0 / self.sensors.rate_hz
+
+    def to_dict(self) -> dict:
+        """Plain dict (lists, not tuples) for JSON and YAML."""
+        return {
+            section.name: {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(getattr(self, section.name)).items()}
+            for section in dataclasses.fields(self)
+        }
+
+    def replace(self, **sections) -> "CampaignConfig":
+        """A copy with some keys changed: ``replace(trial={"samples": 2000})``."""
+        data = self.to_dict()
+        for name, values in sections.items():
+            data[name].update(values)
+        return config_from_dict(data)
+
+
+def _fields_of(cls, values, where: str, prefix: str, kind: str) -> dict:
+    """The dataclass fields of ``cls``, after checking ``values`` names only those."""
+    if not isinstance(values, dict):
+        raise ConfigError(f"{where}: expected a mapping, got {values!r}")
+    known = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - set(known))
+    if unknown:
+        raise ConfigError(f"{prefix}{unknown[0]}: unknown {kind}; known {kind}s are {', '.join(known)}")
+    return known
+
+
+def _section(cls, values, source, name):
+    values = {} if values is None else values
+    known = _fields_of(cls, values, f"{source}: {name}", f"{source}: {name}.", "key")
+    checked = {}
+    for key, value in values.items():
+        try:
+            checked[key] = known[key].metadata["check"](value)
+        except ValueError as exc:
+            raise ConfigError(f"{source}: {name}.{key}: {exc}") from None
+    return cls(**checked)
+
+
+def config_from_dict(data, source: str = "config") -> CampaignConfig:
+    """Validate a parsed configuration; ``source`` prefixes every error message."""
+    data = {} if data is None else data
+    sections = _fields_of(CampaignConfig, data, source, f"{source}: ", "section")
+    config = CampaignConfig(**{name: _section(sections[name].default_factory, data.get(name), source, name) for name in sections})
+    _check_consistency(config, source)
+    return config
+
+
+def _check_consistency(config: CampaignConfig, source: str) -> None:
+    dofs = config.structure.dofs
+    for key in ("mass", "stiffness"):
+        value = getattr(config.structure, key)
+        if isinstance(value, list) and len(value) != dofs:
+            raise ConfigError(f"{source}: structure.{key}: expected {dofs} values (one per DOF), got {len(value)}")
+    if config.damage.spring > dofs:
+        raise ConfigError(f"{source}: damage.spring: must be in 1..{dofs}, got {config.damage.spring}")
+    ident = config.identification
+    if ident.validation_orders[0] <= 2 * dofs:
+        raise ConfigError(f"{source}: identification.validation_orders: must exceed the minimal order {2 * dofs}")
+    if ident.validation_orders[1] > ident.observer_order * dofs:
+        raise ConfigError(
+            f"{source}: identification.validation_orders: {ident.validation_orders[1]} exceeds the highest order "
+            f"observer order {ident.observer_order} can identify with {dofs} outputs ({ident.observer_order * dofs})"
+        )
+    needed = minimum_samples(ident.observer_order, dofs, dofs)
+    if config.trial.samples < needed:
+        raise ConfigError(f"{source}: trial.samples: {config.trial.samples} is too few for observer order {ident.observer_order} (needs >= {needed})")
+
+
+def load_config(path) -> CampaignConfig:
+    """Read and validate a campaign YAML file.
+
+    Raises
+    ------
+    ConfigError
+        If the file is missing, is not YAML, or fails validation.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+    return config_from_dict(data, source=str(path))

@@ -1,0 +1,29 @@
+"""Exception hierarchy of the numerical core.
+
+Every error a user can provoke with bad input derives from :class:`SmaError`,
+so callers (the CLI, the nodes) can report it without a traceback.
+"""
+
+
+class SmaError(Exception):
+    """Base class of every error raised on purpose by the core."""
+
+
+class StructureError(SmaError, ValueError):
+    """A structure that is not physical (non-positive mass or stiffness...)."""
+
+
+class DataError(SmaError, ValueError):
+    """Input or output samples of the wrong shape or with non-finite values."""
+
+
+class IdentificationError(SmaError):
+    """The data cannot give a model (too few samples, singular model...)."""
+
+
+class DesignError(SmaError):
+    """A feedback gain that cannot be designed or would destabilise the loop."""
+
+
+class ConfigError(SmaError, ValueError):
+    """A campaign configuration with an unknown key, a wrong type or value."""

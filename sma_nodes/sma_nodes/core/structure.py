@@ -1,0 +1,141 @@
+"""Second-order structures: the spring-mass chain, scatter and damage.
+
+The chain has ``N`` masses in series; spring 1 ties mass 1 to the ground and
+spring ``i`` joins masses ``i-1`` and ``i``. Springs are numbered from 1, as
+in the paper ("damage in spring 3").
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import StructureError
+
+__all__ = [
+    "Structure",
+    "chain_stiffness",
+    "chain_structure",
+    "scatter_springs",
+    "damage_springs",
+]
+
+
+@dataclass(frozen=True)
+class Structure:
+    """Mass, damping and stiffness matrices of ``M z'' + D z' + K z = B u``.
+
+    Attributes
+    ----------
+    M, D, K : ndarray, shape (N, N)
+        Mass, damping and stiffness matrices.
+    B : ndarray, shape (N, r)
+        Input influence matrix (identity for collocated unit actuators).
+    """
+
+    M: np.ndarray
+    D: np.ndarray
+    K: np.ndarray
+    B: np.ndarray
+
+    @property
+    def dofs(self) -> int:
+        """Number of degrees of freedom ``N``."""
+        return self.M.shape[0]
+
+    def __post_init__(self):
+        n = self.M.shape[0] if np.ndim(self.M) == 2 else -1
+        for name in ("M", "D", "K"):
+            value = getattr(self, name)
+            if np.ndim(value) != 2 or value.shape != (n, n):
+                raise StructureError(f"{name} must be a square N x N matrix, got shape {np.shape(value)}")
+            if not np.all(np.isfinite(value)):
+                raise StructureError(f"{name} has non-finite entries")
+        if np.ndim(self.B) != 2 or self.B.shape[0] != n:
+            raise StructureError(f"B must have N={n} rows, got shape {np.shape(self.B)}")
+
+
+def _positive_vector(values, dofs, name) -> np.ndarray:
+    vector = np.broadcast_to(np.asarray(values, dtype=float), (dofs,)).copy()
+    if not np.all(np.isfinite(vector)) or np.any(vector <= 0):
+        raise StructureError(f"every {name} must be finite and positive, got {vector.tolist()}")
+    return vector
+
+
+def chain_stiffness(springs) -> np.ndarray:
+    """Stiffness matrix of a grounded chain from its spring constants.
+
+    Parameters
+    ----------
+    springs : array_like, shape (N,)
+        Spring constants; ``springs[0]`` ties mass 1 to the ground.
+
+    Returns
+    -------
+    K : ndarray, shape (N, N)
+        ``K[i, i] = k_i + k_{i+1}``, ``K[i, i+1] = K[i+1, i] = -k_{i+1}``.
+    """
+    k = np.asarray(springs, dtype=float)
+    coupling = np.append(k[1:], 0.0)
+    return np.diag(k + coupling) - np.diag(k[1:], 1) - np.diag(k[1:], -1)
+
+
+def chain_structure(masses, springs, damping_alpha=0.0, damping_beta=0.0, dofs=None) -> Structure:
+    """Grounded spring-mass chain with proportional damping ``D = alpha M + beta K``.
+
+    Parameters
+    ----------
+    masses, springs : float or array_like
+        Masses and spring constants; scalars are repeated ``dofs`` times.
+    damping_alpha, damping_beta : float
+        Proportional damping coefficients (paper: 0 and 0.05).
+    dofs : int, optional
+        Number of masses when ``masses`` and ``springs`` are scalars.
+
+    Raises
+    ------
+    StructureError
+        If a mass or spring is not finite and positive, or a coefficient negative.
+    """
+    if dofs is None:
+        dofs = max(np.size(masses), np.size(springs))
+    if dofs < 1:
+        raise StructureError(f"a chain needs at least one degree of freedom, got {dofs}")
+    m = _positive_vector(masses, dofs, "mass")
+    k = _positive_vector(springs, dofs, "spring stiffness")
+    if damping_alpha < 0 or damping_beta < 0:
+        raise StructureError(f"damping coefficients must be >= 0, got alpha={damping_alpha}, beta={damping_beta}")
+    M = np.diag(m)
+    K = chain_stiffness(k)
+    return Structure(M=M, D=damping_alpha * M + damping_beta * K, K=K, B=np.eye(dofs))
+
+
+def scatter_springs(springs, std, rng) -> np.ndarray:
+    """Draw one trial's springs: the nominal ones plus normal scatter of ``std``.
+
+    Raises
+    ------
+    StructureError
+        If a drawn spring is not positive (the scatter is too large).
+    """
+    k = np.asarray(springs, dtype=float)
+    drawn = k + std * rng.standard_normal(k.shape)
+    if np.any(drawn <= 0):
+        raise StructureError(f"stiffness scatter std={std} drew a non-positive spring: {drawn.tolist()}")
+    return drawn
+
+
+def damage_springs(springs, spring, fraction) -> np.ndarray:
+    """Return the springs with spring ``spring`` (1-based) weakened by ``fraction``.
+
+    Raises
+    ------
+    StructureError
+        If the spring number is out of range or the fraction outside [0, 1).
+    """
+    k = np.array(springs, dtype=float)
+    if not 1 <= spring <= k.size:
+        raise StructureError(f"damaged spring must be in 1..{k.size}, got {spring}")
+    if not 0.0 <= fraction < 1.0:
+        raise StructureError(f"damage fraction must be in [0, 1), got {fraction}")
+    k[spring - 1] *= 1.0 - fraction
+    return k

@@ -1,0 +1,1 @@
+"""Human-facing output of a campaign: the results table (figures come later)."""

@@ -1,0 +1,30 @@
+"""The results table, in the style of the paper's Figs. 1 and 2."""
+
+import numpy as np
+
+__all__ = ["results_table"]
+
+
+def _fmt(value, width=8, digits=2):
+    if value is None:
+        return f"{'inf':>{width}}"
+    return f"{value:>{width}.{digits}f}"
+
+
+def results_table(document: dict) -> str:
+    """Mean (std) of each identified K_ii, healthy and damaged, with T, T_true and p."""
+    lines = [
+        f"{'case':<11} {'elem':<5} {'healthy mean (std)':>20} {'damaged mean (std)':>20} {'T':>8} {'T_true':>8} {'p':>8}  fallbacks h/d",
+    ]
+    for case, result in document["cases"].items():
+        healthy = np.asarray(result["healthy"]["K_diag"])
+        damaged = np.asarray(result["damaged"]["K_diag"])
+        for i in range(healthy.shape[1]):
+            h = f"{healthy[:, i].mean():.4f} ({healthy[:, i].std(ddof=1):.4f})"
+            d = f"{damaged[:, i].mean():.4f} ({damaged[:, i].std(ddof=1):.4f})"
+            fallbacks = f"{result['healthy']['fallbacks']}/{result['damaged']['fallbacks']}" if i == 0 else ""
+            lines.append(
+                f"{case if i == 0 else '':<11} K{i + 1}{i + 1:<3} {h:>20} {d:>20} "
+                f"{_fmt(result['T'][i])} {_fmt(result['T_true'][i])} {_fmt(result['p'][i], digits=4)}  {fallbacks}"
+            )
+    return "\n".join(lines)

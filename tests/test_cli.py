@@ -1,0 +1,52 @@
+"""The ``sma-rig`` command as a user runs it: a real process, real files."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+SMALL = """
+trial: {samples: 2000, trials: 3, seed: 7}
+control: {cases: [open_loop, position]}
+"""
+
+
+def _sma_rig(*args, cwd):
+    return subprocess.run([sys.executable, "-m", "sma_nodes.cli", *args], cwd=cwd, capture_output=True, text=True, timeout=300)
+
+
+def test_campaign_writes_results_and_prints_the_table(tmp_path):
+    config = tmp_path / "small.yaml"
+    config.write_text(SMALL)
+    run = _sma_rig("campaign", "--config", str(config), "--out", str(tmp_path / "out"), "--jobs", "1", cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    document = json.loads((tmp_path / "out" / "results.json").read_text())
+    assert document["config"]["trial"]["samples"] == 2000
+    assert list(document["cases"]) == ["open_loop", "position"]
+    healthy = document["cases"]["position"]["healthy"]
+    identified, true = np.array(healthy["K_diag"]), np.array(healthy["K_diag_true"])
+    assert identified.shape == true.shape == (3, 3)
+    # the softened loop is identified close to its true effective stiffness, about 5 % of K
+    np.testing.assert_allclose(identified, true, atol=0.05)  # 2,000-sample records
+    assert np.all((true > 0.02 * 10) & (true < 0.1 * 20))
+    assert "K33" in run.stdout and "open_loop" in run.stdout and "results in" in run.stdout
+    assert "trial   3/3" in run.stderr
+    assert not (tmp_path / "out" / "results.json.partial").exists()
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("trial: {samples: 2000, trails: 3}\n", "trial.trails: unknown key"),
+        ("structure: {stiffness: -10}\n", "structure.stiffness: must be > 0"),
+    ],
+)
+def test_a_bad_config_is_one_clear_line_not_a_traceback(tmp_path, text, message):
+    config = tmp_path / "bad.yaml"
+    config.write_text(text)
+    run = _sma_rig("campaign", "--config", str(config), "--out", str(tmp_path / "out"), cwd=tmp_path)
+    assert run.returncode == 2
+    assert f"bad.yaml: {message}" in run.stderr
+    assert "Traceback" not in run.stderr
