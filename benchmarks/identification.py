@@ -63,7 +63,7 @@ def main(argv=None):
     args = parser.parse_args(argv)
 
     config = CampaignConfig()
-    plant = make_plant(config, "healthy", 0, *noise_levels(config, "open_loop", None))
+    _, plant = make_plant(config, "healthy", 0, *noise_levels(config, "open_loop", None))
     start = time.perf_counter()
     record = run_trial(plant, make_controller(config, "open_loop", None, "healthy", 0), config.trial.samples)
     simulation = time.perf_counter() - start

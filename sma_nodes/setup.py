@@ -33,6 +33,9 @@ setup(
     entry_points={
         'console_scripts': [
             'sma-rig = sma_nodes.cli:main',
+            'plant_simulator = sma_nodes.nodes.plant_simulator:main',
+            'sma_controller = sma_nodes.nodes.sma_controller:main',
+            'identifier = sma_nodes.nodes.identifier:main',
         ],
     },
 )

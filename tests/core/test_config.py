@@ -46,3 +46,15 @@ def test_unreadable_and_invalid_files(tmp_path):
     broken.write_text("structure: [unclosed\n")
     with pytest.raises(ConfigError, match="broken.yaml: not valid YAML"):
         load_config(broken)
+
+
+def test_shipped_node_parameters_match_the_campaign_config():
+    import yaml
+
+    params = yaml.safe_load((PAPER.parent / "paper_params.yaml").read_text())["/**"]["ros__parameters"]
+    campaign = load_config(PAPER).to_dict()
+    for section, values in campaign.items():
+        if section == "damage":
+            continue  # the plant starts healthy; damage is injected at run time
+        expected = {k: (0.0 if v is None else v) for k, v in values.items()}
+        assert params[section] == expected, section

@@ -47,7 +47,7 @@ def test_noise_free_steppers_equal_the_closed_loop_system(paper_structure, mode,
 
 def test_the_command_is_the_control_law_on_the_noisy_sample(paper_structure):
     design = design_gain(paper_structure, 0.2, "full_state", 0.05)
-    plant = make_plant(CONFIG, "healthy", 0, *noise_levels(CONFIG, "full_state", design.gain))
+    _, plant = make_plant(CONFIG, "healthy", 0, *noise_levels(CONFIG, "full_state", design.gain))
     record = run_trial(plant, make_controller(CONFIG, "full_state", design.gain, "healthy", 0), 300)
     np.testing.assert_allclose(record.command, record.excitation - record.measured @ design.gain.T, rtol=0, atol=1e-12)
 
@@ -56,7 +56,7 @@ def test_trials_are_reproducible_and_independent():
     noise = noise_levels(CONFIG, "open_loop", None)
 
     def record(population, trial):
-        plant = make_plant(CONFIG, population, trial, *noise)
+        _, plant = make_plant(CONFIG, population, trial, *noise)
         return run_trial(plant, make_controller(CONFIG, "open_loop", None, population, trial), 200)
 
     first, again, other = record("healthy", 1), record("healthy", 1), record("healthy", 2)

@@ -41,7 +41,11 @@ __all__ = [
     "make_plant",
     "make_controller",
     "TrialResult",
+    "campaign_damage",
+    "evaluate_trial",
     "run_population_trial",
+    "population_summary",
+    "compare_populations",
     "run_campaign",
 ]
 
@@ -59,14 +63,19 @@ def trial_streams(seed: int, population: str, trial: int) -> dict:
     }
 
 
-def trial_springs(config: CampaignConfig, population: str, trial: int) -> np.ndarray:
-    """The true springs of a trial: nominal, plus scatter, minus damage."""
+def campaign_damage(config: CampaignConfig, population: str):
+    """``(spring, fraction)`` the campaign injects in a population, or None."""
+    return (config.damage.spring, config.damage.fraction) if population == "damaged" else None
+
+
+def trial_springs(config: CampaignConfig, population: str, trial: int, damage=None) -> np.ndarray:
+    """The true springs of a trial: nominal, plus scatter, minus ``damage = (spring, fraction)``."""
     s = config.structure
     springs = np.broadcast_to(np.asarray(s.stiffness, float), (s.dofs,))
     if s.scatter == "per_trial" and s.stiffness_std > 0:
         springs = scatter_springs(springs, s.stiffness_std, trial_streams(config.trial.seed, population, trial)["scatter"])
-    if population == "damaged":
-        springs = damage_springs(springs, config.damage.spring, config.damage.fraction)
+    if damage is not None:
+        springs = damage_springs(springs, *damage)
     return np.array(springs)
 
 
@@ -104,11 +113,18 @@ def noise_levels(config: CampaignConfig, mode: str, gain):
     return config.sensors.measurement_noise * rms, np.full(nominal.B.shape[1], config.sensors.process_noise * config.trial.excitation_std)
 
 
-def make_plant(config: CampaignConfig, population: str, trial: int, measurement_std, process_std) -> PlantStepper:
-    """The plant stepper of one trial, with its own noise streams."""
+def make_plant(config: CampaignConfig, population: str, trial: int, measurement_std, process_std, damage=None):
+    """The true structure of one trial and its plant stepper, with its own noise streams.
+
+    Returns
+    -------
+    structure : Structure
+    plant : PlantStepper
+    """
     streams = trial_streams(config.trial.seed, population, trial)
-    model = sampled_structure(trial_structure(config, trial_springs(config, population, trial)), config.dt)
-    return PlantStepper(model, measurement_std, process_std, streams["measurement"], streams["process"])
+    structure = trial_structure(config, trial_springs(config, population, trial, damage))
+    plant = PlantStepper(sampled_structure(structure, config.dt), measurement_std, process_std, streams["measurement"], streams["process"])
+    return structure, plant
 
 
 def make_controller(config: CampaignConfig, mode: str, gain, population: str, trial: int) -> ControllerStepper:
@@ -143,24 +159,30 @@ class TrialResult:
         return {"trial": self.trial, "quality": self.quality, "note": self.note, "M": plain(self.M), "D": plain(self.D), "K": plain(self.K), "K_true": plain(self.K_true)}
 
 
-def run_population_trial(config: CampaignConfig, mode: str, gain, population: str, trial: int, noise) -> TrialResult:
-    """Simulate one trial through the steppers and identify it.
+def evaluate_trial(config: CampaignConfig, trial: int, excitation, displacements, truth: Structure, mode: str, gain) -> TrialResult:
+    """Identify one recorded trial and compute its true effective stiffness.
 
     An identification failure is recorded in the result (quality ``failed``),
     not raised, so one bad trial does not lose a campaign.
     """
-    plant = make_plant(config, population, trial, *noise)
-    record = run_trial(plant, make_controller(config, mode, gain, population, trial), config.trial.samples)
-    K_true = effective_structure(plant.model, gain, mode).K
+    K_true = effective_structure(sampled_structure(truth, config.dt), gain, mode).K
     try:
-        ident = identify(record.excitation, record.displacements, config.dt, identification_settings(config))
+        ident = identify(excitation, displacements, config.dt, identification_settings(config))
     except SmaError as exc:
         return TrialResult(trial, "failed", str(exc), None, None, None, K_true)
     m = ident.model
     return TrialResult(trial, ident.quality, ident.era.note, m.M, m.D, m.K, K_true)
 
 
-def _population_summary(results) -> dict:
+def run_population_trial(config: CampaignConfig, mode: str, gain, population: str, trial: int, noise) -> TrialResult:
+    """Simulate one trial through the steppers and identify it."""
+    truth, plant = make_plant(config, population, trial, *noise, damage=campaign_damage(config, population))
+    record = run_trial(plant, make_controller(config, mode, gain, population, trial), config.trial.samples)
+    return evaluate_trial(config, trial, record.excitation, record.displacements, truth, mode, gain)
+
+
+def population_summary(results) -> dict:
+    """The ``results.json`` entry of a population of :class:`TrialResult`."""
     good = [r for r in results if r.ok]
     errors = [np.linalg.norm(r.K - r.K_true) / np.linalg.norm(r.K_true) for r in good]
     return {
@@ -177,9 +199,10 @@ def _finite_or_none(values):
     return [float(v) if np.isfinite(v) else None for v in np.ravel(values)]
 
 
-def _compare(healthy: dict, damaged: dict) -> dict:
-    stats = pooled_t(healthy["K_diag"], damaged["K_diag"])
-    truth = pooled_t(healthy["K_diag_true"], damaged["K_diag_true"])
+def compare_populations(healthy: dict, present: dict) -> dict:
+    """T, p, T_true and p_true of the stiffness diagonal, from two population summaries."""
+    stats = pooled_t(healthy["K_diag"], present["K_diag"])
+    truth = pooled_t(healthy["K_diag_true"], present["K_diag_true"])
     return {"T": _finite_or_none(stats.T), "p": _finite_or_none(stats.p), "T_true": _finite_or_none(truth.T), "p_true": _finite_or_none(truth.p)}
 
 
@@ -256,7 +279,7 @@ def run_campaign(config: CampaignConfig, progress=None, jobs: int = 1) -> dict:
                 "M": model.M.tolist(),
                 "D": model.D.tolist(),
                 "K": model.K.tolist(),
-                "population": _population_summary(design_trials),
+                "population": population_summary(design_trials),
                 "gains": {mode: d.gain.tolist() for mode, d in designs.items()},
                 "achieved": {mode: {"M": d.achieved.M.tolist(), "D": d.achieved.D.tolist(), "K": d.achieved.K.tolist(), "stiffness_error": d.stiffness_error(), "spectral_radius": d.spectral_radius} for mode, d in designs.items()},
             },
@@ -267,10 +290,10 @@ def run_campaign(config: CampaignConfig, progress=None, jobs: int = 1) -> dict:
             nominal = sampled_structure(trial_structure(config, np.broadcast_to(config.structure.stiffness, (dofs,))), config.dt)
             check_loop(nominal, gain, mode)
             noise = noise_levels(config, mode, gain)
-            populations = {pop: _population_summary(_run_population(pool, config, mode, gain, pop, noise, tracker, mode)) for pop in ("healthy", "damaged")}
+            populations = {pop: population_summary(_run_population(pool, config, mode, gain, pop, noise, tracker, mode)) for pop in ("healthy", "damaged")}
             document["cases"][mode] = {
                 **populations,
-                **_compare(populations["healthy"], populations["damaged"]),
+                **compare_populations(populations["healthy"], populations["damaged"]),
                 "noise": {"measurement_std": noise[0].tolist(), "process_std": noise[1].tolist()},
                 "fed_back_channels": int(feedback_outputs(mode, dofs).shape[0]),
             }

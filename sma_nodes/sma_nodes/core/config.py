@@ -46,6 +46,8 @@ def _number(low=None, high=None, low_open=False, high_open=False, integer=False)
             raise ValueError(f"must be {'<' if high_open else '<='} {high}, got {value}")
         return value
 
+    check.bounds = (low, high)  # for ROS parameter descriptors
+    check.integer = integer
     return check
 
 

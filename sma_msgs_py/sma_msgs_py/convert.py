@@ -1,0 +1,294 @@
+"""Typed conversions between the rig's numpy arrays and standard ROS messages.
+
+Every reader validates what it gets and raises :class:`MessageError` with a
+reason and a ``kind`` (for counting rejections per kind) instead of letting a
+malformed message reach the numerics.
+
+Sample messages (``sensor_msgs/JointState``) name the DOF ``m1..mN``; their
+``header.frame_id`` carries the sample key ``<rig>/<trial>/<index>``, so that
+trials are assembled by sample index, never by arrival order, and the plant
+can tell its own controller's commands from a stranger's.
+"""
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+__all__ = [
+    "MessageError",
+    "SampleKey",
+    "dof_names",
+    "to_time",
+    "to_ns",
+    "Sample",
+    "sensor_message",
+    "read_sensor",
+    "force_message",
+    "read_force",
+    "matrices_message",
+    "read_matrices",
+    "TrialInfo",
+    "trial_message",
+    "read_trial",
+    "ElementReport",
+    "damage_report_message",
+    "read_damage_report",
+]
+
+
+class MessageError(ValueError):
+    """A malformed message; ``kind`` names the class of defect."""
+
+    def __init__(self, kind: str, reason: str):
+        super().__init__(reason)
+        self.kind = kind
+
+
+@dataclass(frozen=True, order=True)
+class SampleKey:
+    """Which rig, trial and sample a message belongs to."""
+
+    rig: str
+    trial: int
+    index: int
+
+    def encode(self) -> str:
+        return f"{self.rig}/{self.trial}/{self.index}"
+
+    @classmethod
+    def parse(cls, text: str) -> "SampleKey":
+        parts = text.rsplit("/", 2)
+        try:
+            if len(parts) != 3 or not parts[0]:
+                raise ValueError
+            key = cls(parts[0], int(parts[1]), int(parts[2]))
+        except ValueError:
+            raise MessageError("key", f"frame_id {text!r} is not a sample key <rig>/<trial>/<index>") from None
+        if key.trial < 0 or key.index < 0:
+            raise MessageError("key", f"frame_id {text!r} has a negative trial or index")
+        return key
+
+
+def dof_names(dofs: int) -> list:
+    return [f"m{i + 1}" for i in range(dofs)]
+
+
+def to_time(ns: int) -> Time:
+    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+
+
+def to_ns(stamp: Time) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+@dataclass(frozen=True)
+class Sample:
+    """One decoded sample message."""
+
+    key: SampleKey
+    stamp_ns: int
+    values: np.ndarray  # sensors: [z; z'] (2N,), forces: (N,)
+
+
+def _joint_state(key: SampleKey, stamp_ns: int, dofs: int) -> JointState:
+    msg = JointState()
+    msg.header.stamp = to_time(stamp_ns)
+    msg.header.frame_id = key.encode()
+    msg.name = dof_names(dofs)
+    return msg
+
+
+def sensor_message(key: SampleKey, stamp_ns: int, measured) -> JointState:
+    """``measured = [z; z']`` as a JointState (position = displacement, velocity = velocity)."""
+    values = np.asarray(measured, dtype=float)
+    dofs = values.size // 2
+    msg = _joint_state(key, stamp_ns, dofs)
+    msg.position = values[:dofs].tolist()
+    msg.velocity = values[dofs:].tolist()
+    return msg
+
+
+def force_message(key: SampleKey, stamp_ns: int, forces) -> JointState:
+    """Forces (excitation or actuator command) in ``effort``."""
+    values = np.asarray(forces, dtype=float)
+    msg = _joint_state(key, stamp_ns, values.size)
+    msg.effort = values.tolist()
+    return msg
+
+
+def _check_joint_state(msg: JointState, dofs: int, fields) -> Sample:
+    key = SampleKey.parse(msg.header.frame_id)
+    if list(msg.name) != dof_names(dofs):
+        raise MessageError("names", f"joint names {list(msg.name)} are not {dof_names(dofs)}")
+    arrays = []
+    for name in fields:
+        values = np.asarray(getattr(msg, name), dtype=float)
+        if values.size != dofs:
+            raise MessageError("length", f"{name} has {values.size} entries, expected {dofs}")
+        arrays.append(values)
+    values = np.concatenate(arrays)
+    if not np.all(np.isfinite(values)):
+        raise MessageError("non_finite", f"{'/'.join(fields)} holds NaN or inf")
+    return Sample(key, to_ns(msg.header.stamp), values)
+
+
+def read_sensor(msg: JointState, dofs: int) -> Sample:
+    """Validated sensor sample; ``values = [z; z']``."""
+    return _check_joint_state(msg, dofs, ("position", "velocity"))
+
+
+def read_force(msg: JointState, dofs: int) -> Sample:
+    """Validated force sample from ``effort``."""
+    return _check_joint_state(msg, dofs, ("effort",))
+
+
+def matrices_message(label: str, matrices: dict) -> Float64MultiArray:
+    """Same-shape matrices stacked, with a labelled layout.
+
+    ``layout.dim`` is ``[<label>:<name,name,...>, rows, cols]``; for example
+    ``identified:M,D,K`` (3), ``rows`` (N), ``cols`` (N).
+    """
+    names = list(matrices)
+    stack = np.array([np.asarray(matrices[n], dtype=float) for n in names])
+    count, rows, cols = stack.shape
+    msg = Float64MultiArray()
+    msg.layout.dim = [
+        MultiArrayDimension(label=f"{label}:{','.join(names)}", size=count, stride=count * rows * cols),
+        MultiArrayDimension(label="rows", size=rows, stride=rows * cols),
+        MultiArrayDimension(label="cols", size=cols, stride=cols),
+    ]
+    msg.data = stack.ravel().tolist()
+    return msg
+
+
+def read_matrices(msg: Float64MultiArray, label: str = None):
+    """``(label, {name: matrix})`` from :func:`matrices_message`'s layout."""
+    dims = msg.layout.dim
+    if len(dims) != 3 or ":" not in dims[0].label or [d.label for d in dims[1:]] != ["rows", "cols"]:
+        raise MessageError("layout", f"layout {[d.label for d in dims]} is not [<label>:<names>, rows, cols]")
+    found, names = dims[0].label.split(":", 1)
+    names = names.split(",")
+    if label is not None and found != label:
+        raise MessageError("layout", f"matrices labelled {found!r}, expected {label!r}")
+    shape = (dims[0].size, dims[1].size, dims[2].size)
+    data = np.asarray(msg.data, dtype=float)
+    if len(names) != shape[0] or data.size != math.prod(shape) or msg.layout.data_offset != 0:
+        raise MessageError("length", f"{data.size} values do not fill the layout {shape} of {names}")
+    if not np.all(np.isfinite(data)):
+        raise MessageError("non_finite", "matrix data holds NaN or inf")
+    stack = data.reshape(shape)
+    return found, {name: stack[i] for i, name in enumerate(names)}
+
+
+def _key_values(values: dict) -> list:
+    return [KeyValue(key=k, value=str(v)) for k, v in values.items()]
+
+
+def _values(status: DiagnosticStatus) -> dict:
+    return {kv.key: kv.value for kv in status.values}
+
+
+@dataclass(frozen=True)
+class TrialInfo:
+    """A trial as the plant announces it.
+
+    ``population`` and ``index`` key the trial's random streams (with
+    ``seed``); ``label`` names the population the identifier files it under.
+    """
+
+    rig: str
+    trial: int
+    population: str
+    index: int
+    seed: int
+    samples: int
+    rate_hz: float
+    label: str
+    state: str  # running | complete | aborted
+    dofs: int
+    start_ns: int
+    note: str = ""
+
+    STATES = ("running", "complete", "aborted")
+
+
+_TRIAL_STATUS = "rig/trial"
+_INT_FIELDS = ("trial", "index", "seed", "samples", "dofs", "start_ns")
+
+
+def trial_message(info: TrialInfo, stamp_ns: int) -> DiagnosticArray:
+    level = {"running": DiagnosticStatus.OK, "complete": DiagnosticStatus.OK}.get(info.state, DiagnosticStatus.WARN)
+    status = DiagnosticStatus(level=level, name=_TRIAL_STATUS, message=info.state, hardware_id=info.rig)
+    status.values = _key_values({f: getattr(info, f) for f in TrialInfo.__dataclass_fields__})
+    msg = DiagnosticArray(status=[status])
+    msg.header.stamp = to_time(stamp_ns)
+    return msg
+
+
+def read_trial(msg: DiagnosticArray) -> TrialInfo:
+    statuses = [s for s in msg.status if s.name == _TRIAL_STATUS]
+    if len(statuses) != 1:
+        raise MessageError("layout", f"a trial announcement holds one '{_TRIAL_STATUS}' status, got {len(statuses)}")
+    values = _values(statuses[0])
+    try:
+        fields = {}
+        for name in TrialInfo.__dataclass_fields__:
+            raw = values[name]
+            fields[name] = int(raw) if name in _INT_FIELDS else float(raw) if name == "rate_hz" else raw
+    except (KeyError, ValueError) as exc:
+        raise MessageError("layout", f"trial announcement field {exc} is missing or malformed") from None
+    if fields["state"] not in TrialInfo.STATES:
+        raise MessageError("layout", f"unknown trial state {fields['state']!r}")
+    return TrialInfo(**fields)
+
+
+@dataclass(frozen=True)
+class ElementReport:
+    """The damage statistic of one stiffness element."""
+
+    name: str
+    mean_healthy: float
+    std_healthy: float
+    n_healthy: int
+    mean_present: float
+    std_present: float
+    n_present: int
+    T: float
+    T_true: float
+    p: float
+    verdict: str  # changed | unchanged
+    extra: dict = field(default_factory=dict)
+
+
+def damage_report_message(stamp_ns: int, elements, populations: str) -> DiagnosticArray:
+    """One ``DiagnosticStatus`` per element: WARN where the element changed."""
+    msg = DiagnosticArray()
+    msg.header.stamp = to_time(stamp_ns)
+    for e in elements:
+        level = DiagnosticStatus.WARN if e.verdict == "changed" else DiagnosticStatus.OK
+        status = DiagnosticStatus(level=level, name=f"rig/damage/{e.name}", message=f"{e.verdict} (T={e.T:.2f}, p={e.p:.3g})", hardware_id=populations)
+        values = {k: getattr(e, k) for k in ElementReport.__dataclass_fields__ if k not in ("name", "extra")}
+        status.values = _key_values({**values, **e.extra})
+        msg.status.append(status)
+    return msg
+
+
+def read_damage_report(msg: DiagnosticArray) -> list:
+    reports = []
+    for status in msg.status:
+        if not status.name.startswith("rig/damage/"):
+            continue
+        values = _values(status)
+        known = {k for k in ElementReport.__dataclass_fields__ if k not in ("name", "extra")}
+        try:
+            fields = {k: (int(values[k]) if k.startswith("n_") else values[k] if k == "verdict" else float(values[k])) for k in known}
+        except (KeyError, ValueError) as exc:
+            raise MessageError("layout", f"damage report field {exc} is missing or malformed") from None
+        extra = {k: v for k, v in values.items() if k not in known}
+        reports.append(ElementReport(name=status.name.rsplit("/", 1)[1], extra=extra, **fields))
+    return reports

@@ -1,0 +1,88 @@
+"""Topic and service names and QoS profiles of the rig: the one place that knows them.
+
+Every topic carries a standard message from common_interfaces, so any ROS
+tool (``ros2 topic echo``, Foxglove, PlotJuggler, a bag reader) reads it.
+"""
+
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+__all__ = [
+    "SENSORS",
+    "EXCITATION",
+    "ACTUATOR",
+    "TRIAL",
+    "TRUTH",
+    "ACTIVE_GAIN",
+    "DESIGNED_GAIN",
+    "IDENTIFIED",
+    "DAMAGE_REPORT",
+    "CLOCK",
+    "NEW_TRIAL",
+    "DESIGN_GAIN",
+    "STREAM_QOS",
+    "LATCHED_QOS",
+    "EVENT_QOS",
+    "REPORT_QOS",
+    "CLOCK_QOS",
+    "TOPIC_TYPES",
+]
+
+#: ``sensor_msgs/JointState``: noisy displacement (position) and velocity of every mass.
+SENSORS = "/rig/sensors"
+#: ``sensor_msgs/JointState``: the excitation ``u_c`` in ``effort``.
+EXCITATION = "/rig/excitation"
+#: ``sensor_msgs/JointState``: the actuator command ``u = u_c - F y`` in ``effort``.
+ACTUATOR = "/rig/actuator_command"
+#: ``diagnostic_msgs/DiagnosticArray``: the plant's trial announcements (running, complete, aborted).
+TRIAL = "/rig/trial"
+#: ``std_msgs/Float64MultiArray``: the emulator's ground truth, true M, D, K of the current trial.
+TRUTH = "/rig/emulator_truth/structure"
+#: ``std_msgs/Float64MultiArray``: the gain the controller applies, labelled with its mode.
+ACTIVE_GAIN = "/rig/controller/active_gain"
+#: ``std_msgs/Float64MultiArray``: a gain designed by the identifier, for the controller.
+DESIGNED_GAIN = "/rig/identifier/designed_gain"
+#: ``std_msgs/Float64MultiArray``: identified M, D, K of the last trial.
+IDENTIFIED = "/rig/identified/structure"
+#: ``diagnostic_msgs/DiagnosticArray``: one status per stiffness element.
+DAMAGE_REPORT = "/rig/damage_report"
+#: ``rosgraph_msgs/Clock``: the plant's sim time.
+CLOCK = "/clock"
+
+#: ``std_srvs/Trigger`` of the plant: start a new trial.
+NEW_TRIAL = "/rig/plant/new_trial"
+#: ``std_srvs/Trigger`` of the identifier: design the SMA gain from the design population.
+DESIGN_GAIN = "/rig/identifier/design_gain"
+
+#: Sample streams: reliable so the lockstep loop never loses a sample.
+STREAM_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE
+)
+#: State a late joiner must still get: the active and designed gains.
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+)
+#: Per-trial events (announcements, truth): one trial's "complete" and the
+#: next one's "running" follow each other closely, so none may overwrite another.
+EVENT_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+)
+#: Identification results and reports: the last few kept for late joiners.
+REPORT_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+)
+#: As rclpy's own ``/clock`` subscription expects.
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+#: Every rig topic and its ROS type, for recorders and tools.
+TOPIC_TYPES = {
+    SENSORS: "sensor_msgs/msg/JointState",
+    EXCITATION: "sensor_msgs/msg/JointState",
+    ACTUATOR: "sensor_msgs/msg/JointState",
+    TRIAL: "diagnostic_msgs/msg/DiagnosticArray",
+    TRUTH: "std_msgs/msg/Float64MultiArray",
+    ACTIVE_GAIN: "std_msgs/msg/Float64MultiArray",
+    DESIGNED_GAIN: "std_msgs/msg/Float64MultiArray",
+    IDENTIFIED: "std_msgs/msg/Float64MultiArray",
+    DAMAGE_REPORT: "diagnostic_msgs/msg/DiagnosticArray",
+    CLOCK: "rosgraph_msgs/msg/Clock",
+}

@@ -1,0 +1,271 @@
+"""``identifier``: assembles trials, identifies them, reports damage, designs gains.
+
+Samples are filed by their sample key, never by arrival order. A trial is
+identified (OKID, robust ERA, CBSI, in :func:`sma_nodes.core.campaign.evaluate_trial`)
+once the plant has announced it complete and every sample is in, on a
+worker thread so the 5 Hz data keeps flowing. Each result joins the
+population its announcement names; when the reference and the present
+populations both hold two trials, a damage report is published.
+
+Recording: every received message is handed to :attr:`Identifier.recorder`
+(``recorder(topic, msg, receive_ns)``), the seam for the bag recorder.
+"""
+
+import sys
+import threading
+from concurrent.futures import ThreadPoolExecutor
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.node import Node
+from rcl_interfaces.msg import ParameterDescriptor
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from sma_msgs_py import topics
+from sma_msgs_py.convert import (
+    ElementReport,
+    MessageError,
+    damage_report_message,
+    matrices_message,
+    read_force,
+    read_matrices,
+    read_sensor,
+    read_trial,
+)
+
+from ..core.assembly import TrialAssembler
+from ..core.campaign import compare_populations, evaluate_trial, population_summary
+from ..core.design import design_gain
+from ..core.errors import SmaError
+from ..core.structure import Structure
+from .common import Rejections, run_node
+from .parameters import ConfigParameters
+
+__all__ = ["Identifier", "main"]
+
+
+class Identifier(Node):
+    """OKID-ERA-CBSI identification of every trial, populations and damage statistics."""
+
+    def __init__(self, **kwargs):
+        super().__init__("identifier", **kwargs)
+        self.settings = ConfigParameters(self, ("identification", "control"))
+        own = {
+            "rig_id": ("rig", "rig identity; samples of another rig are refused"),
+            "reference_population": ("open_loop/healthy", "label of the healthy population of the damage test"),
+            "present_population": ("open_loop/damaged", "label of the present population of the damage test"),
+            "design_population": ("design", "label of the healthy open-loop trials the gain is designed from"),
+            "design_mode": ("full_state", "gain the design service computes: full_state or position"),
+            "significance": (0.01, "p below which an element is reported as changed"),
+        }
+        for name, (default, doc) in own.items():
+            self.declare_parameter(name, default, ParameterDescriptor(description=doc, read_only=name == "rig_id"))
+        self.rig_id = self.get_parameter("rig_id").value
+
+        self._identified_pub = self.create_publisher(Float64MultiArray, topics.IDENTIFIED, topics.REPORT_QOS)
+        self._report_pub = self.create_publisher(DiagnosticArray, topics.DAMAGE_REPORT, topics.REPORT_QOS)
+        self._designed_pub = self.create_publisher(Float64MultiArray, topics.DESIGNED_GAIN, topics.LATCHED_QOS)
+        subscriptions = (
+            (DiagnosticArray, topics.TRIAL, self._on_trial, topics.EVENT_QOS),
+            (JointState, topics.SENSORS, self._on_sensor, topics.STREAM_QOS),
+            (JointState, topics.EXCITATION, self._on_excitation, topics.STREAM_QOS),
+            (Float64MultiArray, topics.TRUTH, self._on_truth, topics.EVENT_QOS),
+            (Float64MultiArray, topics.ACTIVE_GAIN, self._on_active_gain, topics.LATCHED_QOS),
+        )
+        for msg_type, topic, callback, qos in subscriptions:
+            self.create_subscription(msg_type, topic, self._recording(topic, callback), qos)
+        self.create_service(Trigger, topics.DESIGN_GAIN, self._on_design_gain, callback_group=MutuallyExclusiveCallbackGroup())
+
+        self.recorder = None
+        self.rejected = Rejections(self.get_logger(), "samples")
+        self._trials = {}  # trial id -> _Trial
+        self._truth = {}  # trial id -> Structure
+        self._gain = ("open_loop", None)
+        self._lock = threading.Lock()  # guards populations (worker thread vs service)
+        self.populations = {}  # label -> list of (TrialInfo, TrialResult)
+        self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="identify")
+        self.pending = []  # futures of identifications in progress
+
+    def _recording(self, topic, callback):
+        def receive(msg):
+            if self.recorder is not None:
+                self.recorder(topic, msg, self.get_clock().now().nanoseconds)
+            callback(msg)
+
+        return receive
+
+    # --- inputs -------------------------------------------------------------
+    def _on_trial(self, msg):
+        try:
+            info = read_trial(msg)
+        except MessageError as exc:
+            return self.rejected(exc.kind, str(exc))
+        if info.rig != self.rig_id:
+            return
+        trial = self._trials.get(info.trial)
+        if info.state == "running" and trial is None:
+            self._trials[info.trial] = _Trial(info, TrialAssembler(info.samples, {"measured": 2 * info.dofs, "excitation": info.dofs}), self._gain)
+        elif trial is not None:
+            trial.info = info
+            self._maybe_identify(info.trial)
+
+    def _on_truth(self, msg):
+        try:
+            label, m = read_matrices(msg)
+            trial = int(label.rsplit("/", 1)[1]) if label.startswith("emulator_truth/trial/") else None
+        except (MessageError, ValueError) as exc:
+            return self.rejected("truth", str(exc))
+        if trial is not None:
+            self._truth[trial] = Structure(M=m["M"], D=m["D"], K=m["K"], B=np.eye(m["K"].shape[0]))
+            self._maybe_identify(trial)
+
+    def _on_active_gain(self, msg):
+        try:
+            label, m = read_matrices(msg)
+        except MessageError as exc:
+            return self.rejected("gain", str(exc))
+        mode = label.split("/", 1)[-1]
+        self._gain = (mode, None if mode == "open_loop" else m["F"])
+
+    def _file(self, stream, msg, width_of):
+        trial = None
+        try:
+            sample = read_sensor(msg, width_of) if stream == "measured" else read_force(msg, width_of)
+            trial = self._trials.get(sample.key.trial)
+            if sample.key.rig != self.rig_id or trial is None:
+                return self.rejected("unknown_trial", f"sample {sample.key.encode()} belongs to no announced trial")
+            if not trial.assembler.add(stream, sample.key.index, sample.values):
+                return self.rejected("duplicate", f"duplicate {stream} sample {sample.key.encode()}")
+        except (MessageError, SmaError) as exc:
+            return self.rejected(getattr(exc, "kind", "range"), str(exc))
+        self._maybe_identify(sample.key.trial)
+
+    def _on_sensor(self, msg):
+        self._file("measured", msg, self._known_dofs(msg))
+
+    def _on_excitation(self, msg):
+        self._file("excitation", msg, self._known_dofs(msg))
+
+    def _known_dofs(self, msg):
+        """DOF of the sample's trial if announced (so a wrong length is caught), else its own."""
+        try:
+            trial = int(msg.header.frame_id.rsplit("/", 2)[1])
+            return self._trials[trial].info.dofs
+        except (ValueError, IndexError, KeyError):
+            return len(msg.name)
+
+    # --- identification -------------------------------------------------------
+    def _maybe_identify(self, trial_id):
+        trial = self._trials.get(trial_id)
+        if trial is None or trial.submitted or trial.info.state != "complete":
+            return
+        if not trial.assembler.complete or trial_id not in self._truth:
+            return
+        trial.submitted = True
+        config = self.settings.config.replace(sensors={"rate_hz": trial.info.rate_hz})
+        mode, gain = trial.gain
+        measured = trial.assembler.array("measured")
+        args = (config, trial.info.index, trial.assembler.array("excitation"), measured[:, : trial.info.dofs], self._truth.pop(trial_id), mode, gain)
+        future = self._worker.submit(evaluate_trial, *args)
+        future.add_done_callback(lambda f, info=trial.info: self._on_identified(info, f))
+        self.pending.append(future)
+        del self._trials[trial_id]
+
+    def _on_identified(self, info, future):
+        """Runs on the worker thread: publishing is thread-safe in rclpy."""
+        result = future.result()
+        with self._lock:
+            self.populations.setdefault(info.label, []).append((info, result))
+        if result.ok:
+            self._identified_pub.publish(matrices_message(f"identified/trial/{info.trial}/{info.label}", {"M": result.M, "D": result.D, "K": result.K}))
+        log = self.get_logger().info if result.quality != "failed" else self.get_logger().error
+        log(f"trial {info.trial} ({info.label}) identified: quality {result.quality}" + (f" ({result.note})" if result.note else ""))
+        self._publish_report()
+
+    def summary(self, label) -> dict:
+        """The population's ``results.json`` summary (identified and true K diagonals, fallbacks)."""
+        with self._lock:
+            results = [r for _, r in sorted(self.populations.get(label, []), key=lambda item: item[0].trial)]
+        return population_summary(results)
+
+    def _publish_report(self):
+        reference, present = self.get_parameter("reference_population").value, self.get_parameter("present_population").value
+        healthy, damaged = self.summary(reference), self.summary(present)
+        if len(healthy["K_diag"]) < 2 or len(damaged["K_diag"]) < 2:
+            return
+        stats = compare_populations(healthy, damaged)
+        alpha = self.get_parameter("significance").value
+        h, d = np.asarray(healthy["K_diag"]), np.asarray(damaged["K_diag"])
+        nan = float("nan")
+        elements = []
+        for i in range(h.shape[1]):
+            T, p = stats["T"][i], stats["p"][i]
+            elements.append(
+                ElementReport(
+                    name=f"K{i + 1}{i + 1}",
+                    mean_healthy=float(h[:, i].mean()),
+                    std_healthy=float(h[:, i].std(ddof=1)),
+                    n_healthy=h.shape[0],
+                    mean_present=float(d[:, i].mean()),
+                    std_present=float(d[:, i].std(ddof=1)),
+                    n_present=d.shape[0],
+                    T=nan if T is None else T,
+                    T_true=nan if stats["T_true"][i] is None else stats["T_true"][i],
+                    p=nan if p is None else p,
+                    verdict="changed" if p is not None and p < alpha else "unchanged",
+                )
+            )
+        self._report_pub.publish(damage_report_message(self.get_clock().now().nanoseconds, elements, f"{reference} vs {present}"))
+
+    # --- design -----------------------------------------------------------------
+    def _on_design_gain(self, request, response):
+        label, mode = self.get_parameter("design_population").value, self.get_parameter("design_mode").value
+        with self._lock:
+            entries = [(i, r) for i, r in self.populations.get(label, []) if r.ok]
+        if not entries:
+            response.success, response.message = False, f"population {label!r} has no identified trial to design from"
+            return response
+        dofs = entries[0][1].K.shape[0]
+        model = Structure(
+            M=np.mean([r.M for _, r in entries], axis=0),
+            D=np.mean([r.D for _, r in entries], axis=0),
+            K=np.mean([r.K for _, r in entries], axis=0),
+            B=np.eye(dofs),
+        )
+        fraction = self.settings.config.control.target_stiffness_fraction
+        try:
+            design = design_gain(model, 1.0 / entries[0][0].rate_hz, mode, fraction)
+        except SmaError as exc:
+            response.success, response.message = False, f"design refused: {exc}"
+            return response
+        self.design = design
+        self._designed_pub.publish(matrices_message(f"gain/{mode}", {"F": design.gain}))
+        response.success = True
+        response.message = f"{mode} gain from {len(entries)} trials: stiffness error {design.stiffness_error():.2e}, spectral radius {design.spectral_radius:.4f}"
+        self.get_logger().info(response.message)
+        return response
+
+    def destroy_node(self):
+        self._worker.shutdown(wait=True)
+        return super().destroy_node()
+
+
+class _Trial:
+    """An announced trial being assembled, with the gain active when it started."""
+
+    def __init__(self, info, assembler, gain):
+        self.info = info
+        self.assembler = assembler
+        self.gain = gain
+        self.submitted = False
+
+
+def main(args=None):
+    return run_node(Identifier, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

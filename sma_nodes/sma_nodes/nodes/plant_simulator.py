@@ -1,0 +1,210 @@
+"""``plant_simulator``: the emulated structure, its sensors and its sim clock.
+
+It wraps :class:`sma_nodes.core.plant.PlantStepper`: each trial draws its
+structure and noise from the same seeded streams as the offline campaign,
+so a lockstep run reproduces the offline samples exactly.
+
+- ``lockstep`` mode: sample k+1 is published as soon as the command for
+  sample k arrives, as fast as DDS allows.
+- ``realtime`` mode: a wall-clock 5 Hz rig; a command that misses its period
+  is counted and the last one held.
+"""
+
+import dataclasses
+import sys
+
+import numpy as np
+from rclpy.parameter import Parameter
+from rclpy.node import Node
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from diagnostic_msgs.msg import DiagnosticArray
+from std_msgs.msg import Float64MultiArray
+from std_srvs.srv import Trigger
+
+from sma_msgs_py import topics
+from sma_msgs_py.convert import (
+    MessageError,
+    SampleKey,
+    TrialInfo,
+    matrices_message,
+    read_force,
+    sensor_message,
+    to_time,
+    trial_message,
+)
+
+from ..core.campaign import POPULATIONS, make_plant, noise_levels
+from ..core.errors import SmaError
+from .common import Rejections, run_node
+from .parameters import ConfigParameters
+
+__all__ = ["PlantSimulator", "main"]
+
+MODES = ("lockstep", "realtime")
+
+
+class PlantSimulator(Node):
+    """The emulated N-DOF chain with noisy displacement and velocity sensors."""
+
+    def __init__(self, **kwargs):
+        super().__init__("plant_simulator", **kwargs)
+        self.settings = ConfigParameters(
+            self,
+            ("structure", "sensors", "trial", "damage"),
+            read_only={"structure.dofs"},
+            defaults={"damage.fraction": 0.0},
+        )
+        own = {
+            "mode": ("lockstep", "lockstep (step on each command) or realtime (wall-clock rate)"),
+            "rig_id": ("rig", "rig identity; commands from another rig are refused"),
+            "population": ("healthy", f"random-stream key of the next trial: {', '.join(POPULATIONS)}"),
+            "trial_index": (0, "trial number within the population (random-stream key); advances after each trial"),
+            "label": ("open_loop/healthy", "population the identifier files the next trial under"),
+            "measurement_noise_std": ([0.0], "absolute sensor noise std per channel [z; z']; [0.0]: from sensors.*"),
+            "process_noise_std": ([0.0], "absolute force noise std per actuator; [0.0]: from sensors.*"),
+        }
+        for name, (default, doc) in own.items():
+            self.declare_parameter(name, default, ParameterDescriptor(description=doc, read_only=name == "rig_id"))
+        self.add_on_set_parameters_callback(self._validate_own)
+        self.rig_id = self.get_parameter("rig_id").value
+
+        self._sensor_pub = self.create_publisher(JointState, topics.SENSORS, topics.STREAM_QOS)
+        self._clock_pub = self.create_publisher(Clock, topics.CLOCK, topics.CLOCK_QOS)
+        self._trial_pub = self.create_publisher(DiagnosticArray, topics.TRIAL, topics.EVENT_QOS)
+        self._truth_pub = self.create_publisher(Float64MultiArray, topics.TRUTH, topics.EVENT_QOS)
+        self.create_subscription(JointState, topics.ACTUATOR, self._on_command, topics.STREAM_QOS)
+        self.create_service(Trigger, topics.NEW_TRIAL, self._on_new_trial)
+
+        self.now_ns = 0  # sim time, continuous across trials
+        self.trial_id = 0
+        self.info = None
+        self.plant = None
+        self._held = None
+        self._pending = None  # realtime: the command received for the current sample
+        self._timer = None
+        self.rejected = Rejections(self.get_logger(), "actuator commands")
+        self.missed_deadlines = 0
+
+    # --- parameters -------------------------------------------------------
+    def _validate_own(self, parameters) -> SetParametersResult:
+        for p in parameters:
+            if p.name == "mode" and p.value not in MODES:
+                return SetParametersResult(successful=False, reason=f"mode must be one of {', '.join(MODES)}, got {p.value!r}")
+            if p.name == "population" and p.value not in POPULATIONS:
+                return SetParametersResult(successful=False, reason=f"population must be one of {', '.join(POPULATIONS)}, got {p.value!r}")
+            if p.name == "trial_index" and not (isinstance(p.value, int) and p.value >= 0):
+                return SetParametersResult(successful=False, reason=f"trial_index must be an integer >= 0, got {p.value!r}")
+        return SetParametersResult(successful=True)
+
+    def _noise(self, config):
+        measurement, process = noise_levels(config, "open_loop", None)
+        given_m = np.asarray(self.get_parameter("measurement_noise_std").value, float)
+        given_p = np.asarray(self.get_parameter("process_noise_std").value, float)
+        if np.any(given_m):
+            measurement = given_m
+        if np.any(given_p):
+            process = given_p
+        return measurement, process
+
+    # --- trials -------------------------------------------------------------
+    def _on_new_trial(self, request, response):
+        if self.info is not None and self.info.state == "running":
+            self._finish("aborted", "superseded by a new trial")
+        config = self.settings.config
+        population = self.get_parameter("population").value
+        index = self.get_parameter("trial_index").value
+        damage = (config.damage.spring, config.damage.fraction) if config.damage.fraction > 0 else None
+        try:
+            truth, self.plant = make_plant(config, population, index, *self._noise(config), damage=damage)
+        except SmaError as exc:
+            response.success, response.message = False, str(exc)
+            return response
+        self.trial_id += 1
+        self.dt_ns = round(1e9 / config.sensors.rate_hz)
+        self.info = TrialInfo(
+            rig=self.rig_id,
+            trial=self.trial_id,
+            population=population,
+            index=index,
+            seed=config.trial.seed,
+            samples=config.trial.samples,
+            rate_hz=config.sensors.rate_hz,
+            label=self.get_parameter("label").value,
+            state="running",
+            dofs=config.structure.dofs,
+            start_ns=self.now_ns,
+        )
+        self._held = np.zeros(self.plant.inputs)
+        self._trial_pub.publish(trial_message(self.info, self.now_ns))
+        self._truth_pub.publish(matrices_message(f"emulator_truth/trial/{self.trial_id}", {"M": truth.M, "D": truth.D, "K": truth.K}))
+        self.set_parameters([Parameter("trial_index", value=index + 1)])
+        self.get_logger().info(
+            f"trial {self.trial_id} ({population}/{index}, label {self.info.label}) started: "
+            f"{self.info.samples} samples, damage {damage}"
+        )
+        self._publish_sample()
+        if self.get_parameter("mode").value == "realtime":
+            self._timer = self.create_timer(self.dt_ns / 1e9, self._on_tick)
+        response.success, response.message = True, str(self.trial_id)
+        return response
+
+    def _publish_sample(self):
+        clock = Clock()
+        clock.clock = to_time(self.now_ns)
+        self._clock_pub.publish(clock)
+        key = SampleKey(self.rig_id, self.trial_id, self.plant.sample)
+        self._sensor_pub.publish(sensor_message(key, self.now_ns, self.plant.measure()))
+
+    def _advance(self, force):
+        self.plant.step(force)
+        self.now_ns += self.dt_ns
+        if self.plant.sample >= self.info.samples:
+            self._finish("complete")
+        else:
+            self._publish_sample()
+
+    def _finish(self, state, note=""):
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+            self._timer = None
+        self.info = dataclasses.replace(self.info, state=state, note=note)
+        self._trial_pub.publish(trial_message(self.info, self.now_ns))
+        log = self.get_logger().info if state == "complete" else self.get_logger().warning
+        log(f"trial {self.trial_id} {state} at sample {self.plant.sample}" + (f": {note}" if note else ""))
+
+    # --- commands -------------------------------------------------------------
+    def _on_command(self, msg):
+        if self.info is None or self.info.state != "running":
+            return self.rejected("no_trial", "no trial is running")
+        try:
+            sample = read_force(msg, self.info.dofs)
+        except MessageError as exc:
+            return self.rejected(exc.kind, str(exc))
+        key = sample.key
+        if key.rig != self.rig_id:
+            return self.rejected("foreign", f"command from rig {key.rig!r}, this is {self.rig_id!r}")
+        if key.trial != self.trial_id or key.index != self.plant.sample:
+            return self.rejected("stale", f"command for {key.encode()} while at {self.rig_id}/{self.trial_id}/{self.plant.sample}")
+        self._held = sample.values
+        if self._timer is None:
+            self._advance(sample.values)
+        else:
+            self._pending = sample.values
+
+    def _on_tick(self):
+        if self._pending is None:
+            self.missed_deadlines += 1
+            if self.missed_deadlines == 1 or self.missed_deadlines % 50 == 0:
+                self.get_logger().warning(f"{self.missed_deadlines} command deadline(s) missed; holding the last command")
+        self._pending = None
+        self._advance(self._held)
+
+
+def main(args=None):
+    return run_node(PlantSimulator, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,158 @@
+"""``sma_controller``: the digital SMA controller ``u = u_c - F y``.
+
+It wraps :class:`sma_nodes.core.controller.ControllerStepper`. For each trial
+the plant announces, it seeds its excitation stream from the announcement's
+(seed, population, index), exactly as the offline campaign does; then it
+answers every sensor sample with the excitation and the command.
+"""
+
+import sys
+
+import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.node import Node
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from sma_msgs_py import topics
+from sma_msgs_py.convert import MessageError, force_message, matrices_message, read_matrices, read_sensor, read_trial
+
+from ..core.campaign import make_controller
+from ..core.controller import FEEDBACK_MODES, feedback_outputs
+from ..core.errors import SmaError
+from .common import Rejections, run_node
+from .parameters import ConfigParameters
+
+__all__ = ["SmaController", "main"]
+
+GAIN_SOURCES = ("parameter", "topic")
+_EARLY_BACKLOG = 100
+
+
+class SmaController(Node):
+    """Excitation generator and output-feedback law of the rig."""
+
+    def __init__(self, **kwargs):
+        super().__init__("sma_controller", **kwargs)
+        self.settings = ConfigParameters(self, ("structure", "trial", "control"), read_only={"structure.dofs"})
+        own = {
+            "mode": ("open_loop", f"feedback mode: {', '.join(FEEDBACK_MODES)}"),
+            "gain": ([0.0], "F, row-major, N x 2N (full_state) or N x N (position); ignored in open_loop"),
+            "gain_source": ("parameter", "parameter (the gain parameter) or topic (the identifier's designed gain)"),
+            "rig_id": ("rig", "rig identity; samples of another rig are refused"),
+        }
+        for name, (default, doc) in own.items():
+            self.declare_parameter(name, default, ParameterDescriptor(description=doc, read_only=name == "rig_id"))
+        self.rig_id = self.get_parameter("rig_id").value
+        self.dofs = self.settings.config.structure.dofs
+        self._designed = None
+        self.gain = self._checked_gain(self.get_parameter("mode").value, self.get_parameter("gain").value)
+        self.add_on_set_parameters_callback(self._validate_own)
+
+        self._excitation_pub = self.create_publisher(JointState, topics.EXCITATION, topics.STREAM_QOS)
+        self._command_pub = self.create_publisher(JointState, topics.ACTUATOR, topics.STREAM_QOS)
+        self._active_gain_pub = self.create_publisher(Float64MultiArray, topics.ACTIVE_GAIN, topics.LATCHED_QOS)
+        self.create_subscription(DiagnosticArray, topics.TRIAL, self._on_trial, topics.EVENT_QOS)
+        self.create_subscription(JointState, topics.SENSORS, self._on_sensor, topics.STREAM_QOS)
+        self.create_subscription(Float64MultiArray, topics.DESIGNED_GAIN, self._on_designed_gain, topics.LATCHED_QOS)
+
+        self.trial = None
+        self.stepper = None
+        self._early = []  # samples of a trial whose announcement has not arrived yet
+        self.rejected = Rejections(self.get_logger(), "sensor samples")
+        self._publish_active_gain()
+
+    # --- gain ---------------------------------------------------------------
+    def _checked_gain(self, mode, values):
+        if mode not in FEEDBACK_MODES:
+            raise SmaError(f"mode must be one of {', '.join(FEEDBACK_MODES)}, got {mode!r}")
+        if mode == "open_loop":
+            return None
+        shape = (self.dofs, feedback_outputs(mode, self.dofs).shape[0])
+        F = np.asarray(values, dtype=float)
+        if F.size != shape[0] * shape[1] or not np.all(np.isfinite(F)):
+            raise SmaError(f"a {mode} gain needs {shape[0] * shape[1]} finite values ({shape[0]} x {shape[1]}), got {F.size}")
+        return F.reshape(shape)
+
+    def _validate_own(self, parameters) -> SetParametersResult:
+        values = {p.name: p.value for p in parameters}
+        if "gain_source" in values and values["gain_source"] not in GAIN_SOURCES:
+            return SetParametersResult(successful=False, reason=f"gain_source must be one of {', '.join(GAIN_SOURCES)}")
+        if {"mode", "gain", "gain_source"} & set(values):
+            mode = values.get("mode", self.get_parameter("mode").value)
+            source = values.get("gain_source", self.get_parameter("gain_source").value)
+            gain = values.get("gain", self.get_parameter("gain").value)
+            try:
+                candidate = self._checked_gain(mode, self._designed_for(mode) if source == "topic" else gain)
+            except SmaError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+            self.gain = candidate
+            self.get_logger().info(f"mode {mode}, gain from {source}")
+            self._publish_active_gain(mode)
+        return SetParametersResult(successful=True)
+
+    def _designed_for(self, mode):
+        if mode == "open_loop":
+            return None
+        if self._designed is None or self._designed[0] != mode:
+            raise SmaError(f"no designed {mode} gain has been received on {topics.DESIGNED_GAIN}")
+        return self._designed[1]
+
+    def _on_designed_gain(self, msg):
+        try:
+            label, matrices = read_matrices(msg)
+        except MessageError as exc:
+            self.get_logger().warning(f"ignoring a malformed designed gain: {exc}")
+            return
+        self._designed = (label.split("/", 1)[-1], matrices["F"])
+        self.get_logger().info(f"received a designed {self._designed[0]} gain")
+
+    def _publish_active_gain(self, mode=None):
+        mode = mode or self.get_parameter("mode").value
+        F = np.zeros((self.dofs, self.dofs)) if self.gain is None else self.gain
+        self._active_gain_pub.publish(matrices_message(f"gain/{mode}", {"F": F}))
+
+    # --- loop ------------------------------------------------------------------
+    def _on_trial(self, msg):
+        try:
+            info = read_trial(msg)
+        except MessageError as exc:
+            return self.rejected(exc.kind, str(exc))
+        if info.rig != self.rig_id or info.state != "running":
+            return
+        if info.dofs != self.dofs:
+            return self.rejected("dofs", f"trial {info.trial} has {info.dofs} DOF, this controller {self.dofs}")
+        config = self.settings.config.replace(trial={"seed": info.seed})
+        mode = self.get_parameter("mode").value
+        self.stepper = make_controller(config, mode, self.gain, info.population, info.index)
+        self.trial = info
+        early, self._early = [m for m in self._early if m.key.trial == info.trial], []
+        for sample in early:
+            self._respond(sample)
+
+    def _on_sensor(self, msg):
+        try:
+            sample = read_sensor(msg, self.dofs)
+        except MessageError as exc:
+            return self.rejected(exc.kind, str(exc))
+        if sample.key.rig != self.rig_id:
+            return self.rejected("foreign", f"sample of rig {sample.key.rig!r}, this is {self.rig_id!r}")
+        if self.trial is None or sample.key.trial != self.trial.trial:
+            # its announcement is still on its way; keep a bounded backlog
+            self._early = self._early[-_EARLY_BACKLOG:] + [sample]
+            return
+        self._respond(sample)
+
+    def _respond(self, sample):
+        u_c, u = self.stepper.command(sample.values)
+        self._excitation_pub.publish(force_message(sample.key, sample.stamp_ns, u_c))
+        self._command_pub.publish(force_message(sample.key, sample.stamp_ns, u))
+
+
+def main(args=None):
+    return run_node(SmaController, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
