@@ -53,9 +53,10 @@ NEW_TRIAL = "/rig/plant/new_trial"
 #: ``std_srvs/Trigger`` of the identifier: design the SMA gain from the design population.
 DESIGN_GAIN = "/rig/identifier/design_gain"
 
-#: Sample streams: reliable so the lockstep loop never loses a sample.
+#: Sample streams: reliable and keep-all, so a subscriber that falls behind
+#: (the identifier, a recorder, a tool) slows the writer down instead of losing samples.
 STREAM_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE
+    history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE
 )
 #: State a late joiner must still get: the active and designed gains.
 LATCHED_QOS = QoSProfile(

@@ -1,7 +1,8 @@
 """``sma-rig``: the rig's command line.
 
 ``sma-rig campaign --config FILE --out DIR`` runs the paper's experiment
-offline and writes ``DIR/results.json``.
+offline and writes ``DIR/results.json``; ``sma-rig bag repair DIR`` mends a
+bag whose recording was killed.
 """
 
 import argparse
@@ -58,6 +59,13 @@ def _campaign(args) -> int:
     return 0
 
 
+def _bag_repair(args) -> int:
+    from .bag import repair_bag
+
+    print(repair_bag(args.directory))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="sma-rig", description="SMA damage-identification test rig")
     commands = parser.add_subparsers(dest="command", required=True)
@@ -69,6 +77,10 @@ def build_parser() -> argparse.ArgumentParser:
     campaign.add_argument("--trials", type=int, help="override trial.trials")
     campaign.add_argument("--seed", type=int, help="override trial.seed")
     campaign.set_defaults(run=_campaign)
+    bag = commands.add_parser("bag", help="rig bags (rosbag2 MCAP layout)").add_subparsers(dest="bag_command", required=True)
+    repair = bag.add_parser("repair", help="rewrite the metadata and summary of a bag cut short by a crash")
+    repair.add_argument("directory")
+    repair.set_defaults(run=_bag_repair)
     return parser
 
 

@@ -67,9 +67,10 @@ class Probe(Node):
 class InProcessGraph:
     """Nodes on one single-threaded executor spinning in a background thread."""
 
-    def __init__(self):
+    def __init__(self, domain_id=None):
+        self.domain_id = fresh_domain() if domain_id is None else domain_id
         self.context = Context()
-        rclpy.init(context=self.context, domain_id=fresh_domain())
+        rclpy.init(context=self.context, domain_id=self.domain_id)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.nodes = []
         self._thread = None

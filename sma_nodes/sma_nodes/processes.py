@@ -1,0 +1,117 @@
+"""Starting and stopping the rig's nodes as separate processes, without ``ros2 launch``.
+
+The executables are the colcon-installed ones
+(``ros2_ws/install/sma_nodes/lib/sma_nodes/<name>``), the very files
+``ros2 run sma_nodes <name>`` starts on a full ROS 2 installation.
+"""
+
+import os
+import signal
+import subprocess
+from pathlib import Path
+
+__all__ = ["installed_executable", "NodeProcess", "write_params_file", "start_node"]
+
+_REPO = Path(__file__).resolve().parents[2]
+
+
+def installed_executable(name: str) -> Path:
+    """Path of a colcon-installed executable of ``sma_nodes``.
+
+    Raises
+    ------
+    FileNotFoundError
+        If the workspace is not built (run ``make venv``).
+    """
+    candidates = []
+    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) + [str(_REPO / "ros2_ws" / "install" / "sma_nodes")]:
+        if prefix:
+            candidates.append(Path(prefix) / "lib" / "sma_nodes" / name)
+    for path in candidates:
+        if path.is_file() and os.access(path, os.X_OK):
+            return path
+    raise FileNotFoundError(f"executable {name!r} not found in {[str(c.parent) for c in candidates]}: run `make venv`")
+
+
+class NodeProcess:
+    """One node process; :meth:`stop` sends SIGINT and waits for a clean exit."""
+
+    def __init__(self, name: str, popen: subprocess.Popen):
+        self.name = name
+        self.popen = popen
+
+    @property
+    def pid(self) -> int:
+        return self.popen.pid
+
+    def alive(self) -> bool:
+        return self.popen.poll() is None
+
+    def stop(self, timeout: float = 10.0) -> int:
+        """SIGINT, then wait; SIGKILL only if it does not exit in ``timeout`` s. Returns the exit code."""
+        if self.alive():
+            self.popen.send_signal(signal.SIGINT)
+            try:
+                self.popen.wait(timeout)
+            except subprocess.TimeoutExpired:
+                self.popen.kill()
+                self.popen.wait()
+        return self.popen.returncode
+
+    def kill(self) -> None:
+        """SIGKILL, for fault injection."""
+        self.popen.kill()
+        self.popen.wait()
+
+
+def write_params_file(path, common=None, per_node=None) -> Path:
+    """A ROS params file: ``common`` for every node (``/**``), ``per_node`` by node name.
+
+    Dotted keys (``trial.samples``) are nested as ROS expects. Give it after
+    the shipped params file: a later file overrides an earlier one, while
+    ``-p`` cannot override a node-specific entry of a file.
+    """
+    import yaml
+
+    def nested(values):
+        out = {}
+        for key, value in values.items():
+            *parents, leaf = key.split(".")
+            node = out
+            for part in parents:
+                node = node.setdefault(part, {})
+            node[leaf] = value
+        return out
+
+    document = {"/**": {"ros__parameters": nested(common or {})}}
+    for node, values in (per_node or {}).items():
+        document[node] = {"ros__parameters": nested(values)}
+    path = Path(path)
+    path.write_text(yaml.safe_dump(document, sort_keys=False))
+    return path
+
+
+def start_node(name: str, params_files=(), parameters=None, env=None, log=None) -> NodeProcess:
+    """Start ``name`` with ``--ros-args`` built from params files and ``-p key:=value`` pairs.
+
+    Parameters
+    ----------
+    name : str
+        ``plant_simulator``, ``sma_controller`` or ``identifier``.
+    params_files : sequence of paths
+        Later files override earlier ones.
+    parameters : dict, optional
+        Values are written in ROS's YAML syntax (lists as ``[a, b]``).
+    env : dict, optional
+        The environment (``ROS_DOMAIN_ID`` and so on); default this process's.
+    log : file, optional
+        Where the node's stdout and stderr go (default: inherited).
+    """
+    args = [str(installed_executable(name)), "--ros-args"]
+    for params_file in params_files:
+        args += ["--params-file", str(params_file)]
+    for key, value in (parameters or {}).items():
+        text = "[" + ", ".join(map(str, value)) + "]" if isinstance(value, (list, tuple)) else str(value).lower() if isinstance(value, bool) else str(value)
+        args += ["-p", f"{key}:={text}"]
+    popen = subprocess.Popen(args, env=env, stdout=log, stderr=subprocess.STDOUT if log is not None else None, stdin=subprocess.DEVNULL)
+    return NodeProcess(name, popen)
