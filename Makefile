@@ -3,6 +3,7 @@
 #   make test   build everything from scratch if needed, then run pytest
 #   make demo   build everything from scratch if needed, then run the paper campaign
 #   make venv   only (re)build .venv and ros2_ws/install
+#   make bags   re-record the sample bags in bags/
 #   make clean  remove every generated file (.venv, ros2_ws/{build,install,log}, out/, caches)
 #
 # Stamp files make repeated calls cheap: pip only runs again when
@@ -40,7 +41,7 @@ DEMO_CONFIG ?= sma_nodes/sma_nodes/config/paper.yaml
 DEMO_OUT ?= out/paper
 PYTEST_ARGS ?=
 
-.PHONY: venv demo test clean
+.PHONY: venv demo test bags clean
 
 venv: $(PIP_STAMP) $(COLCON_STAMP)
 
@@ -70,6 +71,10 @@ demo: venv
 # pytest exits 5 when it collects no test; make turns any non-zero into failure.
 test: venv
 	$(RUN_ENV) $(VPY) -m pytest $(PYTEST_ARGS)
+
+# re-record the sample bags in bags/ and their expected_results.json
+bags: venv
+	$(RUN_ENV) $(VPY) -m sma_nodes.samples --out bags
 
 clean:
 	rm -rf $(VENV) $(WS)/build $(WS)/install $(WS)/log out .pytest_cache

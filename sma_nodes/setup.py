@@ -36,6 +36,7 @@ setup(
             'plant_simulator = sma_nodes.nodes.plant_simulator:main',
             'sma_controller = sma_nodes.nodes.sma_controller:main',
             'identifier = sma_nodes.nodes.identifier:main',
+            'bag_replay = sma_nodes.nodes.bag_replay:main',
         ],
     },
 )

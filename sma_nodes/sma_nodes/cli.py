@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 from .core.campaign import default_jobs, run_campaign
-from .core.config import load_config
+from .core.config import CampaignConfig, load_config
 from .core.errors import SmaError
 from .report.table import results_table
 
@@ -38,6 +38,12 @@ def _progress_printer(stream):
     return show
 
 
+def _write_json(path: Path, document: dict) -> None:
+    partial = path.with_suffix(".json.partial")
+    partial.write_text(json.dumps(document, indent=1, allow_nan=False))
+    os.replace(partial, path)  # never leave a half-written results.json
+
+
 def _campaign(args) -> int:
     config = load_config(args.config)
     overrides = {k: v for k, v in (("samples", args.samples), ("trials", args.trials), ("seed", args.seed)) if v is not None}
@@ -51,11 +57,28 @@ def _campaign(args) -> int:
     document = run_campaign(config, progress=_progress_printer(sys.stderr), jobs=args.jobs)
     document["wall_time_s"] = time.monotonic() - start
     path = out / "results.json"
-    partial = path.with_suffix(".json.partial")
-    partial.write_text(json.dumps(document, indent=1, allow_nan=False))
-    os.replace(partial, path)  # never leave a half-written results.json
+    _write_json(path, document)
     print(results_table(document))
     print(f"\nwall time {document['wall_time_s']:.1f} s; results in {path}")
+    return 0
+
+
+def _identify(args) -> int:
+    from .offline import identify_bags
+
+    config = load_config(args.config) if args.config else CampaignConfig()
+    document = identify_bags(args.bags, config)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    _write_json(out / "results.json", document)
+    if any("T" in case for case in document["cases"].values()):
+        print(results_table({"cases": {k: v for k, v in document["cases"].items() if "T" in v}}))
+    for case, result in document["cases"].items():
+        for population in ("healthy", "damaged"):
+            if population in result:
+                s = result[population]
+                print(f"{case}/{population}: {len(s['K_diag'])} trials identified, {s['fallbacks']} fallbacks, {s['failed']} failed")
+    print(f"results in {out / 'results.json'}")
     return 0
 
 
@@ -77,6 +100,11 @@ def build_parser() -> argparse.ArgumentParser:
     campaign.add_argument("--trials", type=int, help="override trial.trials")
     campaign.add_argument("--seed", type=int, help="override trial.seed")
     campaign.set_defaults(run=_campaign)
+    identify = commands.add_parser("identify", help="re-identify recorded bags offline (no DDS)")
+    identify.add_argument("bags", nargs="+", help="bag directories, or folders of bags")
+    identify.add_argument("--out", required=True, help="output directory for results.json")
+    identify.add_argument("--config", help="campaign YAML whose identification keys to use (default: the paper's)")
+    identify.set_defaults(run=_identify)
     bag = commands.add_parser("bag", help="rig bags (rosbag2 MCAP layout)").add_subparsers(dest="bag_command", required=True)
     repair = bag.add_parser("repair", help="rewrite the metadata and summary of a bag cut short by a crash")
     repair.add_argument("directory")

@@ -3,7 +3,7 @@
 import sys
 
 import rclpy
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
 from ..core.errors import SmaError
 
@@ -29,12 +29,16 @@ class Rejections:
 
 
 def run_node(node_class, args=None) -> int:
-    """Spin one node until Ctrl-C or shutdown; a configuration mistake exits 2 with one line."""
+    """Spin one node until Ctrl-C, shutdown or its ``done`` event; a user mistake exits 2 with one line."""
     rclpy.init(args=args)
     node = None
     try:
         node = node_class()
-        rclpy.spin(node)
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        done = getattr(node, "done", None)
+        while rclpy.ok() and not (done is not None and done.is_set()):
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except SmaError as exc:

@@ -7,12 +7,13 @@ worker thread so the 5 Hz data keeps flowing. Each result joins the
 population its announcement names; when the reference and the present
 populations both hold two trials, a damage report is published.
 
-Recording: every received message is handed to :attr:`Identifier.recorder`
-(``recorder(topic, msg, receive_ns)``), the seam for the bag recorder.
+With ``record_dir`` set, every rig topic is recorded by a
+:class:`sma_nodes.recorder.TrialRecorder`: one bag per population, one file per trial.
 """
 
 import sys
 import threading
+import time
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -20,27 +21,20 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rcl_interfaces.msg import ParameterDescriptor
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from sma_msgs_py import topics
-from sma_msgs_py.convert import (
-    ElementReport,
-    MessageError,
-    damage_report_message,
-    matrices_message,
-    read_force,
-    read_matrices,
-    read_sensor,
-    read_trial,
-)
+from sma_msgs_py.convert import ElementReport, damage_report_message, matrices_message
 
-from ..core.assembly import TrialAssembler
 from ..core.campaign import compare_populations, evaluate_trial, population_summary
 from ..core.design import design_gain
 from ..core.errors import SmaError
 from ..core.structure import Structure
+from ..recorder import RECORDED_QOS, TrialRecorder
+from ..trials import TrialBook, trial_of
 from .common import Rejections, run_node
 from .parameters import ConfigParameters
 
@@ -60,6 +54,8 @@ class Identifier(Node):
             "design_population": ("design", "label of the healthy open-loop trials the gain is designed from"),
             "design_mode": ("full_state", "gain the design service computes: full_state or position"),
             "significance": (0.01, "p below which an element is reported as changed"),
+            "record_dir": ("", "directory of the bags to record (one per population); empty: no recording"),
+            "campaign": ("campaign", "campaign name, the first part of every bag's name"),
         }
         for name, (default, doc) in own.items():
             self.declare_parameter(name, default, ParameterDescriptor(description=doc, read_only=name == "rig_id"))
@@ -70,8 +66,8 @@ class Identifier(Node):
         self._designed_pub = self.create_publisher(Float64MultiArray, topics.DESIGNED_GAIN, topics.LATCHED_QOS)
         subscriptions = (
             (DiagnosticArray, topics.TRIAL, self._on_trial, topics.EVENT_QOS),
-            (JointState, topics.SENSORS, self._on_sensor, topics.STREAM_QOS),
-            (JointState, topics.EXCITATION, self._on_excitation, topics.STREAM_QOS),
+            (JointState, topics.SENSORS, lambda m: self._on_sample("measured", m), topics.STREAM_QOS),
+            (JointState, topics.EXCITATION, lambda m: self._on_sample("excitation", m), topics.STREAM_QOS),
             (Float64MultiArray, topics.TRUTH, self._on_truth, topics.EVENT_QOS),
             (Float64MultiArray, topics.ACTIVE_GAIN, self._on_active_gain, topics.LATCHED_QOS),
         )
@@ -79,100 +75,56 @@ class Identifier(Node):
             self.create_subscription(msg_type, topic, self._recording(topic, callback), qos)
         self.create_service(Trigger, topics.DESIGN_GAIN, self._on_design_gain, callback_group=MutuallyExclusiveCallbackGroup())
 
-        self.recorder = None
         self.rejected = Rejections(self.get_logger(), "samples")
-        self._trials = {}  # trial id -> _Trial
-        self._truth = {}  # trial id -> Structure
-        self._gain = ("open_loop", None)
+        self.book = TrialBook(self.rig_id, self.rejected)
         self._lock = threading.Lock()  # guards populations (worker thread vs service)
         self.populations = {}  # label -> list of (TrialInfo, TrialResult)
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="identify")
         self.pending = []  # futures of identifications in progress
+        self.design = None
+        self.recorder = None
+        record_dir = self.get_parameter("record_dir").value
+        if record_dir:
+            self.recorder = TrialRecorder(record_dir, self.get_parameter("campaign").value, self.rig_id, self.get_logger())
+            # topics the identifier records but does not use
+            for msg_type, topic in ((JointState, topics.ACTUATOR), (Clock, topics.CLOCK), (Float64MultiArray, topics.DESIGNED_GAIN)):
+                self.create_subscription(msg_type, topic, self._recording(topic, None), RECORDED_QOS[topic])
 
     def _recording(self, topic, callback):
         def receive(msg):
             if self.recorder is not None:
-                self.recorder(topic, msg, self.get_clock().now().nanoseconds)
-            callback(msg)
+                self.recorder.record(topic, msg, time.time_ns(), trial_of(msg))
+            if callback is not None:
+                callback(msg)
 
         return receive
 
     # --- inputs -------------------------------------------------------------
     def _on_trial(self, msg):
-        try:
-            info = read_trial(msg)
-        except MessageError as exc:
-            return self.rejected(exc.kind, str(exc))
-        if info.rig != self.rig_id:
-            return
-        trial = self._trials.get(info.trial)
-        if info.state == "running" and trial is None:
-            self._trials[info.trial] = _Trial(info, TrialAssembler(info.samples, {"measured": 2 * info.dofs, "excitation": info.dofs}), self._gain)
-        elif trial is not None:
-            trial.info = info
-            self._maybe_identify(info.trial)
+        self._submit(self.book.on_trial(msg))
 
     def _on_truth(self, msg):
-        try:
-            label, m = read_matrices(msg)
-            trial = int(label.rsplit("/", 1)[1]) if label.startswith("emulator_truth/trial/") else None
-        except (MessageError, ValueError) as exc:
-            return self.rejected("truth", str(exc))
-        if trial is not None:
-            self._truth[trial] = Structure(M=m["M"], D=m["D"], K=m["K"], B=np.eye(m["K"].shape[0]))
-            self._maybe_identify(trial)
+        self._submit(self.book.on_truth(msg))
 
     def _on_active_gain(self, msg):
-        try:
-            label, m = read_matrices(msg)
-        except MessageError as exc:
-            return self.rejected("gain", str(exc))
-        mode = label.split("/", 1)[-1]
-        self._gain = (mode, None if mode == "open_loop" else m["F"])
+        self.book.on_gain(msg)
 
-    def _file(self, stream, msg, width_of):
-        trial = None
-        try:
-            sample = read_sensor(msg, width_of) if stream == "measured" else read_force(msg, width_of)
-            trial = self._trials.get(sample.key.trial)
-            if sample.key.rig != self.rig_id or trial is None:
-                return self.rejected("unknown_trial", f"sample {sample.key.encode()} belongs to no announced trial")
-            if not trial.assembler.add(stream, sample.key.index, sample.values):
-                return self.rejected("duplicate", f"duplicate {stream} sample {sample.key.encode()}")
-        except (MessageError, SmaError) as exc:
-            return self.rejected(getattr(exc, "kind", "range"), str(exc))
-        self._maybe_identify(sample.key.trial)
-
-    def _on_sensor(self, msg):
-        self._file("measured", msg, self._known_dofs(msg))
-
-    def _on_excitation(self, msg):
-        self._file("excitation", msg, self._known_dofs(msg))
-
-    def _known_dofs(self, msg):
-        """DOF of the sample's trial if announced (so a wrong length is caught), else its own."""
-        try:
-            trial = int(msg.header.frame_id.rsplit("/", 2)[1])
-            return self._trials[trial].info.dofs
-        except (ValueError, IndexError, KeyError):
-            return len(msg.name)
+    def _on_sample(self, stream, msg):
+        self._submit(self.book.on_sample(stream, msg))
 
     # --- identification -------------------------------------------------------
-    def _maybe_identify(self, trial_id):
-        trial = self._trials.get(trial_id)
-        if trial is None or trial.submitted or trial.info.state != "complete":
-            return
-        if not trial.assembler.complete or trial_id not in self._truth:
-            return
-        trial.submitted = True
-        config = self.settings.config.replace(sensors={"rate_hz": trial.info.rate_hz})
-        mode, gain = trial.gain
-        measured = trial.assembler.array("measured")
-        args = (config, trial.info.index, trial.assembler.array("excitation"), measured[:, : trial.info.dofs], self._truth.pop(trial_id), mode, gain)
-        future = self._worker.submit(evaluate_trial, *args)
-        future.add_done_callback(lambda f, info=trial.info: self._on_identified(info, f))
-        self.pending.append(future)
-        del self._trials[trial_id]
+    def _submit(self, ready):
+        for trial in ready:
+            config = self.settings.config.replace(sensors={"rate_hz": trial.info.rate_hz})
+            args = (config, trial.info.index, trial.excitation, trial.displacements, trial.truth, trial.mode, trial.gain)
+            future = self._worker.submit(evaluate_trial, *args)
+            future.add_done_callback(lambda f, info=trial.info: self._on_identified(info, f))
+            self.pending.append(future)
+
+    def _publish(self, publisher, topic, msg):
+        publisher.publish(msg)
+        if self.recorder is not None:
+            self.recorder.record(topic, msg, time.time_ns())
 
     def _on_identified(self, info, future):
         """Runs on the worker thread: publishing is thread-safe in rclpy."""
@@ -180,10 +132,13 @@ class Identifier(Node):
         with self._lock:
             self.populations.setdefault(info.label, []).append((info, result))
         if result.ok:
-            self._identified_pub.publish(matrices_message(f"identified/trial/{info.trial}/{info.label}", {"M": result.M, "D": result.D, "K": result.K}))
+            message = matrices_message(f"identified/trial/{info.trial}/{info.label}", {"M": result.M, "D": result.D, "K": result.K})
+            self._publish(self._identified_pub, topics.IDENTIFIED, message)
         log = self.get_logger().info if result.quality != "failed" else self.get_logger().error
         log(f"trial {info.trial} ({info.label}) identified: quality {result.quality}" + (f" ({result.note})" if result.note else ""))
         self._publish_report()
+        if self.recorder is not None:
+            self.recorder.finish_trial(info.trial)
 
     def summary(self, label) -> dict:
         """The population's ``results.json`` summary (identified and true K diagonals, fallbacks)."""
@@ -218,7 +173,7 @@ class Identifier(Node):
                     verdict="changed" if p is not None and p < alpha else "unchanged",
                 )
             )
-        self._report_pub.publish(damage_report_message(self.get_clock().now().nanoseconds, elements, f"{reference} vs {present}"))
+        self._publish(self._report_pub, topics.DAMAGE_REPORT, damage_report_message(self.get_clock().now().nanoseconds, elements, f"{reference} vs {present}"))
 
     # --- design -----------------------------------------------------------------
     def _on_design_gain(self, request, response):
@@ -242,7 +197,7 @@ class Identifier(Node):
             response.success, response.message = False, f"design refused: {exc}"
             return response
         self.design = design
-        self._designed_pub.publish(matrices_message(f"gain/{mode}", {"F": design.gain}))
+        self._publish(self._designed_pub, topics.DESIGNED_GAIN, matrices_message(f"gain/{mode}", {"F": design.gain}))
         response.success = True
         response.message = f"{mode} gain from {len(entries)} trials: stiffness error {design.stiffness_error():.2e}, spectral radius {design.spectral_radius:.4f}"
         self.get_logger().info(response.message)
@@ -250,17 +205,9 @@ class Identifier(Node):
 
     def destroy_node(self):
         self._worker.shutdown(wait=True)
+        if self.recorder is not None:
+            self.recorder.close()
         return super().destroy_node()
-
-
-class _Trial:
-    """An announced trial being assembled, with the gain active when it started."""
-
-    def __init__(self, info, assembler, gain):
-        self.info = info
-        self.assembler = assembler
-        self.gain = gain
-        self.submitted = False
 
 
 def main(args=None):

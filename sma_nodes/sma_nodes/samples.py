@@ -1,0 +1,87 @@
+"""Record the sample bags shipped in ``bags/`` (``make bags``).
+
+    python -m sma_nodes.samples --out bags
+
+Runs the rig's three nodes in one process, recording with the identifier:
+the ``design`` population (healthy, open loop), then the full-state SMA gain
+designed from it, then a healthy and a damaged (1 % loss of spring 3)
+full-state closed-loop population, each of ``--trials`` trials of
+``--samples`` samples, seed 2004. Last it re-identifies the bags offline and
+stores the result as ``expected_results.json``, which a test checks.
+"""
+
+import argparse
+import json
+import shutil
+import sys
+from pathlib import Path
+
+from sma_msgs_py import topics
+
+from .graph import InProcessGraph, RigClient, wait_until
+from .nodes.identifier import Identifier
+from .nodes.plant_simulator import PlantSimulator
+from .nodes.sma_controller import SmaController
+from .offline import identify_bags
+
+__all__ = ["CAMPAIGN", "record_samples", "main"]
+
+CAMPAIGN = "samples"
+
+
+def _population(client, plant, identifier, label, population, trials, damage):
+    result = client.set_remote("plant_simulator", label=label, population=population, trial_index=0, **{"damage.fraction": damage})
+    if not result.successful:
+        raise RuntimeError(result.reason)
+    for trial in range(trials):
+        response = client.call(topics.NEW_TRIAL)
+        if not response.success:
+            raise RuntimeError(response.message)
+        wait_until(lambda: len(identifier.populations.get(label, [])) == trial + 1, 120, f"{label} trial {trial} identified")
+        print(f"  {label}: trial {trial + 1}/{trials} recorded", file=sys.stderr)
+
+
+def record_samples(out: Path, samples: int = 2000, trials: int = 3) -> dict:
+    """Record the sample bags into ``out`` (replacing earlier ones); returns the expected results."""
+    out.mkdir(parents=True, exist_ok=True)
+    for old in out.glob(f"{CAMPAIGN}__*"):
+        shutil.rmtree(old)
+    common = {"trial.samples": samples, "trial.seed": 2004}
+    graph = InProcessGraph()
+    plant = graph.add(PlantSimulator, common)
+    controller = graph.add(SmaController, common)
+    identifier = graph.add(Identifier, {"record_dir": str(out), "campaign": CAMPAIGN})
+    client = graph.add(RigClient)
+    graph.start()
+    try:
+        _population(client, plant, identifier, "design", "design", trials, 0.0)
+        response = client.call(topics.DESIGN_GAIN)
+        if not response.success:
+            raise RuntimeError(response.message)
+        wait_until(lambda: controller._designed is not None, 30, "the controller to receive the gain")
+        result = client.set_remote("sma_controller", mode="full_state", gain_source="topic")
+        if not result.successful:
+            raise RuntimeError(result.reason)
+        _population(client, plant, identifier, "full_state/healthy", "healthy", trials, 0.0)
+        _population(client, plant, identifier, "full_state/damaged", "damaged", trials, 0.01)
+    finally:
+        graph.close()
+    expected = identify_bags([out])
+    expected["bags"] = sorted(Path(p).name for p in expected["bags"])
+    (out / "expected_results.json").write_text(json.dumps(expected, indent=1, allow_nan=False))
+    return expected
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--out", default="bags")
+    parser.add_argument("--samples", type=int, default=2000)
+    parser.add_argument("--trials", type=int, default=3)
+    args = parser.parse_args(argv)
+    expected = record_samples(Path(args.out), args.samples, args.trials)
+    print(f"recorded {', '.join(expected['bags'])} into {args.out}; T (full state) = {expected['cases']['full_state'].get('T')}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,153 @@
+"""Book-keeping of announced trials from decoded rig messages, live or from a bag.
+
+The identifier node and ``sma-rig identify`` (offline, on a bag) feed the
+same :class:`TrialBook` with the same messages, so a bag re-identified
+offline gives the live result. Samples are filed by their sample key; a
+sample that arrives before its trial's announcement waits for it.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sma_msgs_py.convert import MessageError, TrialInfo, read_force, read_matrices, read_sensor, read_trial
+
+from .core.assembly import TrialAssembler
+from .core.errors import SmaError
+from .core.structure import Structure
+
+__all__ = ["ReadyTrial", "TrialBook", "trial_of"]
+
+_EARLY_LIMIT = 1000  # samples kept per unannounced trial
+
+
+@dataclass
+class ReadyTrial:
+    """A trial with every sample, its truth and the gain active when it started."""
+
+    info: TrialInfo
+    excitation: np.ndarray
+    displacements: np.ndarray
+    truth: Structure
+    mode: str
+    gain: np.ndarray
+
+
+class _Open:
+    def __init__(self, info, gain):
+        self.info = info
+        self.assembler = TrialAssembler(info.samples, {"measured": 2 * info.dofs, "excitation": info.dofs})
+        self.gain = gain
+
+
+class TrialBook:
+    """Assembles the trials of one rig.
+
+    Parameters
+    ----------
+    rig_id : str
+    rejected : callable
+        ``rejected(kind, reason)`` for every message that is refused.
+    """
+
+    def __init__(self, rig_id: str, rejected):
+        self.rig_id = rig_id
+        self.rejected = rejected
+        self._open = {}
+        self._early = {}
+        self._truth = {}
+        self.gain = ("open_loop", None)
+
+    def on_trial(self, msg) -> list:
+        """A trial announcement; returns the trials that became ready."""
+        try:
+            info = read_trial(msg)
+        except MessageError as exc:
+            self.rejected(exc.kind, str(exc))
+            return []
+        if info.rig != self.rig_id:
+            return []
+        trial = self._open.get(info.trial)
+        if trial is None:
+            if info.state != "running":
+                return []
+            trial = self._open[info.trial] = _Open(info, self.gain)
+            for stream, sample in self._early.pop(info.trial, []):
+                self._add(trial, stream, sample)
+        trial.info = info
+        return self._ready(info.trial)
+
+    def on_truth(self, msg) -> list:
+        try:
+            label, m = read_matrices(msg)
+            trial = int(label.rsplit("/", 1)[1]) if label.startswith("emulator_truth/trial/") else None
+        except (MessageError, ValueError) as exc:
+            self.rejected("truth", str(exc))
+            return []
+        if trial is None:
+            return []
+        self._truth[trial] = Structure(M=m["M"], D=m["D"], K=m["K"], B=np.eye(m["K"].shape[0]))
+        return self._ready(trial)
+
+    def on_gain(self, msg) -> None:
+        """The controller's active gain, applied to trials announced from now on."""
+        try:
+            label, m = read_matrices(msg)
+        except MessageError as exc:
+            self.rejected("gain", str(exc))
+            return
+        mode = label.split("/", 1)[-1]
+        self.gain = (mode, None if mode == "open_loop" else m["F"])
+
+    def on_sample(self, stream: str, msg) -> list:
+        """A sensor (``measured``) or ``excitation`` sample."""
+        trial_id = trial_of(msg)
+        trial = self._open.get(trial_id)
+        dofs = trial.info.dofs if trial is not None else len(msg.name)
+        try:
+            sample = read_sensor(msg, dofs) if stream == "measured" else read_force(msg, dofs)
+        except MessageError as exc:
+            self.rejected(exc.kind, str(exc))
+            return []
+        if sample.key.rig != self.rig_id:
+            self.rejected("foreign", f"sample of rig {sample.key.rig!r}, this is {self.rig_id!r}")
+            return []
+        if trial is None:
+            early = self._early.setdefault(sample.key.trial, [])
+            if len(early) < _EARLY_LIMIT:
+                early.append((stream, sample))
+            else:
+                self.rejected("unknown_trial", f"sample {sample.key.encode()} belongs to no announced trial")
+            return []
+        self._add(trial, stream, sample)
+        return self._ready(sample.key.trial)
+
+    def _add(self, trial, stream, sample):
+        try:
+            if not trial.assembler.add(stream, sample.key.index, sample.values):
+                self.rejected("duplicate", f"duplicate {stream} sample {sample.key.encode()}")
+        except SmaError as exc:
+            self.rejected("range", str(exc))
+
+    def _ready(self, trial_id) -> list:
+        trial = self._open.get(trial_id)
+        if trial is None or trial.info.state != "complete" or not trial.assembler.complete or trial_id not in self._truth:
+            return []
+        del self._open[trial_id]
+        mode, gain = trial.gain
+        measured = trial.assembler.array("measured")
+        return [ReadyTrial(trial.info, trial.assembler.array("excitation"), measured[:, : trial.info.dofs], self._truth.pop(trial_id), mode, gain)]
+
+    def incomplete(self) -> list:
+        """Announced trials still waiting, with their missing sample counts."""
+        return [(t.info, t.assembler.missing()) for t in self._open.values()]
+
+
+def trial_of(msg):
+    """The trial id in a sample message's key, or None (not a sample, or a malformed key)."""
+    if not hasattr(msg, "header"):
+        return None
+    try:
+        return int(msg.header.frame_id.rsplit("/", 2)[1])
+    except (ValueError, IndexError):
+        return None
