@@ -1,0 +1,447 @@
+"""Figures of a campaign's ``results.json`` document, in the style of the paper's Figs. 1 and 2.
+
+Every figure is built on its own :class:`matplotlib.figure.Figure` (Agg
+canvas, no pyplot, no global state) and written as a PNG:
+
+* :func:`k_diag_figure`: one panel per diagonal element ``K_ii`` of one case,
+  the identified value of every healthy and damaged trial, their mean and
+  std, the true effective ``K_ii`` faintly behind, ``T`` and ``T_true`` in
+  the abscissa label;
+* :func:`t_statistics_figure`: ``T`` per element and case as grouped bars,
+  ``T_true`` as markers (an infinite ``T_true`` is drawn as an arrow);
+* :func:`era_stabilization_figure`: the ERA stabilization diagram and the
+  Hankel singular values of one trial, from the JSON-serializable dict made
+  by :func:`era_example_from_record` (or :func:`era_example_from_config`).
+"""
+
+import math
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+from scipy import stats as _stats
+
+from ..core.era import era, hankel_svd, match_modes
+from ..core.errors import SmaError
+from ..core.identify import IdentificationSettings
+from ..core.okid import check_io, okid
+from ..core.statespace import modal_form
+
+__all__ = [
+    "CASE_LABELS",
+    "case_label",
+    "k_diag_figure",
+    "t_statistics_figure",
+    "era_example_from_record",
+    "era_example_from_config",
+    "era_stabilization_figure",
+    "save_figure",
+]
+
+CASE_LABELS = {"open_loop": "Open loop", "full_state": "Full-state SMA", "position": "Position SMA"}
+_CASE_COLORS = {"open_loop": "#6c757d", "full_state": "#2a9d8f", "position": "#e76f51"}
+_HEALTHY, _DAMAGED = "#1f5fa8", "#c0392b"
+_DPI = 150
+# largest singular value ratio that still counts as rank (as in core.era)
+_RANK_TOLERANCE = 1e-10
+_STYLE = {
+    "font.size": 10,
+    "axes.titlesize": 11,
+    "axes.labelsize": 10,
+    "legend.fontsize": 9,
+    "xtick.labelsize": 9,
+    "ytick.labelsize": 9,
+}
+
+
+def case_label(case: str) -> str:
+    return CASE_LABELS.get(case, case.replace("_", " "))
+
+
+def _figure(width, height) -> Figure:
+    import matplotlib
+
+    with matplotlib.rc_context(_STYLE):
+        fig = Figure(figsize=(width, height), dpi=_DPI, layout="constrained")
+    return fig
+
+
+def save_figure(fig: Figure, path) -> Path:
+    """Write ``fig`` as a PNG (parent directories created) and return the path."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=_DPI, format="png", facecolor="white")
+    return path
+
+
+def _fmt_t(value) -> str:
+    return "inf" if value is None else f"{value:.2f}"
+
+
+def _damage_text(config: dict) -> str:
+    damage = config.get("damage", {}) if config else {}
+    if "spring" not in damage:
+        return ""
+    return f"damage: spring {damage['spring']}, {100 * damage['fraction']:g} % loss"
+
+
+def _qualities(population: dict):
+    """Quality of each row of ``K_diag`` (the trials that were not ``failed``), or None."""
+    rows = [t.get("quality") for t in population.get("trials", []) if t.get("quality") != "failed"]
+    return rows if len(rows) == len(population["K_diag"]) else None
+
+
+# --------------------------------------------------------------------------- Figs. 1 and 2
+
+
+def k_diag_figure(document: dict, case: str) -> Figure:
+    """Identified ``K_ii`` of every healthy and damaged trial of one case, a panel per element.
+
+    Healthy trials are numbered ``1..L_h`` and damaged ones follow. Each
+    population gets its mean (line), its +-1 std band and the text
+    ``mean (std)``; the true effective ``K_ii`` of each trial is drawn
+    faintly, so structural scatter can be told from identification error.
+    Fallback trials (unconfirmed minimal ERA model) are drawn hollow.
+    """
+    import matplotlib
+
+    result = document["cases"][case]
+    healthy, damaged = result["healthy"], result["damaged"]
+    kh, kd = np.asarray(healthy["K_diag"], float), np.asarray(damaged["K_diag"], float)
+    th, td = np.asarray(healthy["K_diag_true"], float), np.asarray(damaged["K_diag_true"], float)
+    dofs = kh.shape[1] if kh.ndim == 2 and kh.size else kd.shape[1]
+    xh = np.arange(1, kh.shape[0] + 1)
+    xd = np.arange(kh.shape[0] + 1, kh.shape[0] + kd.shape[0] + 1)
+    qh, qd = _qualities(healthy), _qualities(damaged)
+    with matplotlib.rc_context(_STYLE):
+        fig = _figure(4.6 * dofs, 4.6)
+        axes = fig.subplots(1, dofs, squeeze=False)[0]
+        legend = {}
+        for i, ax in enumerate(axes):
+            for x, k, t, q, color, marker, name in (
+                (xh, kh, th, qh, _HEALTHY, "o", "healthy"),
+                (xd, kd, td, qd, _DAMAGED, "s", "damaged"),
+            ):
+                if k.shape[0] == 0:
+                    continue
+                values = k[:, i]
+                mean = values.mean()
+                std = values.std(ddof=1) if values.size > 1 else 0.0
+                span = (x[0] - 0.5, x[-1] + 0.5)
+                band = ax.fill_between(span, mean - std, mean + std, color=color, alpha=0.13, lw=0)
+                (line,) = ax.plot(span, (mean, mean), color=color, lw=1.6)
+                fallback = np.array([qq == "fallback" for qq in q]) if q is not None else np.zeros(values.size, bool)
+                (ident,) = ax.plot(x[~fallback], values[~fallback], ls="none", marker=marker, ms=5, color=color, zorder=3)
+                legend.setdefault(f"{name} identified", ident)
+                if t.shape[0] == k.shape[0]:
+                    (true,) = ax.plot(x, t[:, i], ls="none", marker="_", ms=13, mew=2.2, color=color, alpha=0.4, zorder=2)
+                    legend.setdefault(f"{name} true effective (no identification error)", true)
+                legend.setdefault(f"{name} mean \u00b1 1 std", (band, line))
+                if fallback.any():
+                    ax.plot(x[fallback], values[fallback], ls="none", marker=marker, ms=5, mfc="white", mec=color, mew=1.2, zorder=3)
+                    legend.setdefault("fallback", ax.plot([], [], ls="none", marker="o", ms=5, mfc="white", mec="0.3", mew=1.2)[0])
+            stats_text = "\n".join(
+                f"{name}: {k[:, i].mean():.4f} ({k[:, i].std(ddof=1):.4f})"
+                for name, k in (("healthy", kh), ("damaged", kd))
+                if k.shape[0] > 1
+            )
+            ax.text(0.02, 0.98, stats_text, transform=ax.transAxes, va="top", ha="left", fontsize=8.5, family="monospace",
+                    bbox={"boxstyle": "round,pad=0.3", "fc": "white", "ec": "0.7", "alpha": 0.9})
+            if xd.size:
+                ax.axvline(xh[-1] + 0.5 if xh.size else 0.5, color="0.6", lw=0.8, ls=":")
+            T, T_true, p = result["T"][i], result["T_true"][i], result["p"][i]
+            ax.set_xlabel(f"trial (healthy | damaged)\n$T$ = {_fmt_t(T)}   $T_\\mathrm{{true}}$ = {_fmt_t(T_true)}   $p$ = {p:.2g}")
+            ax.set_ylabel(f"$K_{{{i + 1}{i + 1}}}$ (N/m)")
+            ax.set_title(f"K{i + 1}{i + 1}")
+            ax.set_xlim(0.3, xh.size + xd.size + 0.7)
+            ax.grid(True, alpha=0.25)
+            ax.margins(y=0.25)
+            ylo, yhi = ax.get_ylim()
+            ax.set_ylim(ylo, yhi + 0.25 * (yhi - ylo))  # room for the text box
+        kinds = ("identified", "true effective (no identification error)", "mean \u00b1 1 std")
+        rows = [[f"{name} {kind}" for kind in kinds if f"{name} {kind}" in legend] for name in ("healthy", "damaged")]
+        rows = [row for row in rows if row]
+        width = max(len(row) for row in rows)
+        labels = [row[c] for c in range(width) for row in rows if c < len(row)]  # one row per population
+        handles = [legend[label] for label in labels]
+        if "fallback" in legend:
+            handles.append(legend["fallback"])
+            labels.append("hollow: fallback trial (unconfirmed ERA model)")
+        fig.legend(handles, labels, loc="outside lower center", ncol=width + ("fallback" in legend), frameon=False)
+        subtitle = ", ".join(filter(None, [_damage_text(document.get("config")), f"{kh.shape[0]} + {kd.shape[0]} trials"]))
+        fig.suptitle(f"{case_label(case)}: diagonal elements of the identified stiffness matrix ({subtitle})", fontsize=12)
+    return fig
+
+
+# --------------------------------------------------------------------------- T per element
+
+
+def _critical_t(document: dict):
+    """``|T|`` of a two-sided p = 0.01 for each case's degrees of freedom."""
+    out = {}
+    for case, result in document["cases"].items():
+        dof = len(result["healthy"]["K_diag"]) + len(result["damaged"]["K_diag"]) - 2
+        if dof > 0:
+            out[case] = float(_stats.t.isf(0.005, dof))
+    return out
+
+
+def _signed(value, healthy, damaged, index):
+    """``value`` as a float; None (infinite) gets the sign of the mean difference."""
+    if value is not None:
+        return float(value)
+    difference = np.mean(np.asarray(healthy, float)[:, index]) - np.mean(np.asarray(damaged, float)[:, index])
+    return math.copysign(math.inf, difference) if difference != 0 else math.inf
+
+
+def t_statistics_figure(document: dict) -> Figure:
+    """``T`` of every element and case as grouped bars, with ``T_true`` as markers.
+
+    An infinite ``T`` or ``T_true`` (``null`` in the document: no spread, as
+    for one fixed structure) is drawn as an arrow at the top labelled ``inf``.
+    The dashed line is ``|T|`` of a two-sided p = 0.01.
+    """
+    import matplotlib
+
+    cases = list(document["cases"])
+    dofs = len(next(iter(document["cases"].values()))["T"])
+    T = {}
+    T_true = {}
+    for case in cases:
+        r = document["cases"][case]
+        T[case] = [_signed(r["T"][i], r["healthy"]["K_diag"], r["damaged"]["K_diag"], i) for i in range(dofs)]
+        T_true[case] = [_signed(r["T_true"][i], r["healthy"]["K_diag_true"], r["damaged"]["K_diag_true"], i) for i in range(dofs)]
+    finite = [v for d in (T, T_true) for c in cases for v in d[c] if math.isfinite(v)]
+    critical = _critical_t(document)
+    finite += list(critical.values())
+    top = max([0.0] + finite)
+    bottom = min([0.0] + finite)
+    any_inf = any(not math.isfinite(v) for d in (T, T_true) for c in cases for v in d[c])
+    span = (top - bottom) or 1.0
+    y_inf = top + 0.1 * span  # infinite values are drawn at the top, whatever their sign
+    with matplotlib.rc_context(_STYLE):
+        fig = _figure(max(9.5, 2.6 * dofs + 3.5), 5.2)
+        ax = fig.subplots()
+        width = 0.8 / len(cases)
+        groups = np.arange(dofs)
+
+        def infinity(xi, v, y):
+            ax.annotate("", xy=(xi, y + 0.06 * span), xytext=(xi, y), arrowprops={"arrowstyle": "-|>", "color": "black", "lw": 1.3}, zorder=4)
+            ax.annotate(("+" if v > 0 else "\u2212") + "inf", (xi, y + 0.065 * span), ha="center", va="bottom", fontsize=8)
+
+        for c, case in enumerate(cases):
+            x = groups - 0.4 + width * (c + 0.5)
+            heights = [v if math.isfinite(v) else y_inf for v in T[case]]
+            bars = ax.bar(x, heights, width * 0.92, color=_CASE_COLORS.get(case, f"C{c}"), label=f"{case_label(case)}: $T$", zorder=2)
+            for xi, v, bar in zip(x, T[case], bars):
+                h = bar.get_height()
+                if not math.isfinite(v):
+                    infinity(xi, v, h)
+                    continue
+                label = f"{v:.1f}" if abs(v) >= 10 else f"{v:.2f}"
+                if abs(h) > 0.15 * span:  # inside the bar, clear of the T_true marker
+                    ax.annotate(label, (xi, h), xytext=(0, -8 if h > 0 else 8), textcoords="offset points", ha="center",
+                                va="top" if h > 0 else "bottom", fontsize=8.5, color="white", fontweight="bold", zorder=5)
+                else:
+                    # above a positive bar's top; above the zero line for a negative bar
+                    ax.annotate(label, (xi, max(h, 0.0)), xytext=(0, 3), textcoords="offset points", ha="center",
+                                va="bottom", fontsize=8, zorder=5)
+            for xi, v in zip(x, T_true[case]):
+                if math.isfinite(v):
+                    ax.plot(xi, v, marker="D", ms=6, mfc="white", mec="black", mew=1.3, ls="none", zorder=4)
+                else:
+                    infinity(xi, v, y_inf)
+        ax.plot([], [], marker="D", ms=6, mfc="white", mec="black", mew=1.3, ls="none", label="$T_\\mathrm{true}$ (perfect identification)")
+        if any_inf:
+            ax.plot([], [], marker=r"$\uparrow$", ms=9, color="black", ls="none", label="infinite (no spread, e.g. no\nstructural scatter)")
+        if critical:
+            level = max(critical.values())
+            dofs_text = "/".join(sorted({str(len(document["cases"][c]["healthy"]["K_diag"]) + len(document["cases"][c]["damaged"]["K_diag"]) - 2) for c in critical}))
+            for sign in (1, -1):
+                ax.axhline(sign * level, color="0.35", ls="--", lw=0.9, zorder=1,
+                           label=f"$|T|$ at p = 0.01\n({level:.2f}, {dofs_text} dof)" if sign > 0 else None)
+        ax.axhline(0, color="black", lw=0.8)
+        ax.set_xticks(groups, [f"$K_{{{i + 1}{i + 1}}}$" for i in range(dofs)])
+        ax.set_xlabel("diagonal element of the identified stiffness matrix")
+        ax.set_ylabel("test statistic $T$ (healthy vs damaged)")
+        upper = (y_inf + 0.2 * span) if any_inf else top + 0.08 * span
+        lower = bottom - 0.1 * span
+        ax.set_ylim(lower, upper)
+        ax.grid(True, axis="y", alpha=0.25)
+        fig.legend(*ax.get_legend_handles_labels(), loc="outside right upper", frameon=False)
+        damage = _damage_text(document.get("config"))
+        ax.set_title(f"Damage test statistic per element and loop ({damage})" if damage else "Damage test statistic per element and loop")
+    return fig
+
+
+# --------------------------------------------------------------------------- ERA stabilization
+
+
+def _continuous(modal):
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.log(modal.eigenvalues.astype(complex)) / modal.dt
+
+
+def era_example_from_record(u, y, dt: float, settings: IdentificationSettings = IdentificationSettings(), orders=None, true_frequencies_hz=None) -> dict:
+    """The data of a stabilization diagram for one input/output record.
+
+    OKID with ``settings.observer_order``, one Hankel SVD of
+    ``settings.era.rows x cols`` blocks, then ERA realizations at every order
+    of ``orders`` (default ``2N .. min(40, p q)``, the highest order the
+    observer can identify). A mode of order ``n`` is *stable* if
+    :func:`~sma_nodes.core.era.match_modes` (same kind, continuous eigenvalue
+    within ``eigenvalue_tolerance``, input/output MAC and residue size) pairs
+    it with a mode of the next order (the last order: the previous one).
+
+    Returns
+    -------
+    dict, JSON-serializable::
+
+        {"dt": float, "true_order": 2N,
+         "singular_values": [...]                # Hankel singular values, descending
+         "orders": {"6": [[re, im], ...], ...}   # continuous eigenvalues s, one per mode
+                                                 # (real modes and the im >= 0 member of each pair)
+         "matched": {"6": [bool, ...], ...}      # stable against the neighbouring order
+         "skipped": {"31": "reason", ...}        # orders that could not be realized
+         "true_frequencies_hz": [...] or None}   # reference lines, if known
+
+    Raises
+    ------
+    DataError, IdentificationError
+        If OKID or the Hankel SVD cannot be done on the record.
+    """
+    u, y = check_io(u, y)
+    q, r = y.shape[1], u.shape[1]
+    true_order = 2 * q
+    era_settings = settings.era
+    markov = okid(u, y, settings.observer_order, era_settings.rows + era_settings.cols)
+    s = hankel_svd(markov, era_settings.rows, era_settings.cols)[1]
+    if orders is None:
+        orders = range(true_order, min(40, settings.observer_order * q, s.size) + 1)
+    orders = sorted({int(n) for n in orders})
+    skipped = {}
+    valid = []
+    for n in orders:
+        if n > s.size or not s[n - 1] > _RANK_TOLERANCE * s[0]:
+            skipped[str(n)] = "Hankel rank below this order"
+        else:
+            valid.append(n)
+    models = era(markov, valid, era_settings.rows, era_settings.cols, dt)[0] if valid else {}
+    modal = {}
+    for n in valid:
+        try:
+            modal[n] = modal_form(models[n])
+        except SmaError as exc:
+            skipped[str(n)] = str(exc)
+    realized = sorted(modal)
+    out_orders, out_matched = {}, {}
+    for k, n in enumerate(realized):
+        m = modal[n]
+        representatives = np.flatnonzero(m.eigenvalues.imag >= 0)
+        neighbour = realized[k + 1] if k + 1 < len(realized) else (realized[k - 1] if k > 0 else None)
+        stable = set()
+        if neighbour is not None:
+            stable = {i for i, _ in match_modes(m, modal[neighbour], era_settings)}
+        s_cont = _continuous(m)[representatives]
+        out_orders[str(n)] = [[float(z.real), float(z.imag)] for z in s_cont]
+        out_matched[str(n)] = [bool(i in stable) for i in representatives]
+    return {
+        "dt": float(dt),
+        "true_order": int(true_order),
+        "inputs": int(r),
+        "outputs": int(q),
+        "singular_values": [float(v) for v in s],
+        "orders": out_orders,
+        "matched": out_matched,
+        "skipped": skipped,
+        "true_frequencies_hz": None if true_frequencies_hz is None else [float(f) for f in true_frequencies_hz],
+    }
+
+
+def era_example_from_config(config, population: str = "healthy", trial: int = 0, orders=None) -> dict:
+    """:func:`era_example_from_record` on one open-loop trial of a campaign, re-simulated.
+
+    The trial is the campaign's own (same random streams); its true natural
+    frequencies ``sqrt(eig(K, M)) / 2 pi`` are included as reference lines.
+    """
+    from scipy.linalg import eigh
+
+    from ..core.campaign import campaign_damage, identification_settings, make_controller, make_plant, noise_levels
+    from ..core.simulate import run_trial
+
+    noise = noise_levels(config, "open_loop", None)
+    truth, plant = make_plant(config, population, trial, *noise, damage=campaign_damage(config, population))
+    record = run_trial(plant, make_controller(config, "open_loop", None, population, trial), config.trial.samples)
+    frequencies = np.sqrt(eigh(truth.K, truth.M, eigvals_only=True)) / (2 * np.pi)
+    example = era_example_from_record(record.excitation, record.displacements, config.dt, identification_settings(config), orders, frequencies)
+    example["source"] = f"open-loop {population} trial {trial}"
+    return example
+
+
+def era_stabilization_figure(example: dict) -> Figure:
+    """Stabilization diagram (natural frequency per model order) and Hankel singular values.
+
+    Left: for every model order, the natural frequency ``|s| / 2 pi`` of each
+    identified mode; modes stable against the neighbouring order are filled,
+    the others are small grey crosses, so the structural modes stand as
+    vertical columns among scattered noise modes. Right: the Hankel singular
+    values on a log scale with the minimal order ``2N`` marked.
+    """
+    import matplotlib
+
+    dt = example["dt"]
+    nyquist = 0.5 / dt
+    true_order = example["true_order"]
+    with matplotlib.rc_context(_STYLE):
+        fig = _figure(12.5, 5.4)
+        left, right = fig.subplots(1, 2, width_ratios=[1.8, 1])
+        stable_complex = ([], [])
+        stable_real = ([], [])
+        loose = ([], [])
+        for key, eigenvalues in example["orders"].items():
+            n = int(key)
+            s = np.array([complex(a, b) for a, b in eigenvalues]) if eigenvalues else np.zeros(0, complex)
+            f = np.abs(s) / (2 * np.pi)
+            real = np.abs(s.imag) <= 1e-9 * np.maximum(np.abs(s), 1e-300)
+            for fi, ok, is_real in zip(f, example["matched"][key], real):
+                target = (stable_real if is_real else stable_complex) if ok else loose
+                target[0].append(fi)
+                target[1].append(n)
+        for fi in example.get("true_frequencies_hz") or []:
+            left.axvline(fi, color="0.55", ls="--", lw=0.9, zorder=1)
+        if example.get("true_frequencies_hz"):
+            left.plot([], [], color="0.55", ls="--", lw=0.9, label="true natural frequencies")
+        left.plot(*loose, ls="none", marker="x", ms=4, color="0.6", label="not stable (noise / computational)", zorder=2)
+        left.plot(*stable_complex, ls="none", marker="o", ms=5.5, color="#1f5fa8", label="stable complex mode", zorder=3)
+        if stable_real[0]:
+            left.plot(*stable_real, ls="none", marker="^", ms=5.5, color="#e76f51", label="stable real (overdamped) mode", zorder=3)
+        left.axhline(true_order, color="#2a9d8f", lw=1.0, ls=":", zorder=1, label=f"minimal order 2N = {true_order}")
+        # heavily damped noise modes can have |s| far above Nyquist; they are left out of view
+        x_max = min(max([nyquist] + stable_complex[0] + stable_real[0] + loose[0]), 1.2 * nyquist) * 1.02
+        beyond = sum(f > x_max for f in stable_complex[0] + stable_real[0] + loose[0])
+        left.set_xlim(0, x_max)
+        all_orders = [int(k) for k in example["orders"]] or [true_order]
+        left.set_ylim(min(all_orders) - 1, max(all_orders) + 1)
+        left.set_xlabel("natural frequency $|s|/2\\pi$ (Hz)")
+        left.set_ylabel("ERA model order")
+        left.axvline(nyquist, color="black", lw=0.8)
+        left.annotate("Nyquist", (nyquist, max(all_orders) + 1), xytext=(-3, -3), textcoords="offset points", ha="right", va="top", fontsize=8, rotation=90)
+        if beyond:
+            left.set_xlabel(f"natural frequency $|s|/2\\pi$ (Hz)   [{beyond} mode(s) above {x_max:.2f} Hz not shown]")
+        left.grid(True, alpha=0.25)
+        fig.legend(*left.get_legend_handles_labels(), loc="outside lower center", ncol=5, frameon=False)
+        left.set_title("Stabilization diagram (stable = matched at the next order)")
+        sv = np.asarray(example["singular_values"], float)
+        shown = min(sv.size, max(all_orders) + 10)
+        index = np.arange(1, shown + 1)
+        right.semilogy(index, sv[:shown], marker="o", ms=3.5, color="0.45", lw=0.9)
+        right.semilogy(index[:true_order], sv[:true_order], ls="none", marker="o", ms=5.5, color="#1f5fa8", label=f"first {true_order} (structural)")
+        right.axvline(true_order + 0.5, color="#2a9d8f", ls=":", lw=1.2, label=f"minimal order 2N = {true_order}")
+        right.set_xlabel("index")
+        right.set_ylabel("Hankel singular value")
+        right.set_title("Hankel singular values")
+        right.grid(True, which="both", alpha=0.25)
+        right.legend(loc="lower left", framealpha=0.92)
+        source = example.get("source")
+        fig.suptitle(f"ERA on one trial{f' ({source})' if source else ''}", fontsize=12)
+    return fig

@@ -1,0 +1,570 @@
+"""The Markdown report of a campaign: figures, tables, the design and a verdict.
+
+:func:`write_report` writes the PNG figures of :mod:`.figures` and
+``report.md`` into a directory. Every number in the report comes from the
+``results.json`` document (or is computed from it: means, ratios, the
+critical ``|T|`` of p = 0.01); the verdict is generated from those numbers:
+
+* **detected**: an element with ``p < 0.01`` and ``T > 0`` (a stiffness loss);
+* **located**: in the grounded chain a loss of spring ``s`` lowers
+  ``K_(s-1)(s-1)`` and ``K_ss`` for ``s > 1``, and ``K_11`` alone for
+  ``s = 1``; the set of detected elements either equals one spring's
+  signature, or the location is ambiguous;
+* **how strongly**: ``T`` against ``T_true`` (``T`` on perfect
+  identification). ``T / T_true >= 0.8`` is capped by the structural
+  scatter, ``< 0.5`` by identification error, in between by both; an
+  infinite ``T_true`` (no scatter) leaves identification error alone.
+"""
+
+import math
+from pathlib import Path
+
+import numpy as np
+from .figures import case_label, era_stabilization_figure, k_diag_figure, save_figure, t_statistics_figure
+
+__all__ = [
+    "ALPHA",
+    "spring_signature",
+    "locate_damage",
+    "case_findings",
+    "verdict_markdown",
+    "results_table_markdown",
+    "report_markdown",
+    "write_report",
+]
+
+#: Significance level of a detection.
+ALPHA = 0.01
+#: ``T / T_true`` at or above which T counts as capped by the structural scatter.
+SCATTER_CAPPED = 0.8
+#: ``T / T_true`` below which T counts as capped by identification error.
+IDENTIFICATION_CAPPED = 0.5
+
+
+def _element(i: int) -> str:
+    return f"K{i + 1}{i + 1}"
+
+
+def _join(items, word="and") -> str:
+    items = list(items)
+    if len(items) <= 1:
+        return "".join(items)
+    return ", ".join(items[:-1]) + f" {word} " + items[-1]
+
+
+def _t(value: float) -> str:
+    if not math.isfinite(value):
+        return "inf" if value > 0 else "-inf"
+    return f"{value:.2f}"
+
+
+def _p(value) -> str:
+    if value is None:
+        return "n/a"
+    return f"{value:.4f}" if value >= 1e-3 else f"{value:.1e}"
+
+
+def _pct(fraction: float, digits: int = 2) -> str:
+    """A signed percentage; absurd values (identification outliers) in scientific notation."""
+    value = 100 * fraction
+    return f"{value:+.{digits}f} %" if abs(value) < 1e4 else f"{value:+.1e} %"
+
+
+def _signed(value, healthy, damaged, index) -> float:
+    """A T of the document as a float; ``null`` (infinite) gets the sign of the mean difference."""
+    if value is not None:
+        return float(value)
+    difference = np.mean(np.asarray(healthy, float)[:, index]) - np.mean(np.asarray(damaged, float)[:, index])
+    return math.copysign(math.inf, difference) if difference != 0 else math.inf
+
+
+# --------------------------------------------------------------------------- location
+
+
+def spring_signature(spring: int, dofs: int) -> tuple:
+    """0-based diagonal elements a loss of ``spring`` (1-based) lowers in the grounded chain."""
+    if not 1 <= spring <= dofs:
+        raise ValueError(f"spring must be in 1..{dofs}, got {spring}")
+    return (0,) if spring == 1 else (spring - 2, spring - 1)
+
+
+def locate_damage(changed, dofs: int) -> dict:
+    """Which single spring loss explains the lowered diagonal elements ``changed`` (0-based).
+
+    Returns
+    -------
+    dict
+        ``{"springs": [...], "exact": bool, "text": str}``: ``exact`` when
+        one spring's signature equals ``changed``; otherwise ``springs`` are
+        the candidates (springs acting on a changed element) and the text
+        says why the location is ambiguous.
+    """
+    changed = sorted(set(int(i) for i in changed))
+    if not changed:
+        return {"springs": [], "exact": False, "text": "no element changed, so there is nothing to locate"}
+    names = _join(_element(i) for i in changed)
+    unchanged = [i for i in range(dofs) if i not in changed]
+    exact = [s for s in range(1, dofs + 1) if sorted(spring_signature(s, dofs)) == changed]
+    if exact:
+        s = exact[0]
+        if s == 1:
+            why = f"only {names} changed; a loss of spring 1 (the grounded one) lowers {names} alone"
+        else:
+            but = f" but not {_join(_element(i) for i in unchanged)}" if unchanged else ""
+            why = f"{names} changed{but}; a loss of spring {s} lowers exactly {names}"
+        return {"springs": exact, "exact": True, "text": f"{why}, so this **points to spring {s}**"}
+    candidates = [s for s in range(1, dofs + 1) if set(spring_signature(s, dofs)) & set(changed)]
+    described = "; ".join(
+        f"spring {s} would lower {_join(_element(i) for i in spring_signature(s, dofs))}" for s in candidates
+    )
+    only = "only " if len(changed) == 1 else ""
+    return {
+        "springs": candidates,
+        "exact": False,
+        "text": (
+            f"{only}{names} changed, which no single spring loss explains exactly ({described}); "
+            f"the location is **ambiguous**: candidate{'s' if len(candidates) > 1 else ''} "
+            f"{_join((f'spring {s}' for s in candidates), 'or')}"
+        ),
+    }
+
+
+# --------------------------------------------------------------------------- findings
+
+
+def _limit(T: float, T_true: float, p_true) -> tuple:
+    """``(kind, phrase)``: what caps ``T`` of a detected element."""
+    if not math.isfinite(T_true):
+        return "identification", "T_true is infinite (no structural scatter), so identification error alone limits T"
+    if p_true is not None and p_true >= ALPHA:
+        return "unexplained", (
+            f"the true effective stiffness shows no significant change (p_true = {_p(p_true)}): "
+            "the structures do not explain this detection"
+        )
+    ratio = T / T_true
+    if ratio >= SCATTER_CAPPED:
+        return "scatter", "T is close to T_true, so it is capped by the structural scatter, not by identification error"
+    if ratio < IDENTIFICATION_CAPPED:
+        return "identification", "T is well below T_true, so it is capped by identification error"
+    return "both", "T is below T_true: structural scatter and identification error both limit it"
+
+
+def case_findings(document: dict, case: str) -> dict:
+    """Detection, location and strength of one case, from its numbers.
+
+    Returns
+    -------
+    dict
+        ``elements``: per element ``T``, ``T_true`` (floats, signed inf for
+        ``null``), ``p``, ``p_true``, ``change`` (relative change of the
+        identified mean); ``detected`` and ``increased`` (0-based element
+        indices with ``p < ALPHA`` and ``T > 0`` / ``T < 0``);
+        ``location`` (:func:`locate_damage`); ``limits`` per detected element.
+    """
+    result = document["cases"][case]
+    kh, kd = np.asarray(result["healthy"]["K_diag"], float), np.asarray(result["damaged"]["K_diag"], float)
+    dofs = len(result["T"])
+    elements = []
+    for i in range(dofs):
+        T = _signed(result["T"][i], result["healthy"]["K_diag"], result["damaged"]["K_diag"], i)
+        T_true = _signed(result["T_true"][i], result["healthy"]["K_diag_true"], result["damaged"]["K_diag_true"], i)
+        p_true = result.get("p_true", [None] * dofs)[i]
+        mean_h, mean_d = kh[:, i].mean(), kd[:, i].mean()
+        elements.append({"T": T, "T_true": T_true, "p": result["p"][i], "p_true": p_true, "change": (mean_d - mean_h) / mean_h})
+    detected = [i for i, e in enumerate(elements) if e["p"] is not None and e["p"] < ALPHA and e["T"] > 0]
+    increased = [i for i, e in enumerate(elements) if e["p"] is not None and e["p"] < ALPHA and e["T"] < 0]
+    limits = {i: _limit(elements[i]["T"], elements[i]["T_true"], elements[i]["p_true"]) for i in detected}
+    return {"case": case, "elements": elements, "detected": detected, "increased": increased, "location": locate_damage(detected, dofs), "limits": limits}
+
+
+def _case_paragraph(document: dict, findings: dict) -> str:
+    elements, detected = findings["elements"], findings["detected"]
+    label = case_label(findings["case"])
+    if not detected:
+        lines = [f"**{label}**: no damage detected (no element with p < {ALPHA} and T > 0; "
+                 + ", ".join(f"{_element(i)} T = {_t(e['T'])}, p = {_p(e['p'])}" for i, e in enumerate(elements)) + ")."]
+    else:
+        found = _join(f"{_element(i)} (T = {_t(elements[i]['T'])}, p = {_p(elements[i]['p'])}, mean {_pct(elements[i]['change'], 1)})" for i in detected)
+        rest = [i for i in range(len(elements)) if i not in detected and i not in findings["increased"]]
+        unchanged = ""
+        if rest:
+            unchanged = "; no significant loss on " + _join(f"{_element(i)} (T = {_t(elements[i]['T'])}, p = {_p(elements[i]['p'])})" for i in rest)
+        lines = [f"**{label}**: damage detected on {found}{unchanged}."]
+        lines.append(f"Location: {findings['location']['text']}.")
+        groups = {}
+        for i in detected:
+            groups.setdefault(findings["limits"][i][1], []).append(i)
+        strength = []
+        for phrase, members in groups.items():
+            def one(i):
+                e = elements[i]
+                ratio = f", T/T_true = {e['T'] / e['T_true']:.2f}" if math.isfinite(e["T_true"]) and e["T_true"] != 0 else ""
+                return f"{_element(i)} (T = {_t(e['T'])} vs T_true = {_t(e['T_true'])}{ratio})"
+            strength.append(f"{_join(one(i) for i in members)}: {phrase}")
+        lines.append("Strength: " + "; ".join(strength) + ".")
+    if findings["increased"]:
+        lines.append("Significant *increase* (T < 0, not a stiffness loss) on "
+                     + _join(f"{_element(i)} (T = {_t(elements[i]['T'])}, p = {_p(elements[i]['p'])})" for i in findings["increased"]) + ".")
+    return " ".join(lines)
+
+
+def _factor(a: float, b: float) -> str:
+    if not (math.isfinite(a) and math.isfinite(b)) or b == 0:
+        return "n/a"
+    return f"x{a / b:.2f}"
+
+
+def _loop_comparison(document: dict, findings: dict) -> list:
+    """One bullet per closed-loop case: its T against the open loop's on the detected elements."""
+    if "open_loop" not in findings:
+        return []
+    base = findings["open_loop"]
+    bullets = []
+    for case, f in findings.items():
+        if case == "open_loop":
+            continue
+        elements = sorted(set(f["detected"]) | set(base["detected"]))
+        if not elements:
+            bullets.append(f"**{case_label(case)} vs open loop**: damage is detected in neither.")
+            continue
+        parts = []
+        for i in elements:
+            closed, opened = f["elements"][i], base["elements"][i]
+            parts.append(f"{_element(i)} T = {_t(closed['T'])} vs {_t(opened['T'])} ({_factor(closed['T'], opened['T'])})")
+        text = f"**{case_label(case)} vs open loop**: " + "; ".join(parts) + "."
+        gained = [i for i in f["detected"] if i not in base["detected"]]
+        lost = [i for i in base["detected"] if i not in f["detected"]]
+        if gained:
+            text += f" SMA makes {_join(_element(i) for i in gained)} significant, which the open loop does not."
+        if lost:
+            text += f" {_join(_element(i) for i in lost)} {'are' if len(lost) > 1 else 'is'} significant in open loop only."
+        finite = [i for i in elements if math.isfinite(f["elements"][i]["T_true"]) and math.isfinite(base["elements"][i]["T_true"])]
+        infinite = [i for i in elements if not math.isfinite(f["elements"][i]["T_true"]) and not math.isfinite(base["elements"][i]["T_true"])]
+        if finite:
+            same = all(abs(f["elements"][i]["T_true"] - base["elements"][i]["T_true"]) <= 0.1 * abs(base["elements"][i]["T_true"]) for i in finite)
+            pairs = ", ".join(f"{_element(i)} {_t(f['elements'][i]['T_true'])} vs {_t(base['elements'][i]['T_true'])}" for i in finite)
+            if same:
+                ceiling = ", ".join(f"{_element(i)} {_factor(base['elements'][i]['T_true'], base['elements'][i]['T'])}" for i in finite)
+                text += (f" T_true is about the same in both loops ({pairs}): the structural scatter sets the ceiling, so SMA "
+                         f"can raise T only to about T_true, i.e. by {ceiling} over the open loop.")
+            else:
+                text += f" T_true differs between the loops ({pairs})."
+        if infinite:
+            text += (f" With no structural scatter (T_true infinite on {_join(_element(i) for i in infinite)}), T is limited by "
+                     "identification error alone, and the factors above are the sensitivity enhancement SMA buys against it.")
+        strongest = max(f["detected"] or elements, key=lambda i: f["elements"][i]["T"] if math.isfinite(f["elements"][i]["T"]) else math.inf)
+        text += (f" The relative change of the identified mean {_element(strongest)} is {_pct(f['elements'][strongest]['change'])} "
+                 f"against {_pct(base['elements'][strongest]['change'])} in open loop.")
+        bullets.append(text)
+    return bullets
+
+
+#: Mean relative K error of a population above which its statistics are flagged.
+LARGE_K_ERROR = 0.1
+
+
+def _caveats(document: dict) -> list:
+    """Warnings from the numbers: unstable or singular true loops, large identification errors, failures."""
+    out = []
+    for case, result in document["cases"].items():
+        label = case_label(case)
+        for pop in ("healthy", "damaged"):
+            summary = result[pop]
+            trials = summary.get("trials", [])
+            where = f"{label}, {pop}"
+            indefinite = []
+            for t in trials:
+                K_true = t.get("K_true")
+                if K_true is not None:
+                    K_true = np.asarray(K_true, float)
+                    if np.linalg.eigvalsh(0.5 * (K_true + K_true.T)).min() <= 0:
+                        indefinite.append(t["trial"])
+            if indefinite:
+                out.append(
+                    f"{where}: the true effective stiffness of {len(indefinite)} of {len(trials)} trial(s) is not positive definite "
+                    f"(trial {_join(str(i) for i in indefinite)}): the loop keeps no static stiffness there (the structure's deviation "
+                    "exceeds the small stiffness SMA assigns), and its statistics are not meaningful."
+                )
+            error = summary.get("K_error_mean")
+            if error is not None and error > LARGE_K_ERROR:
+                out.append(
+                    f"{where}: mean identification error {_pct(error, 1).lstrip('+')} of ||K_true||: an identification outlier "
+                    "dominates this population, so its mean, std and T are not meaningful."
+                )
+            if summary.get("failed"):
+                out.append(f"{where}: {summary['failed']} of {len(trials)} trial(s) failed identification and are left out of the statistics.")
+            if trials and summary.get("fallbacks", 0) * 2 >= len(trials) and summary.get("fallbacks", 0):
+                out.append(f"{where}: {summary['fallbacks']} of {len(trials)} trials are fallbacks (the ERA modes were not confirmed at the higher orders).")
+    for mode, achieved in document.get("design", {}).get("achieved", {}).items():
+        radius = achieved.get("spectral_radius")
+        if radius is not None and radius >= 1:
+            out.append(f"{case_label(mode)}: the designed sampled loop is unstable (spectral radius {radius:.4f}).")
+    return out
+
+
+def verdict_markdown(document: dict) -> str:
+    """The ``## Verdict`` section: where, which spring, how strongly, open versus closed loop."""
+    findings = {case: case_findings(document, case) for case in document["cases"]}
+    damage = document.get("config", {}).get("damage")
+    lines = ["## Verdict", ""]
+    detected_in = [c for c, f in findings.items() if f["detected"]]
+    if detected_in:
+        summary = f"Damage (an element with p < {ALPHA} and T > 0, i.e. a lower mean stiffness) is detected in {_join(case_label(c) for c in detected_in)}"
+        missed = [c for c in findings if c not in detected_in]
+        summary += f", not in {_join(case_label(c) for c in missed)}." if missed else "."
+        located = {}
+        for c in detected_in:
+            loc = findings[c]["location"]
+            key = f"spring {loc['springs'][0]}" if loc["exact"] else "ambiguous"
+            located.setdefault(key, []).append(case_label(c))
+        summary += " Location: " + "; ".join(f"{key} in {_join(cases)}" for key, cases in located.items()) + "."
+        if damage:
+            exact = {findings[c]["location"]["springs"][0] for c in detected_in if findings[c]["location"]["exact"]}
+            if exact == {damage["spring"]}:
+                summary += f" This matches the injected damage ({100 * damage['fraction']:g} % loss of spring {damage['spring']})."
+            elif exact:
+                summary += f" The injected damage was a {100 * damage['fraction']:g} % loss of spring {damage['spring']}."
+    else:
+        summary = f"No damage is detected in any case (no element with p < {ALPHA} and T > 0)."
+        if damage:
+            summary += f" The injected damage was a {100 * damage['fraction']:g} % loss of spring {damage['spring']}."
+    lines += [summary, ""]
+    lines += ["### Per case", ""]
+    lines += [f"- {_case_paragraph(document, f)}" for f in findings.values()]
+    caveats = _caveats(document)
+    if caveats:
+        lines += ["", "### Caveats", ""]
+        lines += [f"- {c}" for c in caveats]
+    comparison = _loop_comparison(document, findings)
+    if comparison:
+        lines += ["", "### Open loop versus closed loop", ""]
+        lines += [f"- {b}" for b in comparison]
+    lines += [
+        "",
+        f"*Rules:* detected = p < {ALPHA} and T > 0. A loss of spring s lowers K(s-1)(s-1) and Kss for s > 1, and K11 alone "
+        f"for s = 1. T/T_true >= {SCATTER_CAPPED} counts as capped by the structural scatter, < {IDENTIFICATION_CAPPED} as capped "
+        "by identification error.",
+    ]
+    return "\n".join(lines)
+
+
+# --------------------------------------------------------------------------- tables
+
+
+def results_table_markdown(document: dict) -> str:
+    """The results table of :func:`~sma_nodes.report.table.results_table`, in Markdown, plus the relative change."""
+    lines = [
+        "| case | element | healthy mean (std), N/m | damaged mean (std), N/m | change | T | T_true | p | fallbacks h/d |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for case, result in document["cases"].items():
+        healthy = np.asarray(result["healthy"]["K_diag"], float)
+        damaged = np.asarray(result["damaged"]["K_diag"], float)
+        for i in range(healthy.shape[1]):
+            h, d = healthy[:, i], damaged[:, i]
+            fallbacks = f"{result['healthy']['fallbacks']}/{result['damaged']['fallbacks']}" if i == 0 else ""
+            T = "inf" if result["T"][i] is None else f"{result['T'][i]:.2f}"
+            T_true = "inf" if result["T_true"][i] is None else f"{result['T_true'][i]:.2f}"
+            lines.append(
+                f"| {case_label(case) if i == 0 else ''} | {_element(i)} | {h.mean():.4f} ({h.std(ddof=1):.4f}) | "
+                f"{d.mean():.4f} ({d.std(ddof=1):.4f}) | {_pct((d.mean() - h.mean()) / h.mean())} | {T} | {T_true} | {_p(result['p'][i])} | {fallbacks} |"
+            )
+    return "\n".join(lines)
+
+
+def _matrix(a, digits=4) -> str:
+    a = np.atleast_2d(np.asarray(a, float))
+    cells = [[f"{v:.{digits}f}" for v in row] for row in a]
+    width = max(len(c) for row in cells for c in row)
+    return "\n".join("  ".join(c.rjust(width) for c in row) for row in cells)
+
+
+def _matrix_block(title: str, a, digits=4) -> list:
+    return [f"{title}", "", "```", _matrix(a, digits), "```", ""]
+
+
+def _design_section(document: dict) -> list:
+    design = document.get("design")
+    if not design:
+        return []
+    config = document.get("config", {})
+    gamma = config.get("control", {}).get("target_stiffness_fraction")
+    population = design.get("population", {})
+    used = len(population.get("K_diag", []))
+    lines = ["## Design", ""]
+    lines.append(
+        f"Averaged identified healthy open-loop model, from {used} design trials "
+        f"({population.get('fallbacks', 0)} fallbacks, {population.get('failed', 0)} failed); units kg, N s/m, N/m."
+    )
+    lines.append("")
+    for name in ("M", "D", "K"):
+        lines += _matrix_block(f"**{name}**", design[name])
+    K = np.asarray(design["K"], float)
+    D = np.asarray(design["D"], float)
+    for mode, gain in design.get("gains", {}).items():
+        achieved = design.get("achieved", {}).get(mode, {})
+        lines += [f"### {case_label(mode)}", ""]
+        shape = np.shape(gain)
+        what = "F = [F1, F2] on [z; z']" if mode == "full_state" else "F = F1 on z"
+        lines += _matrix_block(f"Gain {what} ({shape[0]} x {shape[1]}) of u = u_c - F y:", gain)
+        if gamma is not None:
+            lines += _matrix_block(f"Target stiffness gamma K (gamma = {gamma:g}), N/m:", gamma * K)
+        if "K" in achieved:
+            lines += _matrix_block("Achieved effective stiffness of the sampled loop (identified exactly), N/m:", achieved["K"])
+        if mode == "full_state" and gamma is not None and "D" in achieved:
+            lines += _matrix_block("Target damping sqrt(gamma) D, N s/m:", math.sqrt(gamma) * D)
+        if "D" in achieved:
+            lines += _matrix_block("Achieved effective damping, N s/m:", achieved["D"])
+        if "M" in achieved:
+            lines += _matrix_block("Achieved effective mass, kg:", achieved["M"])
+        facts = []
+        if "stiffness_error" in achieved:
+            facts.append(f"stiffness error max|K_achieved - gamma K| / max|gamma K| = {achieved['stiffness_error']:.2e}")
+        if mode == "full_state" and gamma is not None and "D" in achieved:
+            target = math.sqrt(gamma) * D
+            facts.append(f"damping error max|D_achieved - sqrt(gamma) D| / max|sqrt(gamma) D| = {np.abs(np.asarray(achieved['D']) - target).max() / np.abs(target).max():.2e}")
+        if "spectral_radius" in achieved:
+            stable = "stable" if achieved["spectral_radius"] < 1 else "UNSTABLE"
+            facts.append(f"spectral radius of the sampled closed loop = {achieved['spectral_radius']:.4f} ({stable})")
+        lines += [f"- {f}" for f in facts] + [""]
+    return lines
+
+
+def _quality_section(document: dict) -> list:
+    lines = [
+        "## Identification quality",
+        "",
+        "Fallback: the two higher ERA orders did not confirm every mode, the unconfirmed minimal-order model was used. "
+        "Failed: the trial could not be identified and is left out of the statistics. "
+        "K error: mean over the identified trials of ||K_id - K_true||_F / ||K_true||_F (K_true: the true effective stiffness).",
+        "",
+        "| case | population | trials | identified | fallbacks | failed | mean K error |",
+        "|---|---|---:|---:|---:|---:|---:|",
+    ]
+    populations = []
+    if "population" in document.get("design", {}):
+        populations.append(("design (open loop)", "healthy design", document["design"]["population"]))
+    for case, result in document["cases"].items():
+        for pop in ("healthy", "damaged"):
+            populations.append((case_label(case), pop, result[pop]))
+    notes = {}
+    for case, pop, summary in populations:
+        trials = summary.get("trials", [])
+        error = summary.get("K_error_mean")
+        error_text = "n/a" if error is None else (f"{100 * error:.3f} %" if error < 100 else f"{100 * error:.1e} %")
+        lines.append(f"| {case} | {pop} | {len(trials)} | {len(summary['K_diag'])} | {summary['fallbacks']} | {summary['failed']} | {error_text} |")
+        for t in trials:
+            if t.get("quality") == "failed" and t.get("note"):
+                notes.setdefault(t["note"], []).append(f"{case} {pop} trial {t['trial']}")
+    if notes:
+        lines += ["", "Failed trials:", ""]
+        lines += [f"- {note}: {_join(where)}" for note, where in notes.items()]
+    noise = {case: r["noise"] for case, r in document["cases"].items() if "noise" in r}
+    if noise:
+        lines += ["", "Absolute noise stds per case (measurement on [z; z'], process on each actuator):", ""]
+        for case, n in noise.items():
+            meas = ", ".join(f"{v:.2e}" for v in n.get("measurement_std", []))
+            proc = ", ".join(f"{v:.2e}" for v in n.get("process_std", []))
+            lines.append(f"- {case_label(case)}: measurement [{meas}], process [{proc}]")
+    return lines + [""]
+
+
+def _setup_paragraph(document: dict) -> str:
+    c = document.get("config")
+    if not c:
+        return ""
+    s, sensors, trial, damage, control, ident = (c.get(k, {}) for k in ("structure", "sensors", "trial", "damage", "control", "identification"))
+    parts = [
+        f"{s.get('dofs')}-DOF grounded chain, masses {s.get('mass')} kg, springs {s.get('stiffness')} N/m "
+        + ("(one fixed structure, no scatter)" if s.get("scatter") == "fixed" else f"(per-trial scatter, std {s.get('stiffness_std')} N/m)")
+        + f", D = {s.get('damping_alpha')} M + {s.get('damping_beta')} K",
+        f"sampled at {sensors.get('rate_hz')} Hz, measurement noise {100 * sensors.get('measurement_noise', 0):g} % "
+        f"({sensors.get('noise_reference')}), process noise {100 * sensors.get('process_noise', 0):g} %",
+        f"{trial.get('trials')} trials of {trial.get('samples')} samples per population, seed {trial.get('seed')}",
+        f"damage: {100 * damage.get('fraction', 0):g} % loss of spring {damage.get('spring')}",
+        f"SMA target gamma = {control.get('target_stiffness_fraction')}",
+        f"OKID p = {ident.get('observer_order')}, ERA {ident.get('hankel_rows')}x{ident.get('hankel_cols')} blocks, "
+        f"method {ident.get('era_method')}, validation orders {ident.get('validation_orders')}",
+    ]
+    text = "Setup: " + "; ".join(parts) + "."
+    if "wall_time_s" in document:
+        text += f" Campaign wall time {document['wall_time_s']:.1f} s."
+    return text
+
+
+def _era_section(example: dict, link: str) -> list:
+    orders = sorted(int(k) for k in example["orders"])
+    true_order = example["true_order"]
+    sv = example["singular_values"]
+    lines = ["### ERA stabilization (one trial)", ""]
+    source = example.get("source")
+    text = (f"ERA realizations of order {orders[0]} to {orders[-1]} from one Hankel SVD{f' of {source}' if source else ''}. "
+            f"A mode is stable (filled) when it is matched at the next order (kind, eigenvalue, MAC, residue, as in the robust ERA).")
+    if len(sv) > true_order:
+        text += f" The Hankel singular values drop by a factor {sv[true_order - 1] / sv[true_order]:.3g} after the minimal order {true_order}."
+    truth = example.get("true_frequencies_hz")
+    if truth:
+        text += " True natural frequencies: " + ", ".join(f"{f:.4f} Hz" for f in truth) + "."
+    lines += [text, "", f"![ERA stabilization diagram]({link})", ""]
+    return lines
+
+
+def report_markdown(document: dict, figures: dict, era_example=None) -> str:
+    """The text of ``report.md``; ``figures`` maps figure keys to relative links."""
+    lines = ["# SMA damage identification: campaign report", ""]
+    setup = _setup_paragraph(document)
+    if setup:
+        lines += [setup, ""]
+    lines += [verdict_markdown(document), ""]
+    lines += ["## Results", "", "Identified stiffness diagonal, healthy and damaged populations; T > 0 means a lower damaged mean. "
+              "T_true is the same statistic on the true effective stiffness (perfect identification); inf: no spread.", ""]
+    lines += [results_table_markdown(document), ""]
+    lines += ["## Figures", ""]
+    for case in document["cases"]:
+        key = f"k_diag_{case}"
+        if key in figures:
+            lines += [f"### {case_label(case)}: identified diagonal stiffness", "",
+                      f"![{case_label(case)}: identified K_ii per trial]({figures[key]})", ""]
+    if "t_statistics" in figures:
+        lines += ["### Test statistic per element", "",
+                  "Bars: T of the identified stiffness; diamonds: T_true; dashed: |T| of a two-sided p = 0.01.", "",
+                  f"![T per element and case]({figures['t_statistics']})", ""]
+    if era_example is not None and "era_stabilization" in figures:
+        lines += _era_section(era_example, figures["era_stabilization"])
+    lines += _design_section(document)
+    lines += _quality_section(document)
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def write_report(document: dict, out_dir, era_example=None) -> dict:
+    """Write the figures and ``report.md`` of a results document into ``out_dir``.
+
+    Parameters
+    ----------
+    document : dict
+        The ``results.json`` document of :func:`~sma_nodes.core.campaign.run_campaign`.
+    out_dir : path
+        Created if missing.
+    era_example : dict, optional
+        From :func:`~sma_nodes.report.figures.era_example_from_record`; the
+        stabilization diagram is skipped without it.
+
+    Returns
+    -------
+    dict of str to Path
+        ``k_diag_<case>``, ``t_statistics``, ``era_stabilization`` (if
+        drawn) and ``report``.
+    """
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    files = {}
+    for case in document["cases"]:
+        files[f"k_diag_{case}"] = save_figure(k_diag_figure(document, case), out_dir / f"k_diag_{case}.png")
+    files["t_statistics"] = save_figure(t_statistics_figure(document), out_dir / "t_statistics.png")
+    if era_example is not None:
+        files["era_stabilization"] = save_figure(era_stabilization_figure(era_example), out_dir / "era_stabilization.png")
+    text = report_markdown(document, {key: path.name for key, path in files.items()}, era_example)
+    report = out_dir / "report.md"
+    report.write_text(text)
+    files["report"] = report
+    return files
