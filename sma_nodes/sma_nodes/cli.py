@@ -54,13 +54,33 @@ def _campaign(args) -> int:
     print(f"campaign: {config.trial.trials} trials x {config.trial.samples} samples per population, "
           f"cases {', '.join(config.control.cases)}, {args.jobs} worker(s)", file=sys.stderr)
     start = time.monotonic()
-    document = run_campaign(config, progress=_progress_printer(sys.stderr), jobs=args.jobs)
+    if args.graph:
+        from .driver import GraphCampaign
+
+        driver = GraphCampaign(config, out, progress=_progress_printer(sys.stderr), domain_id=args.domain_id)
+        try:
+            document = driver.run()
+        finally:
+            codes = driver.stop()
+        if any(codes.values()):
+            print(f"sma-rig: warning: node exit codes {codes}", file=sys.stderr)
+    else:
+        document = run_campaign(config, progress=_progress_printer(sys.stderr), jobs=args.jobs)
     document["wall_time_s"] = time.monotonic() - start
     path = out / "results.json"
     _write_json(path, document)
+    report = _write_report(document, config, out)
     print(results_table(document))
-    print(f"\nwall time {document['wall_time_s']:.1f} s; results in {path}")
+    print(f"\nwall time {document['wall_time_s']:.1f} s; results in {path}; report in {report}")
     return 0
+
+
+def _write_report(document, config, out: Path) -> Path:
+    from .report.figures import era_example_from_config
+    from .report.markdown import write_report
+
+    files = write_report(document, out / "report", era_example_from_config(config))
+    return files["report"]
 
 
 def _identify(args) -> int:
@@ -95,7 +115,9 @@ def build_parser() -> argparse.ArgumentParser:
     campaign = commands.add_parser("campaign", help="run the paper's experiment offline")
     campaign.add_argument("--config", required=True, help="campaign YAML (see sma_nodes/config/paper.yaml)")
     campaign.add_argument("--out", required=True, help="output directory for results.json")
-    campaign.add_argument("--jobs", type=int, default=default_jobs(), help="worker processes (default: %(default)s)")
+    campaign.add_argument("--graph", action="store_true", help="run through the ROS node graph (separate processes over DDS), recording bags")
+    campaign.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID of the graph (default: $ROS_DOMAIN_ID or one from the pid)")
+    campaign.add_argument("--jobs", type=int, default=default_jobs(), help="offline worker processes (default: %(default)s)")
     campaign.add_argument("--samples", type=int, help="override trial.samples")
     campaign.add_argument("--trials", type=int, help="override trial.trials")
     campaign.add_argument("--seed", type=int, help="override trial.seed")

@@ -72,7 +72,8 @@ class TrialRecorder:
     def _writer(self, label):
         if label not in self._writers:
             path = self.directory / bag_name(self.campaign, label)
-            self._writers[label] = BagWriter(path, topics=self._topics, custom_data={"campaign": self.campaign, "population": label, "rig_id": self.rig_id})
+            custom = {"campaign": self.campaign, "population": label, "rig_id": self.rig_id}
+            self._writers[label] = BagWriter(path, topics=self._topics, custom_data=custom, append=True)
             self._logger.info(f"recording population {label!r} into {path}")
         return self._writers[label]
 

@@ -22,7 +22,9 @@ from sma_nodes.bag import TruncatedBagError, open_bag, repair_bag
 from sma_nodes.bag.mcapio import check_file
 from sma_nodes.bag.metadata import read_metadata
 
-from . import log_time, messages_per_trial, position
+from rclpy.serialization import serialize_message
+
+from . import joint_state, log_time, messages_per_trial, position
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 SAMPLES = 30
@@ -182,3 +184,30 @@ def test_messages_reach_the_file_every_flush_interval(tmp_path, monkeypatch):
     write_sample(writer, 0, 6)
     assert len(scan_file(path).messages) == messages_per_trial(6) + 1
     writer.close()
+
+
+def test_a_resumed_recording_appends_after_the_repaired_trial(tmp_path):
+    """After a kill mid-trial, a writer in append mode mends the cut file and numbers on."""
+    from sma_nodes.bag import BagWriter, TopicInfo, open_bag
+
+    topics_ = [TopicInfo("/rig/sensors", "sensor_msgs/msg/JointState")]
+    bag = tmp_path / "resumed"
+    first = BagWriter(bag, topics=topics_, custom_data={"population": "p"})
+    for trial in ("a", "b"):
+        first.start_trial(trial)
+        first.write("/rig/sensors", serialize_message(joint_state(0, 0)), 1_000 + len(trial))
+        first.end_trial("ok")
+    first.start_trial("c")
+    first.write("/rig/sensors", serialize_message(joint_state(0, 0)), 5_000)
+    first.flush()
+    first._lock.release()  # what the kernel does at SIGKILL; the file stays cut
+    second = BagWriter(bag, topics=topics_, custom_data={"population": "p"}, append=True)
+    second.start_trial("c-again")
+    second.write("/rig/sensors", serialize_message(joint_state(0, 0)), 9_000)
+    second.end_trial("ok")
+    second.close()
+    reopened = open_bag(bag)
+    assert [(t.trial_id, t.status) for t in reopened.trials] == [("a", "ok"), ("b", "ok"), ("c", "aborted"), ("c-again", "ok")]
+    assert reopened.topics["/rig/sensors"].message_count == 4
+    with pytest.raises(Exception, match="population"):
+        BagWriter(bag, topics=topics_, custom_data={"population": "other"}, append=True)

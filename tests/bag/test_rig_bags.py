@@ -38,6 +38,11 @@ PUBLISHED = [
 ]
 
 
+def _trial_ids(received):
+    """Trial ids in the order the probe first saw them."""
+    return list(dict.fromkeys(m.header.frame_id.split("/")[1] for _, m in received[topics.SENSORS]))
+
+
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
     """Two healthy and two damaged trials recorded live, with what a probe saw published."""
@@ -78,7 +83,8 @@ def test_rosbags_reads_what_was_published(recorded):
     for topic in (topics.SENSORS, topics.EXCITATION, topics.ACTUATOR, topics.CLOCK):
         assert counts[topic] == 2 * SAMPLES, topic
     assert counts[topics.IDENTIFIED] == 2
-    published = [list(m.position) for _, m in received[topics.SENSORS] if m.header.frame_id.split("/")[1] in ("1", "2")]
+    healthy_trials = _trial_ids(received)[:2]
+    published = [list(m.position) for _, m in received[topics.SENSORS] if m.header.frame_id.split("/")[1] in healthy_trials]
     assert positions == published
 
 
@@ -90,7 +96,8 @@ def test_mcap_ros2_support_reads_every_trial_file(recorded):
     efforts = []
     for summary in bag.files:
         efforts += [list(m.ros_msg.effort) for m in read_ros2_messages(str(summary.path), topics=[topics.EXCITATION])]
-    published = [list(m.effort) for _, m in received[topics.EXCITATION] if m.header.frame_id.split("/")[1] in ("3", "4")]
+    damaged_trials = _trial_ids(received)[2:]
+    published = [list(m.effort) for _, m in received[topics.EXCITATION] if m.header.frame_id.split("/")[1] in damaged_trials]
     assert efforts == published and len(efforts) == 2 * SAMPLES
     assert [t.status for t in bag.trials] == ["ok", "ok"]
 

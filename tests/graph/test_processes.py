@@ -148,7 +148,7 @@ def test_processes_reproduce_the_offline_core_and_report_injected_damage(make_ri
 
     # sim time: stamps 0.2 s apart within each trial
     sensors = [read_sensor(m, 3) for _, m in rig.probe.received[topics.SENSORS]]
-    first = [s.stamp_ns for s in sensors if s.key.trial == 1]
+    first = [s.stamp_ns for s in sensors if s.key.trial == sensors[0].key.trial]
     assert len(first) == SAMPLES
     np.testing.assert_array_equal(np.diff(first), 200_000_000)
 

@@ -44,7 +44,7 @@ from . import yamlfmt
 from .cdr import CdrError, length_function
 from .errors import BagError
 from .mcapio import CHUNK_SIZE, LIBRARY, PROFILE, make_writer
-from .metadata import ROS_DISTRO, BagMetadata, DirectoryLock, FileEntry, TopicEntry, write_metadata
+from .metadata import METADATA_FILE, ROS_DISTRO, BagMetadata, DirectoryLock, FileEntry, TopicEntry, write_metadata
 from .qos import QosLike, qos_list
 from .records import (RESERVED_TRIAL_KEYS, RIG_BAG, RIG_BAG_FORMAT, RIG_TRIAL, ROSBAG2,
                       TrialInfo, stringify)
@@ -119,7 +119,7 @@ class BagWriter:
     Parameters
     ----------
     directory : path
-        The bag directory. It is created; an existing one must be empty.
+        The bag directory. It is created; an existing one must be empty (unless ``append``).
     name : str, optional
         File name stem (files are ``<name>_<k>.mcap``); default: the directory's name.
     topics : list of TopicInfo
@@ -127,6 +127,10 @@ class BagWriter:
     custom_data : dict, optional
         Written to ``custom_data`` (values as strings) next to ``rig_bag: "1"``;
         the rig puts ``campaign`` and ``population`` there.
+    append : bool
+        Continue an existing rig bag of the same population and topics (a
+        resumed campaign): a file cut by a crash is repaired first (its trial
+        marked aborted), new trials get the next file numbers.
     flush_interval_s : float or None
         Longest wall time a written message may stay in memory (None: only full chunks).
     chunk_size : int
@@ -142,7 +146,7 @@ class BagWriter:
 
     def __init__(self, directory, name: Optional[str] = None, topics=(), custom_data=None, *,
                  flush_interval_s: Optional[float] = 1.0, chunk_size: int = CHUNK_SIZE,
-                 compression: str = "none", trim_cdr: bool = True):
+                 compression: str = "none", trim_cdr: bool = True, append: bool = False):
         self._dir = Path(directory)
         self._name = self._dir.name if name is None else name
         if not self._name or set(self._name) & _BAD_NAME_CHARS:
@@ -177,10 +181,13 @@ class BagWriter:
         self._trials: list = []
         self._trial: Optional[_Trial] = None
         self._closed = False
+        resumed = None
         if self._dir.exists():
             if not self._dir.is_dir():
                 raise BagError(f"{self._dir} exists and is not a directory")
-            if any(self._dir.iterdir()):
+            if append and (self._dir / METADATA_FILE).is_file():
+                resumed = self._resume()
+            elif any(self._dir.iterdir()):
                 raise BagError(f"{self._dir} already exists and is not empty; "
                                "a bag is never written over another")
         self._dir.mkdir(parents=True, exist_ok=True)
@@ -192,6 +199,25 @@ class BagWriter:
         except BaseException:
             self._lock.release()
             raise
+
+    def _resume(self):
+        """Continue an existing rig bag of the same topics: mend a cut file first, keep every closed one."""
+        from .reader import open_bag
+        from .repair import repair_bag
+
+        repair_bag(self._dir)
+        bag = open_bag(self._dir)
+        if bag.custom_data.get("population", "") != self._custom.get("population", ""):
+            raise BagError(f"{self._dir} holds population {bag.custom_data.get('population')!r}, "
+                           f"not {self._custom.get('population')!r}")
+        counts = {name: t.message_count for name, t in bag.topics.items()}
+        if set(counts) != set(self._index):
+            raise BagError(f"{self._dir} records other topics than this writer")
+        for topic in self._topics:
+            topic.entry.message_count = counts[topic.entry.name]
+        self._files = list(bag.metadata.files)
+        self._trials = list(bag.trials)
+        return bag
 
     # --- set-up -----------------------------------------------------------------
 

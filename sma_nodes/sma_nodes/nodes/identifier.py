@@ -34,6 +34,7 @@ from ..core.design import design_gain
 from ..core.errors import SmaError
 from ..core.structure import Structure
 from ..recorder import RECORDED_QOS, TrialRecorder
+from ..results import ResultStore
 from ..trials import TrialBook, trial_of
 from .common import Rejections, run_node
 from .parameters import ConfigParameters
@@ -56,6 +57,7 @@ class Identifier(Node):
             "significance": (0.01, "p below which an element is reported as changed"),
             "record_dir": ("", "directory of the bags to record (one per population); empty: no recording"),
             "campaign": ("campaign", "campaign name, the first part of every bag's name"),
+            "results_dir": ("", "directory of per-trial results, reloaded at start-up; empty: memory only"),
         }
         for name, (default, doc) in own.items():
             self.declare_parameter(name, default, ParameterDescriptor(description=doc, read_only=name == "rig_id"))
@@ -78,7 +80,12 @@ class Identifier(Node):
         self.rejected = Rejections(self.get_logger(), "samples")
         self.book = TrialBook(self.rig_id, self.rejected)
         self._lock = threading.Lock()  # guards populations (worker thread vs service)
-        self.populations = {}  # label -> list of (TrialInfo, TrialResult)
+        results_dir = self.get_parameter("results_dir").value
+        self.store = ResultStore(results_dir) if results_dir else None
+        # label -> list of (TrialInfo, TrialResult); what an earlier run of this node identified counts too
+        self.populations = self.store.load_trials() if self.store is not None else {}
+        if self.populations:
+            self.get_logger().info(f"reloaded {sum(map(len, self.populations.values()))} identified trials from {results_dir}")
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="identify")
         self.pending = []  # futures of identifications in progress
         self.design = None
@@ -130,7 +137,8 @@ class Identifier(Node):
         """Runs on the worker thread: publishing is thread-safe in rclpy."""
         result = future.result()
         with self._lock:
-            self.populations.setdefault(info.label, []).append((info, result))
+            entries = self.populations.setdefault(info.label, [])
+            entries[:] = [e for e in entries if e[0].index != info.index] + [(info, result)]
         if result.ok:
             message = matrices_message(f"identified/trial/{info.trial}/{info.label}", {"M": result.M, "D": result.D, "K": result.K})
             self._publish(self._identified_pub, topics.IDENTIFIED, message)
@@ -139,11 +147,13 @@ class Identifier(Node):
         self._publish_report()
         if self.recorder is not None:
             self.recorder.finish_trial(info.trial)
+        if self.store is not None:
+            self.store.save_trial(info, result)  # last: a stored result means the bag file is closed too
 
     def summary(self, label) -> dict:
         """The population's ``results.json`` summary (identified and true K diagonals, fallbacks)."""
         with self._lock:
-            results = [r for _, r in sorted(self.populations.get(label, []), key=lambda item: item[0].trial)]
+            results = [r for _, r in sorted(self.populations.get(label, []), key=lambda item: item[0].index)]
         return population_summary(results)
 
     def _publish_report(self):
@@ -179,7 +189,8 @@ class Identifier(Node):
     def _on_design_gain(self, request, response):
         label, mode = self.get_parameter("design_population").value, self.get_parameter("design_mode").value
         with self._lock:
-            entries = [(i, r) for i, r in self.populations.get(label, []) if r.ok]
+            # in trial-index order, as the offline campaign averages them
+            entries = sorted(((i, r) for i, r in self.populations.get(label, []) if r.ok), key=lambda e: e[0].index)
         if not entries:
             response.success, response.message = False, f"population {label!r} has no identified trial to design from"
             return response
@@ -197,6 +208,8 @@ class Identifier(Node):
             response.success, response.message = False, f"design refused: {exc}"
             return response
         self.design = design
+        if self.store is not None:
+            self.store.save_design(mode, design, len(entries))
         self._publish(self._designed_pub, topics.DESIGNED_GAIN, matrices_message(f"gain/{mode}", {"F": design.gain}))
         response.success = True
         response.message = f"{mode} gain from {len(entries)} trials: stiffness error {design.stiffness_error():.2e}, spectral radius {design.spectral_radius:.4f}"

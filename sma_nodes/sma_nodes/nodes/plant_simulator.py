@@ -12,6 +12,7 @@ so a lockstep run reproduces the offline samples exactly.
 
 import dataclasses
 import sys
+import time
 
 import numpy as np
 from rclpy.parameter import Parameter
@@ -78,7 +79,8 @@ class PlantSimulator(Node):
         self.create_service(Trigger, topics.NEW_TRIAL, self._on_new_trial)
 
         self.now_ns = 0  # sim time, continuous across trials
-        self.trial_id = 0
+        # trial ids continue from the wall clock, so a restarted plant never reuses one
+        self.trial_id = time.time_ns() // 1_000_000 % 1_000_000_000_000
         self.info = None
         self.plant = None
         self._held = None

@@ -1,0 +1,222 @@
+"""The paper's campaign through the node graph: ``sma-rig campaign --graph``.
+
+It starts ``plant_simulator``, ``sma_controller`` and ``identifier`` as
+separate processes on a private DDS domain (or drives nodes already
+running) and walks them through the experiment with their own services and
+parameters:
+
+1. the ``design`` population (healthy, open loop); the identifier averages it;
+2. for each closed-loop case, the identifier's ``design_gain`` service, whose
+   gain the controller takes from the topic;
+3. each case's healthy and damaged populations, the damage injected through
+   the plant's ``damage.fraction`` parameter.
+
+The identifier records the bags (``DIR/bags``) and stores every trial's
+result (``DIR/trials``); a trial whose result is stored is never run again,
+so an interrupted campaign resumes where it stopped. The random streams are
+the offline campaign's, so the numbers equal ``sma-rig campaign`` (offline)
+for the same config.
+"""
+
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from sma_msgs_py import topics
+
+from .core.campaign import campaign_damage, compare_populations, noise_levels, population_summary
+from .core.config import CampaignConfig
+from .core.controller import feedback_outputs
+from .core.errors import SmaError
+from .graph import InProcessGraph, RigClient, wait_until
+from .processes import start_node, write_params_file
+from .results import ResultStore
+
+__all__ = ["GraphCampaign", "node_parameters"]
+
+NODES = ("plant_simulator", "sma_controller", "identifier")
+
+
+def node_parameters(config: CampaignConfig, out: Path, campaign: str):
+    """``(common, per_node)`` ROS parameters of the three nodes for a campaign."""
+    data = config.to_dict()
+    common = {f"{section}.{key}": (0.0 if value is None else value) for section, values in data.items() if section != "damage" for key, value in values.items()}
+    per_node = {
+        "plant_simulator": {"damage.spring": config.damage.spring, "damage.fraction": 0.0},
+        "sma_controller": {"use_sim_time": True},
+        "identifier": {"use_sim_time": True, "record_dir": str(out / "bags"), "results_dir": str(out / "trials"), "campaign": campaign},
+    }
+    return common, per_node
+
+
+class GraphCampaign:
+    """One campaign run through the node graph.
+
+    Parameters
+    ----------
+    config : CampaignConfig
+    out : path
+        Campaign directory: ``bags/``, ``trials/``, ``logs/``, ``results.json``.
+    progress : callable, optional
+        ``progress(case, population, trial, trials, samples_per_s, eta_s)``.
+    start_nodes : bool
+        Start the three nodes as processes (else drive nodes already running).
+    domain_id : int, optional
+        DDS domain of the started nodes and of the driver.
+    trial_timeout : float
+        Longest wall time one trial may take before the campaign stops.
+    """
+
+    def __init__(self, config: CampaignConfig, out, progress=None, start_nodes=True, domain_id=None, trial_timeout=600.0, campaign="paper"):
+        self.config = config
+        self.out = Path(out)
+        self.progress = progress
+        self.start_nodes = start_nodes
+        self.domain_id = domain_id if domain_id is not None else int(os.environ.get("ROS_DOMAIN_ID", 100 + os.getpid() % 100))
+        self.trial_timeout = trial_timeout
+        self.campaign = campaign
+        self.store = ResultStore(self.out / "trials")
+        self.processes = {}
+        self._logs = {}
+        self._done_samples = 0
+        self._start = None
+
+    # --- processes --------------------------------------------------------------
+    def _start_processes(self):
+        (self.out / "logs").mkdir(parents=True, exist_ok=True)
+        common, per_node = node_parameters(self.config, self.out, self.campaign)
+        params = write_params_file(self.out / "logs" / "params.yaml", common, per_node)
+        env = {**os.environ, "ROS_DOMAIN_ID": str(self.domain_id)}
+        env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        for name in NODES:
+            self._logs[name] = open(self.out / "logs" / f"{name}.log", "a")
+            self.processes[name] = start_node(name, (params,), env=env, log=self._logs[name])
+
+    def _check_alive(self):
+        for name, process in self.processes.items():
+            if not process.alive():
+                self._logs[name].flush()
+                tail = Path(self._logs[name].name).read_text()[-1500:]
+                raise SmaError(f"{name} exited with code {process.popen.returncode}; its log ends:\n{tail}")
+        return True
+
+    def stop(self) -> dict:
+        codes = {name: p.stop() for name, p in self.processes.items()}
+        for log in self._logs.values():
+            log.close()
+        self.processes.clear()
+        return codes
+
+    # --- driving ------------------------------------------------------------------
+    def _set(self, node, **values):
+        result = self.client.set_remote(node, **values)
+        if not result.successful:
+            raise SmaError(f"{node} refused {values}: {result.reason}")
+
+    def _use_gain(self, mode):
+        """Design the case's gain with the identifier and switch the controller to it."""
+        if mode == "open_loop":
+            self._set("sma_controller", mode="open_loop", gain_source="parameter")
+            return None
+        self._set("identifier", design_mode=mode)
+        response = self.client.call(topics.DESIGN_GAIN)
+        if not response.success:
+            raise SmaError(f"the identifier could not design the {mode} gain: {response.message}")
+
+        def switched():
+            return self.client.set_remote("sma_controller", mode=mode, gain_source="topic").successful
+
+        wait_until(lambda: self._check_alive() and switched(), 30, f"the controller to take the designed {mode} gain")
+        return np.asarray(self.store.load_design(mode)["gain"])
+
+    def _run_population(self, mode, gain, population, label):
+        trials = self.config.trial.trials
+        done = self.store.done_indices(label)
+        measurement, process = noise_levels(self.config, mode, gain)
+        damage = campaign_damage(self.config, population)
+        self._set(
+            "plant_simulator",
+            label=label,
+            population=population,
+            **{"damage.fraction": damage[1] if damage else 0.0},
+            measurement_noise_std=measurement.tolist(),
+            process_noise_std=process.tolist(),
+        )
+        for index in range(trials):
+            if index in done:
+                self._tick(mode, label, index, trials, skipped=True)
+                continue
+            self._set("plant_simulator", trial_index=index)
+            response = self.client.call(topics.NEW_TRIAL)
+            if not response.success:
+                raise SmaError(f"the plant refused a new trial: {response.message}")
+            wait_until(lambda: self._check_alive() and index in self.store.done_indices(label), self.trial_timeout, f"{label} trial {index}")
+            self._tick(mode, label, index, trials)
+
+    def _tick(self, case, label, index, trials, skipped=False):
+        self._finished += 1
+        if not skipped:
+            self._done_samples += self.config.trial.samples
+            self._ran += 1
+        if self.progress is not None:
+            elapsed = max(time.monotonic() - self._start, 1e-9)
+            rate = self._done_samples / elapsed
+            eta = (self._total - self._finished) * (elapsed / self._ran if self._ran else 0.0)
+            self.progress(case, label.split("/")[-1], index + 1, trials, rate, eta)
+
+    def run(self) -> dict:
+        """Run (or resume) the campaign; returns the ``results.json`` document."""
+        cases = list(self.config.control.cases)
+        self._total = self.config.trial.trials * (1 + 2 * len(cases))
+        self._finished = self._ran = 0
+        self._start = time.monotonic()
+        if self.start_nodes:
+            self._start_processes()
+        self.graph = InProcessGraph(self.domain_id)
+        self.client = self.graph.add(RigClient, name="campaign_driver")
+        self.graph.start()
+        try:
+            self._run_population("open_loop", None, "design", "design")
+            gains = {}
+            for mode in cases:
+                gains[mode] = self._use_gain(mode)
+                for population in ("healthy", "damaged"):
+                    self._run_population(mode, gains[mode], population, f"{mode}/{population}")
+            return self.document(gains)
+        finally:
+            self.graph.close()
+
+    # --- results ----------------------------------------------------------------
+    def document(self, gains) -> dict:
+        """The campaign's results, in the offline campaign's schema."""
+        stored = self.store.load_trials()
+
+        def summary(label):
+            return population_summary([r for _, r in sorted(stored.get(label, []), key=lambda e: e[0].index)])
+
+        design_trials = [r for _, r in stored.get("design", []) if r.ok]
+        designs = {mode: self.store.load_design(mode) for mode in gains if mode != "open_loop"}
+        document = {
+            "config": self.config.to_dict(),
+            "design": {
+                **{name: np.mean([getattr(r, name) for r in design_trials], axis=0).tolist() for name in ("M", "D", "K")},
+                "population": summary("design"),
+                "gains": {mode: d["gain"] for mode, d in designs.items()},
+                "achieved": {mode: {**d["achieved"], "stiffness_error": d["stiffness_error"], "spectral_radius": d["spectral_radius"]} for mode, d in designs.items()},
+            },
+            "cases": {},
+            "graph": {"bags": str(self.out / "bags"), "domain_id": self.domain_id},
+        }
+        dofs = self.config.structure.dofs
+        for mode, gain in gains.items():
+            populations = {pop: summary(f"{mode}/{pop}") for pop in ("healthy", "damaged")}
+            noise = noise_levels(self.config, mode, gain)
+            document["cases"][mode] = {
+                **populations,
+                **compare_populations(populations["healthy"], populations["damaged"]),
+                "noise": {"measurement_std": noise[0].tolist(), "process_std": noise[1].tolist()},
+                "fed_back_channels": int(feedback_outputs(mode, dofs).shape[0]),
+            }
+        return document

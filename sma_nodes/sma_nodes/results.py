@@ -1,0 +1,78 @@
+"""Per-trial results on disk, so a campaign survives the death of any node.
+
+``<dir>/<label as case_population>/trial_<index>.json`` holds one trial's
+announcement and identification; ``<dir>/design_<mode>.json`` one designed
+gain. Files are written atomically (temp file, then ``os.replace``): a file
+that exists is complete.
+"""
+
+import dataclasses
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from sma_msgs_py.convert import TrialInfo
+
+from .core.campaign import TrialResult
+
+__all__ = ["ResultStore"]
+
+
+def _write(path: Path, document) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(path.name + ".partial")
+    partial.write_text(json.dumps(document, indent=1, allow_nan=False))
+    os.replace(partial, path)
+
+
+def _array(value):
+    return None if value is None else np.asarray(value, dtype=float)
+
+
+class ResultStore:
+    """Trial results and designs of one campaign directory."""
+
+    def __init__(self, directory):
+        self.directory = Path(directory)
+
+    def _trial_path(self, label: str, index: int) -> Path:
+        return self.directory / label.replace("/", "_") / f"trial_{index:04d}.json"
+
+    def save_trial(self, info: TrialInfo, result: TrialResult) -> None:
+        _write(self._trial_path(info.label, info.index), {"info": dataclasses.asdict(info), "result": result.to_dict()})
+
+    def load_trials(self) -> dict:
+        """``label -> [(TrialInfo, TrialResult)]`` in index order."""
+        populations = {}
+        for path in sorted(self.directory.glob("*/trial_*.json")):
+            document = json.loads(path.read_text())
+            info = TrialInfo(**document["info"])
+            r = document["result"]
+            result = TrialResult(r["trial"], r["quality"], r["note"], _array(r["M"]), _array(r["D"]), _array(r["K"]), _array(r["K_true"]))
+            populations.setdefault(info.label, []).append((info, result))
+        return populations
+
+    def done_indices(self, label: str) -> set:
+        folder = self.directory / label.replace("/", "_")
+        return {int(p.stem.split("_")[1]) for p in folder.glob("trial_*.json")}
+
+    def save_design(self, mode: str, design, trials: int) -> None:
+        _write(
+            self.directory / f"design_{mode}.json",
+            {
+                "mode": mode,
+                "trials": trials,
+                "gain": design.gain.tolist(),
+                "target_K": design.target_K.tolist(),
+                "target_D": None if design.target_D is None else design.target_D.tolist(),
+                "achieved": {"M": design.achieved.M.tolist(), "D": design.achieved.D.tolist(), "K": design.achieved.K.tolist()},
+                "stiffness_error": design.stiffness_error(),
+                "spectral_radius": design.spectral_radius,
+            },
+        )
+
+    def load_design(self, mode: str):
+        path = self.directory / f"design_{mode}.json"
+        return json.loads(path.read_text()) if path.is_file() else None
