@@ -39,6 +39,7 @@ RUN_ENV := OMP_NUM_THREADS=1 \
 
 DEMO_CONFIG ?= sma_nodes/sma_nodes/config/paper.yaml
 DEMO_OUT ?= out/paper
+DEMO_SAMPLES ?= 4000
 PYTEST_ARGS ?=
 
 .PHONY: venv demo test bags clean
@@ -65,8 +66,12 @@ $(COLCON_STAMP): $(PIP_STAMP) $(PKG_SETUP) $(PKG_META)
 	test -x $(WS)/install/sma_nodes/lib/sma_nodes/sma-rig
 	touch $@
 
+# The paper's campaign through the node graph (3 processes over DDS, sim time,
+# bags recorded). DEMO_SAMPLES per trial keeps it near 10 minutes on 2 cores;
+# `make demo DEMO_SAMPLES=10000` is the full-length paper run.
 demo: venv
-	$(RUN_ENV) $(VENV)/bin/sma-rig campaign --config $(DEMO_CONFIG) --out $(DEMO_OUT)
+	$(RUN_ENV) ROS_AUTOMATIC_DISCOVERY_RANGE=$${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST} \
+		$(VENV)/bin/sma-rig campaign --graph --config $(DEMO_CONFIG) --samples $(DEMO_SAMPLES) --out $(DEMO_OUT)
 
 # pytest exits 5 when it collects no test; make turns any non-zero into failure.
 test: venv

@@ -37,6 +37,7 @@ setup(
             'sma_controller = sma_nodes.nodes.sma_controller:main',
             'identifier = sma_nodes.nodes.identifier:main',
             'bag_replay = sma_nodes.nodes.bag_replay:main',
+            'campaign = sma_nodes.nodes.campaign:main',
         ],
     },
 )

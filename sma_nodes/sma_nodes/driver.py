@@ -109,6 +109,19 @@ class GraphCampaign:
         self.processes.clear()
         return codes
 
+    def _wait_for_graph(self, timeout=60.0):
+        """Every node's subscriptions matched: a sample published now reaches all of them."""
+        c = self.client
+        wanted = (
+            ("the controller and identifier on the sensors", lambda: c.count_subscribers(topics.SENSORS) >= 2),
+            ("the identifier on the excitation", lambda: c.count_subscribers(topics.EXCITATION) >= 1),
+            ("the plant on the actuator commands", lambda: c.count_subscribers(topics.ACTUATOR) >= 1),
+            ("the controller and identifier on the trial announcements", lambda: c.count_subscribers(topics.TRIAL) >= 2),
+            ("the identifier's design service", lambda: c.count_publishers(topics.DESIGNED_GAIN) >= 1),
+        )
+        for what, ready in wanted:
+            wait_until(lambda: self._check_alive() and ready(), timeout, what)
+
     # --- driving ------------------------------------------------------------------
     def _set(self, node, **values):
         result = self.client.set_remote(node, **values)
@@ -178,6 +191,7 @@ class GraphCampaign:
         self.client = self.graph.add(RigClient, name="campaign_driver")
         self.graph.start()
         try:
+            self._wait_for_graph()
             self._run_population("open_loop", None, "design", "design")
             gains = {}
             for mode in cases:

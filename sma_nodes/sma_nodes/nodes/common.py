@@ -29,12 +29,15 @@ class Rejections:
 
 
 def run_node(node_class, args=None) -> int:
-    """Spin one node until Ctrl-C, shutdown or its ``done`` event; a user mistake exits 2 with one line."""
+    """Spin one node until Ctrl-C, shutdown or its ``done`` event; a user mistake exits 2 with one line.
+
+    The executor is the node class's ``executor_class`` (default: single-threaded).
+    """
     rclpy.init(args=args)
     node = None
     try:
         node = node_class()
-        executor = SingleThreadedExecutor()
+        executor = getattr(node_class, "executor_class", SingleThreadedExecutor)()
         executor.add_node(node)
         done = getattr(node, "done", None)
         while rclpy.ok() and not (done is not None and done.is_set()):

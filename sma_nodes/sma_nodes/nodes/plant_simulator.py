@@ -16,6 +16,7 @@ import time
 
 import numpy as np
 from rclpy.parameter import Parameter
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rosgraph_msgs.msg import Clock
@@ -48,6 +49,9 @@ MODES = ("lockstep", "realtime")
 
 class PlantSimulator(Node):
     """The emulated N-DOF chain with noisy displacement and velocity sensors."""
+
+    #: rclpy's events executor roughly halves the per-message cost of the lockstep loop
+    executor_class = EventsExecutor
 
     def __init__(self, **kwargs):
         super().__init__("plant_simulator", **kwargs)

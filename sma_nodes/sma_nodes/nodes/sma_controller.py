@@ -10,6 +10,7 @@ import sys
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from sensor_msgs.msg import JointState
@@ -32,6 +33,9 @@ _EARLY_BACKLOG = 100
 
 class SmaController(Node):
     """Excitation generator and output-feedback law of the rig."""
+
+    #: rclpy's events executor roughly halves the per-message cost of the lockstep loop
+    executor_class = EventsExecutor
 
     def __init__(self, **kwargs):
         super().__init__("sma_controller", **kwargs)

@@ -1,0 +1,72 @@
+"""``campaign``: the graph campaign as a ROS executable.
+
+    ros2 run sma_nodes campaign --ros-args --params-file paper_params.yaml -p out:=DIR
+
+It reads the campaign keys from its own parameters (the sections of
+``paper_params.yaml``), then runs :class:`sma_nodes.driver.GraphCampaign`:
+with ``start_nodes:=true`` (default) it starts the three nodes itself, with
+``false`` it drives nodes already running on the same domain.
+"""
+
+import sys
+from pathlib import Path
+
+import rclpy
+from rclpy.node import Node
+from rcl_interfaces.msg import ParameterDescriptor
+
+from ..core.errors import SmaError
+from .parameters import ConfigParameters
+
+__all__ = ["CampaignParameters", "main"]
+
+
+class CampaignParameters(Node):
+    """Holds the campaign's parameters; the driver does the work."""
+
+    def __init__(self, **kwargs):
+        super().__init__("campaign", **kwargs)
+        self.settings = ConfigParameters(self, ("structure", "sensors", "trial", "damage", "control", "identification"))
+        for name, default, doc in (
+            ("out", "out/campaign", "campaign directory: bags, trials, results.json, report"),
+            ("start_nodes", True, "start plant_simulator, sma_controller and identifier as processes"),
+        ):
+            self.declare_parameter(name, default, ParameterDescriptor(description=doc, read_only=True))
+
+
+def main(args=None) -> int:
+    from ..cli import _progress_printer, _write_json, _write_report
+    from ..driver import GraphCampaign
+    from ..report.table import results_table
+
+    rclpy.init(args=args)
+    try:
+        node = CampaignParameters()
+        config = node.settings.config
+        out = Path(node.get_parameter("out").value)
+        start_nodes = node.get_parameter("start_nodes").value
+        node.destroy_node()
+    except SmaError as exc:
+        print(f"campaign: error: {exc}", file=sys.stderr)
+        return 2
+    finally:
+        rclpy.try_shutdown()
+    driver = GraphCampaign(config, out, progress=_progress_printer(sys.stderr), start_nodes=start_nodes)
+    try:
+        document = driver.run()
+    except SmaError as exc:
+        print(f"campaign: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("campaign: interrupted; run it again to resume", file=sys.stderr)
+        return 130
+    finally:
+        driver.stop()
+    _write_json(out / "results.json", document)
+    print(results_table(document))
+    print(f"results in {out / 'results.json'}; report in {_write_report(document, config, out)}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

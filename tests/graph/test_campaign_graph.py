@@ -1,0 +1,69 @@
+"""The campaign driver through the node graph: equal to the offline campaign, and resumable."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+
+import numpy as np
+
+from sma_nodes.core.campaign import run_campaign
+from sma_nodes.core.config import load_config
+
+from .harness import fresh_domain, wait_until
+
+SMALL = "trial: {samples: 1500, trials: 3, seed: 9}\ncontrol: {cases: [open_loop, position]}\n"
+
+
+def _campaign(config, out, **popen):
+    env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    args = [sys.executable, "-m", "sma_nodes.cli", "campaign", "--graph", "--config", str(config), "--out", str(out), "--domain-id", str(fresh_domain())]
+    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **popen)
+
+
+def _assert_equal_to_offline(document, offline):
+    np.testing.assert_array_equal(document["design"]["K"], offline["design"]["K"])
+    np.testing.assert_array_equal(document["design"]["gains"]["position"], offline["design"]["gains"]["position"])
+    for case in offline["cases"]:
+        for population in ("healthy", "damaged"):
+            np.testing.assert_allclose(document["cases"][case][population]["K_diag"], offline["cases"][case][population]["K_diag"], rtol=0, atol=1e-12)
+            np.testing.assert_allclose(document["cases"][case][population]["K_diag_true"], offline["cases"][case][population]["K_diag_true"], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(document["cases"][case]["T"], offline["cases"][case]["T"], rtol=0, atol=1e-10)
+
+
+def test_graph_campaign_equals_offline_and_resumes_after_an_interrupt(tmp_path):
+    config = tmp_path / "small.yaml"
+    config.write_text(SMALL)
+    offline = run_campaign(load_config(config))
+    out = tmp_path / "graph"
+
+    # interrupt the first run (Ctrl-C) once the design population is done
+    design = out / "trials" / "design"
+    with _campaign(config, out) as first:
+        try:
+            wait_until(lambda: first.poll() is None and len(list(design.glob("trial_*.json"))) == 3, 180, "the design population")
+        finally:
+            first.send_signal(signal.SIGINT)
+            first.communicate(timeout=60)
+    assert first.returncode == 130
+    stored = {p.name: p.stat().st_mtime_ns for p in design.glob("trial_*.json")}
+
+    with _campaign(config, out) as second:
+        try:
+            stdout, stderr = second.communicate(timeout=600)
+        finally:
+            second.kill()
+    assert second.returncode == 0, stderr
+    # completed trials were not run again
+    assert {p.name: p.stat().st_mtime_ns for p in design.glob("trial_*.json")} == stored
+    document = json.loads((out / "results.json").read_text())
+    _assert_equal_to_offline(document, offline)
+    assert "results in" in stdout and "report in" in stdout
+    assert (out / "report" / "report.md").is_file()
+    # every population has its bag, every trial a closed file
+    from sma_nodes.bag import open_bag
+
+    for label in ("design", "open_loop_healthy", "open_loop_damaged", "position_healthy", "position_damaged"):
+        bag = open_bag(out / "bags" / f"paper__{label}")
+        assert [t.status for t in bag.trials].count("ok") == 3, label
