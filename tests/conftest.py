@@ -84,3 +84,22 @@ def rclpy_context():
     finally:
         if context.ok():
             rclpy.shutdown(context=context)
+
+
+# --- fault-injection tally -------------------------------------------------------
+FAULT_TALLY = {"bad inputs rejected": 0, "faults survived": 0, "recorded samples lost": 0}
+
+
+@pytest.fixture
+def fault_tally():
+    """Counters the fault-injection tests add to; printed as one line at the end of the session."""
+    return FAULT_TALLY
+
+
+def pytest_terminal_summary(terminalreporter):
+    if any(FAULT_TALLY.values()) or "fault" in str(terminalreporter.config.option.keyword):
+        terminalreporter.write_line(
+            "fault injection: {} bad inputs rejected, {} faults survived, {} recorded samples lost".format(
+                FAULT_TALLY["bad inputs rejected"], FAULT_TALLY["faults survived"], FAULT_TALLY["recorded samples lost"]
+            )
+        )

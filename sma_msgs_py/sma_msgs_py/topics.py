@@ -53,19 +53,23 @@ NEW_TRIAL = "/rig/plant/new_trial"
 #: ``std_srvs/Trigger`` of the identifier: design the SMA gain from the design population.
 DESIGN_GAIN = "/rig/identifier/design_gain"
 
-#: Sample streams: reliable and keep-all, so a subscriber that falls behind
-#: (the identifier, a recorder, a tool) slows the writer down instead of losing samples.
+#: Sample streams: reliable with a deep history, so a subscriber that falls
+#: behind (the identifier, a recorder, a tool) catches up without losing a
+#: sample unless it lags by thousands. Not keep-all: a killed subscriber stays
+#: matched until its DDS lease expires and would block a keep-all writer.
 STREAM_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE
+    history=HistoryPolicy.KEEP_LAST, depth=5000, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE
 )
 #: State a late joiner must still get: the active and designed gains.
 LATCHED_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
 )
 #: Per-trial events (announcements, truth): one trial's "complete" and the
-#: next one's "running" follow each other closely, so none may overwrite another.
+#: next one's "running" follow each other closely, so none may overwrite
+#: another. Volatile: a node that joins (or is restarted) mid-campaign must
+#: not replay old trials; it cannot have their samples anyway.
 EVENT_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+    history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE
 )
 #: Identification results and reports: the last few kept for late joiners.
 REPORT_QOS = QoSProfile(

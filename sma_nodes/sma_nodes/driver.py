@@ -19,10 +19,12 @@ for the same config.
 """
 
 import os
+import sys
 import time
 from pathlib import Path
 
 import numpy as np
+from diagnostic_msgs.msg import DiagnosticArray
 
 from sma_msgs_py import topics
 
@@ -67,9 +69,14 @@ class GraphCampaign:
         DDS domain of the started nodes and of the driver.
     trial_timeout : float
         Longest wall time one trial may take before the campaign stops.
+    node_overrides : dict, optional
+        Extra parameters by node name (e.g. ``{"plant_simulator": {"command_timeout_s": 1.0}}``).
+    attempts : int
+        Runs of a trial that is lost (a node died, the plant aborted it, it
+        has a gap) before the campaign stops; dead nodes are restarted.
     """
 
-    def __init__(self, config: CampaignConfig, out, progress=None, start_nodes=True, domain_id=None, trial_timeout=600.0, campaign="paper"):
+    def __init__(self, config: CampaignConfig, out, progress=None, start_nodes=True, domain_id=None, trial_timeout=600.0, campaign="paper", attempts=5, node_overrides=None):
         self.config = config
         self.out = Path(out)
         self.progress = progress
@@ -78,6 +85,9 @@ class GraphCampaign:
         self.trial_timeout = trial_timeout
         self.campaign = campaign
         self.store = ResultStore(self.out / "trials")
+        self.attempts = attempts
+        self.node_overrides = node_overrides or {}
+        self.retried = []  # (label, index, reason) of every lost and retried trial
         self.processes = {}
         self._logs = {}
         self._done_samples = 0
@@ -87,12 +97,14 @@ class GraphCampaign:
     def _start_processes(self):
         (self.out / "logs").mkdir(parents=True, exist_ok=True)
         common, per_node = node_parameters(self.config, self.out, self.campaign)
-        params = write_params_file(self.out / "logs" / "params.yaml", common, per_node)
-        env = {**os.environ, "ROS_DOMAIN_ID": str(self.domain_id)}
-        env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        for name, values in self.node_overrides.items():
+            per_node.setdefault(name, {}).update(values)
+        self._params = write_params_file(self.out / "logs" / "params.yaml", common, per_node)
+        self._env = {**os.environ, "ROS_DOMAIN_ID": str(self.domain_id)}
+        self._env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         for name in NODES:
             self._logs[name] = open(self.out / "logs" / f"{name}.log", "a")
-            self.processes[name] = start_node(name, (params,), env=env, log=self._logs[name])
+            self.processes[name] = start_node(name, (self._params,), env=self._env, log=self._logs[name])
 
     def _check_alive(self):
         for name, process in self.processes.items():
@@ -108,6 +120,11 @@ class GraphCampaign:
             log.close()
         self.processes.clear()
         return codes
+
+    def _on_diagnostics(self, msg):
+        for status in msg.status:
+            if status.name.startswith("rig/"):
+                self._heard[status.name[4:]] = (time.monotonic(), {kv.key: kv.value for kv in status.values})
 
     def _wait_for_graph(self, timeout=60.0):
         """Every node's subscriptions matched: a sample published now reaches all of them."""
@@ -161,12 +178,65 @@ class GraphCampaign:
             if index in done:
                 self._tick(mode, label, index, trials, skipped=True)
                 continue
-            self._set("plant_simulator", trial_index=index)
-            response = self.client.call(topics.NEW_TRIAL)
-            if not response.success:
-                raise SmaError(f"the plant refused a new trial: {response.message}")
-            wait_until(lambda: self._check_alive() and index in self.store.done_indices(label), self.trial_timeout, f"{label} trial {index}")
+            for attempt in range(1, self.attempts + 1):
+                reason = self._run_trial(label, index)
+                if reason is None:
+                    break
+                self.retried.append((label, index, reason))
+                self._say(f"{label} trial {index} attempt {attempt} lost ({reason}); " + ("retrying" if attempt < self.attempts else "giving up"))
+                self._recover()
+                # DDS discovery of a restarted node finishes at the writers a little later than at its
+                # readers, which is all a heartbeat shows: back off before the next attempt
+                time.sleep(min(2.0 ** (attempt - 1), 8.0))
+                self._set(
+                    "plant_simulator",
+                    label=label,
+                    population=population,
+                    **{"damage.fraction": damage[1] if damage else 0.0},
+                    measurement_noise_std=measurement.tolist(),
+                    process_noise_std=process.tolist(),
+                )
+            else:
+                raise SmaError(f"{label} trial {index} failed {self.attempts} times; last: {reason}")
             self._tick(mode, label, index, trials)
+
+    def _run_trial(self, label, index):
+        """Run one trial; None when its result is stored, else why it was lost."""
+        self._set("plant_simulator", trial_index=index)
+        response = self.client.call(topics.NEW_TRIAL)
+        if not response.success:
+            raise SmaError(f"the plant refused a new trial: {response.message}")
+        trial_id = int(response.message)
+        outcome = {}
+
+        def settled():
+            dead = [name for name, p in self.processes.items() if not p.alive()]
+            if dead:
+                outcome["reason"] = f"{', '.join(dead)} died"
+            elif index in self.store.done_indices(label):
+                outcome["reason"] = None
+            else:
+                invalid = self.store.invalid(label, index, trial_id)
+                if invalid is not None:
+                    outcome["reason"] = invalid
+            return "reason" in outcome
+
+        wait_until(settled, self.trial_timeout, f"{label} trial {index}")
+        return outcome["reason"]
+
+    def _recover(self):
+        """Restart the nodes that died, then wait for the graph to be connected again."""
+        for name, process in list(self.processes.items()):
+            if not process.alive():
+                self._say(f"restarting {name} (exit code {process.popen.returncode})")
+                restarted = time.monotonic()
+                self.processes[name] = start_node(name, (self._params,), env=self._env, log=self._logs[name])
+                # a killed node stays in DDS discovery for a while: wait for the new one to speak
+                wait_until(lambda: self._check_alive() and self._heard.get(name, (0.0, {}))[0] > restarted and self._heard[name][1].get("unmatched_inputs") == "0", 60, f"the restarted {name} to connect")
+        self._wait_for_graph()
+
+    def _say(self, text):
+        print(f"campaign: {text}", file=sys.stderr, flush=True)
 
     def _tick(self, case, label, index, trials, skipped=False):
         self._finished += 1
@@ -189,6 +259,8 @@ class GraphCampaign:
             self._start_processes()
         self.graph = InProcessGraph(self.domain_id)
         self.client = self.graph.add(RigClient, name="campaign_driver")
+        self._heard = {}  # node name -> (wall time, key-values) of its last /diagnostics
+        self.client.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
         self.graph.start()
         try:
             self._wait_for_graph()

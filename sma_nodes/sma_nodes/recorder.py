@@ -115,10 +115,10 @@ class TrialRecorder:
                 writer.write(topic, data, self._announced_ns)
             self._samples, self._commands, self._finish_when_commands = info.samples, 0, None
 
-    def _end(self, trial_id):
+    def _end(self, trial_id, status=None, **info):
         label = self._current[1]
         state = self._state.pop(trial_id, "aborted")
-        self._writers[label].end_trial("ok" if state == "complete" else "aborted")
+        self._writers[label].end_trial(status or ("ok" if state == "complete" else "aborted"), **info)
         self._closed.add(trial_id)
         self._current = None
 
@@ -131,6 +131,12 @@ class TrialRecorder:
                 self._end(trial_id)
             else:
                 self._finish_when_commands = self._samples
+
+    def discard_trial(self, trial_id, reason: str) -> None:
+        """Close the trial's file as ``invalid`` (the identifier will never identify it)."""
+        with self._lock:
+            if self._current is not None and self._current[0] == trial_id:
+                self._end(trial_id, "invalid", reason=reason)
 
     def close(self) -> None:
         """Close every bag; a trial still open is ended as aborted."""

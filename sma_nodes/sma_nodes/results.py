@@ -58,6 +58,15 @@ class ResultStore:
         folder = self.directory / label.replace("/", "_")
         return {int(p.stem.split("_")[1]) for p in folder.glob("trial_*.json")}
 
+    def save_invalid(self, info: TrialInfo, reason: str) -> None:
+        """Mark a trial that will never be identified (aborted, or with a gap), for the driver to retry."""
+        _write(self.directory / info.label.replace("/", "_") / f"invalid_{info.index:04d}_{info.trial}.json", {"info": dataclasses.asdict(info), "reason": reason})
+
+    def invalid(self, label: str, index: int, trial: int):
+        """The reason a trial of ``label`` was discarded, or None."""
+        path = self.directory / label.replace("/", "_") / f"invalid_{index:04d}_{trial}.json"
+        return json.loads(path.read_text())["reason"] if path.is_file() else None
+
     def save_design(self, mode: str, design, trials: int) -> None:
         _write(
             self.directory / f"design_{mode}.json",

@@ -6,6 +6,7 @@ offline gives the live result. Samples are filed by their sample key; a
 sample that arrives before its trial's announcement waits for it.
 """
 
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -38,6 +39,7 @@ class _Open:
         self.info = info
         self.assembler = TrialAssembler(info.samples, {"measured": 2 * info.dofs, "excitation": info.dofs})
         self.gain = gain
+        self.completed_at = None
 
 
 class TrialBook:
@@ -57,6 +59,7 @@ class TrialBook:
         self._early = {}
         self._truth = {}
         self.gain = ("open_loop", None)
+        self.discarded = []  # (TrialInfo, reason) of trials that will never be identified
 
     def on_trial(self, msg) -> list:
         """A trial announcement; returns the trials that became ready."""
@@ -68,13 +71,25 @@ class TrialBook:
         if info.rig != self.rig_id:
             return []
         trial = self._open.get(info.trial)
+        if info.state == "aborted":
+            self._early.pop(info.trial, None)
+            if self._open.pop(info.trial, None) is not None:
+                self.discarded.append((info, f"aborted by the plant: {info.note}"))
+            return []
         if trial is None:
             if info.state != "running":
                 return []
+            # a plant runs one trial at a time: one still running was cut off (a restarted plant)
+            for other_id, other in list(self._open.items()):
+                if other.info.state == "running":
+                    del self._open[other_id]
+                    self.discarded.append((other.info, f"superseded by trial {info.trial} before it completed (plant restarted?)"))
             trial = self._open[info.trial] = _Open(info, self.gain)
             for stream, sample in self._early.pop(info.trial, []):
                 self._add(trial, stream, sample)
         trial.info = info
+        if info.state == "complete":
+            trial.completed_at = time.monotonic()
         return self._ready(info.trial)
 
     def on_truth(self, msg) -> list:
@@ -137,6 +152,21 @@ class TrialBook:
         mode, gain = trial.gain
         measured = trial.assembler.array("measured")
         return [ReadyTrial(trial.info, trial.assembler.array("excitation"), measured[:, : trial.info.dofs], self._truth.pop(trial_id), mode, gain)]
+
+    def expire(self, grace_s: float) -> list:
+        """Drop trials announced complete ``grace_s`` ago that still miss samples (a gap).
+
+        Returns ``[(TrialInfo, reason)]``; such a trial is never identified.
+        """
+        now, expired = time.monotonic(), []
+        for trial_id, trial in list(self._open.items()):
+            if trial.completed_at is not None and now - trial.completed_at > grace_s and not trial.assembler.complete:
+                missing = {k: v for k, v in trial.assembler.missing().items() if v}
+                del self._open[trial_id]
+                expired.append((trial.info, f"gap: samples missing {missing}"))
+                self.rejected("gap", f"trial {trial_id} completed with samples missing {missing}")
+        self.discarded.extend(expired)
+        return expired
 
     def incomplete(self) -> list:
         """Announced trials still waiting, with their missing sample counts."""

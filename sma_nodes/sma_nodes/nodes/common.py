@@ -3,11 +3,13 @@
 import sys
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
 from ..core.errors import SmaError
 
-__all__ = ["Rejections", "run_node"]
+__all__ = ["Rejections", "Diagnostics", "steady_timer", "run_node"]
 
 
 class Rejections:
@@ -26,6 +28,37 @@ class Rejections:
     @property
     def total(self) -> int:
         return sum(self.counts.values())
+
+
+def steady_timer(node, period_s: float, callback):
+    """A timer on the steady clock: it ticks whether or not sim time advances."""
+    return node.create_timer(period_s, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
+class Diagnostics:
+    """Publishes a node's counters on ``/diagnostics`` once a second: a heartbeat and a tally.
+
+    ``counters()`` returns ``{name: int}``; WARN while any is non-zero. The
+    status also says how many of ``inputs`` (subscriptions) no publisher is
+    matched with yet. The timer runs on the steady clock, so it ticks even
+    when sim time stands still.
+    """
+
+    def __init__(self, node, counters, inputs=()):
+        self._node = node
+        self._counters = counters
+        self._inputs = list(inputs)
+        self._publisher = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        steady_timer(node, 1.0, self.publish)
+
+    def publish(self) -> None:
+        values = {k: int(v) for k, v in self._counters().items()}
+        # subscriptions no publisher is matched with yet (the node is still being discovered)
+        values["unmatched_inputs"] = sum(s.get_publisher_count() == 0 for s in self._inputs)
+        level = DiagnosticStatus.WARN if any(values.values()) else DiagnosticStatus.OK
+        status = DiagnosticStatus(level=level, name=f"rig/{self._node.get_name()}", message=f"{sum(values.values())} fault(s) counted")
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in sorted(values.items())]
+        self._publisher.publish(DiagnosticArray(status=[status]))
 
 
 def run_node(node_class, args=None) -> int:

@@ -36,7 +36,7 @@ from ..core.structure import Structure
 from ..recorder import RECORDED_QOS, TrialRecorder
 from ..results import ResultStore
 from ..trials import TrialBook, trial_of
-from .common import Rejections, run_node
+from .common import Diagnostics, Rejections, run_node, steady_timer
 from .parameters import ConfigParameters
 
 __all__ = ["Identifier", "main"]
@@ -58,6 +58,7 @@ class Identifier(Node):
             "record_dir": ("", "directory of the bags to record (one per population); empty: no recording"),
             "campaign": ("campaign", "campaign name, the first part of every bag's name"),
             "results_dir": ("", "directory of per-trial results, reloaded at start-up; empty: memory only"),
+            "gap_grace_s": (2.0, "wall time after a trial's completion before missing samples count as a gap"),
         }
         for name, (default, doc) in own.items():
             self.declare_parameter(name, default, ParameterDescriptor(description=doc, read_only=name == "rig_id"))
@@ -73,12 +74,12 @@ class Identifier(Node):
             (Float64MultiArray, topics.TRUTH, self._on_truth, topics.EVENT_QOS),
             (Float64MultiArray, topics.ACTIVE_GAIN, self._on_active_gain, topics.LATCHED_QOS),
         )
-        for msg_type, topic, callback, qos in subscriptions:
-            self.create_subscription(msg_type, topic, self._recording(topic, callback), qos)
+        inputs = [self.create_subscription(msg_type, topic, self._recording(topic, callback), qos) for msg_type, topic, callback, qos in subscriptions]
         self.create_service(Trigger, topics.DESIGN_GAIN, self._on_design_gain, callback_group=MutuallyExclusiveCallbackGroup())
 
         self.rejected = Rejections(self.get_logger(), "samples")
         self.book = TrialBook(self.rig_id, self.rejected)
+        self._discarded_reported = 0
         self._lock = threading.Lock()  # guards populations (worker thread vs service)
         results_dir = self.get_parameter("results_dir").value
         self.store = ResultStore(results_dir) if results_dir else None
@@ -89,6 +90,8 @@ class Identifier(Node):
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="identify")
         self.pending = []  # futures of identifications in progress
         self.design = None
+        self.diagnostics = Diagnostics(self, lambda: {**{f"rejected_{k}": v for k, v in self.rejected.counts.items()}, "discarded_trials": len(self.book.discarded)}, inputs)
+        steady_timer(self, 0.5, self._expire_gaps)
         self.recorder = None
         record_dir = self.get_parameter("record_dir").value
         if record_dir:
@@ -109,6 +112,7 @@ class Identifier(Node):
     # --- inputs -------------------------------------------------------------
     def _on_trial(self, msg):
         self._submit(self.book.on_trial(msg))
+        self._report_discarded()
 
     def _on_truth(self, msg):
         self._submit(self.book.on_truth(msg))
@@ -118,6 +122,20 @@ class Identifier(Node):
 
     def _on_sample(self, stream, msg):
         self._submit(self.book.on_sample(stream, msg))
+
+    def _expire_gaps(self):
+        self.book.expire(self.get_parameter("gap_grace_s").value)
+        self._report_discarded()
+
+    def _report_discarded(self):
+        while len(self.book.discarded) > self._discarded_reported:
+            info, reason = self.book.discarded[self._discarded_reported]
+            self._discarded_reported += 1
+            self.get_logger().warning(f"trial {info.trial} ({info.label}/{info.index}) will not be identified: {reason}")
+            if self.recorder is not None:
+                self.recorder.discard_trial(info.trial, reason)
+            if self.store is not None:
+                self.store.save_invalid(info, reason)
 
     # --- identification -------------------------------------------------------
     def _submit(self, ready):
@@ -142,8 +160,12 @@ class Identifier(Node):
         if result.ok:
             message = matrices_message(f"identified/trial/{info.trial}/{info.label}", {"M": result.M, "D": result.D, "K": result.K})
             self._publish(self._identified_pub, topics.IDENTIFIED, message)
-        log = self.get_logger().info if result.quality != "failed" else self.get_logger().error
-        log(f"trial {info.trial} ({info.label}) identified: quality {result.quality}" + (f" ({result.note})" if result.note else ""))
+        text = f"trial {info.trial} ({info.label}) identified: quality {result.quality}" + (f" ({result.note})" if result.note else "")
+        # rclpy refuses two severities from one call site
+        if result.ok:
+            self.get_logger().info(text)
+        else:
+            self.get_logger().error(text)
         self._publish_report()
         if self.recorder is not None:
             self.recorder.finish_trial(info.trial)

@@ -39,7 +39,7 @@ from sma_msgs_py.convert import (
 
 from ..core.campaign import POPULATIONS, make_plant, noise_levels
 from ..core.errors import SmaError
-from .common import Rejections, run_node
+from .common import Diagnostics, Rejections, run_node, steady_timer
 from .parameters import ConfigParameters
 
 __all__ = ["PlantSimulator", "main"]
@@ -69,6 +69,9 @@ class PlantSimulator(Node):
             "label": ("open_loop/healthy", "population the identifier files the next trial under"),
             "measurement_noise_std": ([0.0], "absolute sensor noise std per channel [z; z']; [0.0]: from sensors.*"),
             "process_noise_std": ([0.0], "absolute force noise std per actuator; [0.0]: from sensors.*"),
+            "max_displacement": (100.0, "interlock: largest |z| in m before the trial is stopped"),
+            "max_force": (1000.0, "interlock: largest commanded |u| in N before the trial is stopped"),
+            "command_timeout_s": (5.0, "lockstep: wall time without the next command before the trial is aborted"),
         }
         for name, (default, doc) in own.items():
             self.declare_parameter(name, default, ParameterDescriptor(description=doc, read_only=name == "rig_id"))
@@ -79,7 +82,7 @@ class PlantSimulator(Node):
         self._clock_pub = self.create_publisher(Clock, topics.CLOCK, topics.CLOCK_QOS)
         self._trial_pub = self.create_publisher(DiagnosticArray, topics.TRIAL, topics.EVENT_QOS)
         self._truth_pub = self.create_publisher(Float64MultiArray, topics.TRUTH, topics.EVENT_QOS)
-        self.create_subscription(JointState, topics.ACTUATOR, self._on_command, topics.STREAM_QOS)
+        commands = self.create_subscription(JointState, topics.ACTUATOR, self._on_command, topics.STREAM_QOS)
         self.create_service(Trigger, topics.NEW_TRIAL, self._on_new_trial)
 
         self.now_ns = 0  # sim time, continuous across trials
@@ -91,7 +94,11 @@ class PlantSimulator(Node):
         self._pending = None  # realtime: the command received for the current sample
         self._timer = None
         self.rejected = Rejections(self.get_logger(), "actuator commands")
+        self.trips = 0  # interlock trips and command timeouts
+        self._last_sample_wall = time.monotonic()
+        steady_timer(self, 0.2, self._watchdog)
         self.missed_deadlines = 0
+        self.diagnostics = Diagnostics(self, lambda: {**{f"rejected_{k}": v for k, v in self.rejected.counts.items()}, "interlock_trips": self.trips, "missed_deadlines": self.missed_deadlines}, [commands])
 
     # --- parameters -------------------------------------------------------
     def _validate_own(self, parameters) -> SetParametersResult:
@@ -102,6 +109,8 @@ class PlantSimulator(Node):
                 return SetParametersResult(successful=False, reason=f"population must be one of {', '.join(POPULATIONS)}, got {p.value!r}")
             if p.name == "trial_index" and not (isinstance(p.value, int) and p.value >= 0):
                 return SetParametersResult(successful=False, reason=f"trial_index must be an integer >= 0, got {p.value!r}")
+            if p.name in ("max_displacement", "max_force", "command_timeout_s") and not p.value > 0:
+                return SetParametersResult(successful=False, reason=f"{p.name} must be positive, got {p.value!r}")
         return SetParametersResult(successful=True)
 
     def _noise(self, config):
@@ -162,14 +171,35 @@ class PlantSimulator(Node):
         self._clock_pub.publish(clock)
         key = SampleKey(self.rig_id, self.trial_id, self.plant.sample)
         self._sensor_pub.publish(sensor_message(key, self.now_ns, self.plant.measure()))
+        self._last_sample_wall = time.monotonic()
 
     def _advance(self, force):
+        limit = self.get_parameter("max_force").value
+        if not np.all(np.abs(force) <= limit):
+            return self._trip(f"interlock: commanded force {np.abs(force).max():.4g} N exceeds {limit} N")
         self.plant.step(force)
         self.now_ns += self.dt_ns
+        z = self.plant.state[: self.info.dofs]
+        limit = self.get_parameter("max_displacement").value
+        if not np.all(np.abs(z) <= limit):
+            return self._trip(f"interlock: displacement {np.abs(z).max():.4g} m exceeds {limit} m")
         if self.plant.sample >= self.info.samples:
             self._finish("complete")
         else:
             self._publish_sample()
+
+    def _trip(self, reason):
+        """Safe state within the sample: no force, structure at rest, trial aborted, no sample published."""
+        self.trips += 1
+        self.plant.state[:] = 0.0
+        self._held = np.zeros(self.plant.inputs)
+        self._finish("aborted", reason)
+
+    def _watchdog(self):
+        running = self.info is not None and self.info.state == "running" and self._timer is None
+        timeout = self.get_parameter("command_timeout_s").value
+        if running and time.monotonic() - self._last_sample_wall > timeout:
+            self._trip(f"no command for sample {self.plant.sample} within {timeout} s (controller lost?)")
 
     def _finish(self, state, note=""):
         if self._timer is not None:
@@ -177,8 +207,12 @@ class PlantSimulator(Node):
             self._timer = None
         self.info = dataclasses.replace(self.info, state=state, note=note)
         self._trial_pub.publish(trial_message(self.info, self.now_ns))
-        log = self.get_logger().info if state == "complete" else self.get_logger().warning
-        log(f"trial {self.trial_id} {state} at sample {self.plant.sample}" + (f": {note}" if note else ""))
+        text = f"trial {self.trial_id} {state} at sample {self.plant.sample}" + (f": {note}" if note else "")
+        # rclpy refuses two severities from one call site
+        if state == "complete":
+            self.get_logger().info(text)
+        else:
+            self.get_logger().warning(text)
 
     # --- commands -------------------------------------------------------------
     def _on_command(self, msg):

@@ -22,7 +22,7 @@ from sma_msgs_py.convert import MessageError, force_message, matrices_message, r
 from ..core.campaign import make_controller
 from ..core.controller import FEEDBACK_MODES, feedback_outputs
 from ..core.errors import SmaError
-from .common import Rejections, run_node
+from .common import Diagnostics, Rejections, run_node
 from .parameters import ConfigParameters
 
 __all__ = ["SmaController", "main"]
@@ -57,14 +57,17 @@ class SmaController(Node):
         self._excitation_pub = self.create_publisher(JointState, topics.EXCITATION, topics.STREAM_QOS)
         self._command_pub = self.create_publisher(JointState, topics.ACTUATOR, topics.STREAM_QOS)
         self._active_gain_pub = self.create_publisher(Float64MultiArray, topics.ACTIVE_GAIN, topics.LATCHED_QOS)
-        self.create_subscription(DiagnosticArray, topics.TRIAL, self._on_trial, topics.EVENT_QOS)
-        self.create_subscription(JointState, topics.SENSORS, self._on_sensor, topics.STREAM_QOS)
+        inputs = [
+            self.create_subscription(DiagnosticArray, topics.TRIAL, self._on_trial, topics.EVENT_QOS),
+            self.create_subscription(JointState, topics.SENSORS, self._on_sensor, topics.STREAM_QOS),
+        ]
         self.create_subscription(Float64MultiArray, topics.DESIGNED_GAIN, self._on_designed_gain, topics.LATCHED_QOS)
 
         self.trial = None
         self.stepper = None
         self._early = []  # samples of a trial whose announcement has not arrived yet
         self.rejected = Rejections(self.get_logger(), "sensor samples")
+        self.diagnostics = Diagnostics(self, lambda: {f"rejected_{k}": v for k, v in self.rejected.counts.items()}, inputs)
         self._publish_active_gain()
 
     # --- gain ---------------------------------------------------------------

@@ -1,0 +1,278 @@
+"""Fault injection: malformed input, strangers, a lossy link, an unstable loop, dead nodes.
+
+Every test name contains ``fault`` (``pytest -k fault``); each adds what it
+tried to the session tally printed at the end.
+"""
+
+import json
+import math
+import os
+import signal
+import threading
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray
+from sensor_msgs.msg import JointState
+
+from sma_msgs_py import topics
+from sma_msgs_py.convert import SampleKey, force_message, read_sensor, sensor_message
+from sma_nodes.bag import open_bag
+from sma_nodes.core.campaign import noise_levels, run_campaign, run_population_trial
+from sma_nodes.core.config import CampaignConfig
+from sma_nodes.driver import GraphCampaign
+from sma_nodes.nodes.identifier import Identifier
+from sma_nodes.nodes.plant_simulator import PlantSimulator
+from sma_nodes.nodes.sma_controller import SmaController
+
+from .harness import InProcessGraph, Probe, fresh_domain, wait_until
+
+SAMPLES = 1500
+CONFIG = CampaignConfig().replace(trial={"samples": SAMPLES, "seed": 21})
+
+
+def _rig(identifier_args=None, **plant):
+    graph = InProcessGraph()
+    common = {"trial.samples": SAMPLES, "trial.seed": 21}
+    graph.plant = graph.add(PlantSimulator, {**common, **plant})
+    graph.controller = graph.add(SmaController, common)
+    graph.identifier = graph.add(Identifier, cli_args=identifier_args) if identifier_args else graph.add(Identifier)
+    graph.probe = graph.add(Probe, subscriptions=[(JointState, topics.SENSORS, topics.STREAM_QOS), (DiagnosticArray, "/diagnostics", 10)])
+    return graph
+
+
+def _diagnostics(probe, node):
+    """The last /diagnostics key-values a node published."""
+    for _, msg in reversed(probe.received["/diagnostics"]):
+        for status in msg.status:
+            if status.name == f"rig/{node}":
+                return {kv.key: int(kv.value) for kv in status.values}
+    return {}
+
+
+def test_fault_malformed_and_foreign_samples_are_rejected_counted_and_reported(fault_tally):
+    graph = _rig()
+    stranger = graph.add(Probe)
+    sensors = stranger.create_publisher(JointState, topics.SENSORS, topics.STREAM_QOS)
+    commands = stranger.create_publisher(JointState, topics.ACTUATOR, topics.STREAM_QOS)
+    graph.start()
+    try:
+        wait_until(lambda: sensors.get_subscription_count() >= 3 and commands.get_subscription_count() >= 1, 10, "the stranger to connect")
+        bad = []
+        good = sensor_message(SampleKey("rig", 1, 0), 0, np.zeros(6))
+        nan = sensor_message(SampleKey("rig", 1, 1), 0, np.zeros(6)); nan.position[0] = math.nan
+        short = sensor_message(SampleKey("rig", 1, 2), 0, np.zeros(6)); short.velocity = [0.0]
+        names = sensor_message(SampleKey("rig", 1, 3), 0, np.zeros(6)); names.name = ["a", "b", "c"]
+        key = sensor_message(SampleKey("rig", 1, 4), 0, np.zeros(6)); key.header.frame_id = "no key"
+        foreign = sensor_message(SampleKey("intruder", 1, 5), 0, np.zeros(6))
+        bad += [nan, short, names, key, foreign]
+        for msg in bad:
+            sensors.publish(msg)
+        # a stranger's commands must not drive the structure
+        intruder_commands = [force_message(SampleKey("intruder", 0, 0), 0, [100.0, 0.0, 0.0]), force_message(SampleKey("rig", 123, 0), 0, [100.0, 0.0, 0.0])]
+        for msg in intruder_commands:
+            commands.publish(msg)
+        wait_until(lambda: graph.controller.rejected.total >= 5 and graph.plant.rejected.total >= 2, 10, "the rejections")
+        assert set(graph.controller.rejected.counts) == {"non_finite", "length", "names", "key", "foreign"}
+        assert graph.plant.rejected.counts == {"no_trial": 2}
+        wait_until(lambda: _diagnostics(graph.probe, "sma_controller").get("rejected_foreign") == 1, 10, "the controller's /diagnostics")
+        # the rig still identifies exactly what the offline core does
+        assert graph.probe.call(topics.NEW_TRIAL).success
+        sensors.publish(foreign)
+        commands.publish(force_message(SampleKey("intruder", graph.plant.trial_id, 0), 0, [100.0, 0.0, 0.0]))
+        wait_until(lambda: len(graph.identifier.populations.get("open_loop/healthy", [])) == 1, 60, "the trial identified")
+        offline = run_population_trial(CONFIG, "open_loop", None, "healthy", 0, noise_levels(CONFIG, "open_loop", None))
+        np.testing.assert_allclose(graph.identifier.populations["open_loop/healthy"][0][1].K, offline.K, rtol=0, atol=1e-12)
+        assert graph.plant.rejected.counts.get("foreign") == 1
+    finally:
+        graph.close()
+    fault_tally["bad inputs rejected"] += len(bad) + len(intruder_commands) + 2
+
+
+def test_fault_lossy_link_gives_a_gap_that_is_never_identified(fault_tally, tmp_path):
+    # the identifier listens through a relay that drops every 100th sensor sample
+    graph = _rig(identifier_args=["--ros-args", "-r", f"{topics.SENSORS}:=/rig/sensors_lossy", "-p", f"results_dir:={tmp_path}", "-p", "gap_grace_s:=0.5"])
+    relay = graph.add(Probe)
+    lossy = relay.create_publisher(JointState, "/rig/sensors_lossy", topics.STREAM_QOS)
+    dropped = []
+
+    def forward(msg):
+        if read_sensor(msg, 3).key.index % 100 == 50:
+            dropped.append(msg)
+        else:
+            lossy.publish(msg)
+
+    relay.create_subscription(JointState, topics.SENSORS, forward, topics.STREAM_QOS)
+    graph.start()
+    try:
+        wait_until(lambda: lossy.get_subscription_count() >= 1, 10, "the identifier behind the relay")
+        assert graph.probe.call(topics.NEW_TRIAL).success
+        wait_until(lambda: len(graph.identifier.book.discarded) == 1, 60, "the gap to be detected")
+        info, reason = graph.identifier.book.discarded[0]
+        assert reason == f"gap: samples missing {{'measured': {len(dropped)}}}" and len(dropped) == 15
+        assert "open_loop/healthy" not in graph.identifier.populations
+        assert json.loads(next(tmp_path.glob("open_loop_healthy/invalid_*.json")).read_text())["reason"] == reason
+        wait_until(lambda: _diagnostics(graph.probe, "identifier").get("discarded_trials") == 1, 10, "the identifier's /diagnostics")
+    finally:
+        graph.close()
+    fault_tally["bad inputs rejected"] += len(dropped)
+    fault_tally["faults survived"] += 1
+
+
+def test_fault_a_destabilising_gain_trips_the_interlock_within_one_sample(fault_tally):
+    graph = _rig(max_displacement=5.0)
+    graph.start()
+    try:
+        # a hand-set gain that makes the sampled loop unstable (refused at design time, see test_design)
+        assert graph.probe.set_remote("sma_controller", mode="position", gain=(8.0 * np.eye(3)).ravel().tolist()).successful
+        assert graph.probe.call(topics.NEW_TRIAL).success
+        wait_until(lambda: graph.plant.info.state != "running", 60, "the trial to stop")
+        assert graph.plant.info.state == "aborted" and graph.plant.info.note.startswith("interlock")
+        assert graph.plant.trips == 1 and graph.plant.plant.sample < SAMPLES
+        published = np.array([read_sensor(m, 3).values for _, m in graph.probe.received[topics.SENSORS]])
+        assert np.all(np.isfinite(published))
+        # the sample that crossed the limit was never published: the last one is within it, plus noise
+        assert np.abs(published[:, :3]).max() <= 5.0 + 0.1
+        wait_until(lambda: len(graph.identifier.book.discarded) == 1, 10, "the identifier to discard the trial")
+        wait_until(lambda: _diagnostics(graph.probe, "plant_simulator").get("interlock_trips") == 1, 10, "the plant's /diagnostics")
+        # and the rig recovers: a sane gain runs a full trial
+        assert graph.probe.set_remote("sma_controller", mode="open_loop").successful
+        assert graph.probe.call(topics.NEW_TRIAL).success
+        wait_until(lambda: len(graph.identifier.populations.get("open_loop/healthy", [])) == 1, 60, "a trial after the trip")
+    finally:
+        graph.close()
+    fault_tally["faults survived"] += 1
+
+
+def test_fault_killed_nodes_are_restarted_and_the_campaign_equals_an_uninterrupted_one(fault_tally, tmp_path):
+    """SIGKILL the controller, then the identifier, mid-trial: the driver restarts them and retries."""
+    config = CampaignConfig().replace(trial={"samples": SAMPLES, "trials": 3, "seed": 4}, control={"cases": ["open_loop"]})
+    driver = GraphCampaign(config, tmp_path / "run", domain_id=fresh_domain(), trial_timeout=120, node_overrides={"plant_simulator": {"command_timeout_s": 1.0}})
+    kills, killers = [], []
+
+    def kill_during_next_trial(target):
+        wait_until(lambda: _mid_trial(driver), 60, "the next trial under way")
+        os.kill(driver.processes[target].pid, signal.SIGKILL)
+
+    def progress(case, population, trial, trials, rate, eta):
+        # after the first design trial kill the controller, after the first healthy one the identifier
+        target = {("design", 1): "sma_controller", ("healthy", 1): "identifier"}.get((population, trial))
+        if target is not None and target not in kills:
+            kills.append(target)
+            killers.append(threading.Thread(target=kill_during_next_trial, args=(target,)))
+            killers[-1].start()
+
+    driver.progress = progress
+    try:
+        document = driver.run()
+    finally:
+        for thread in killers:
+            thread.join()
+        codes = driver.stop()
+    assert kills == ["sma_controller", "identifier"]
+    reasons = [reason for _, _, reason in driver.retried]
+    assert "sma_controller died" in reasons and "identifier died" in reasons, driver.retried
+    assert all(code == 0 for code in codes.values()), codes
+    offline = run_campaign(config)
+    for population in ("healthy", "damaged"):
+        np.testing.assert_allclose(document["cases"]["open_loop"][population]["K_diag"], offline["cases"]["open_loop"][population]["K_diag"], rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(document["design"]["K"], offline["design"]["K"])
+    # every bag opens, and no completed trial is missing from it
+    lost = 0
+    for label in ("design", "open_loop_healthy", "open_loop_damaged"):
+        bag = open_bag(tmp_path / "run" / "bags" / f"paper__{label}")
+        ok = [t for t in bag.trials if t.status == "ok"]
+        assert len(ok) == 3, (label, [(t.trial_id, t.status) for t in bag.trials])
+        for trial in ok:
+            lost += SAMPLES - sum(1 for _ in bag.messages(topics=[topics.SENSORS], trials=[trial.trial_id]))
+    fault_tally["faults survived"] += len(kills)
+    fault_tally["recorded samples lost"] += lost
+    assert lost == 0
+
+
+def _mid_trial(driver):
+    """True once the trial after the one just finished has started."""
+    log = open(driver._logs["plant_simulator"].name).read()
+    return log.count(" started:") > log.count(" complete at ") + log.count(" aborted at ")
+
+
+def test_fault_bad_parameters_are_refused_with_a_reason_and_the_old_value_kept(fault_tally):
+    graph = _rig()
+    graph.start()
+    cases = [
+        ("plant_simulator", {"structure.mass": -1.0}, "structure.mass: must be > 0"),
+        ("plant_simulator", {"structure.mass": 0.0}, "structure.mass: must be > 0"),
+        ("plant_simulator", {"structure.stiffness": [10.0, -1.0, 10.0]}, "structure.stiffness: must be > 0"),
+        ("plant_simulator", {"damage.fraction": 1.0}, "damage.fraction: must be < 1"),
+        ("plant_simulator", {"damage.fraction": -0.1}, "damage.fraction out of range"),
+        ("plant_simulator", {"mode": "fast"}, "mode must be one of"),
+        ("plant_simulator", {"max_force": 0.0}, "max_force must be positive"),
+        ("sma_controller", {"mode": "velocity"}, "mode must be one of"),
+        ("sma_controller", {"mode": "full_state", "gain": [1.0] * 9}, "needs 18 finite values"),
+        ("sma_controller", {"mode": "position", "gain_source": "topic"}, "no designed position gain"),
+        ("identifier", {"identification.observer_order": 0}, "out of range"),
+    ]
+    try:
+        for node, values, reason in cases:
+            result = graph.probe.set_remote(node, **values)
+            assert not result.successful and reason in result.reason, (node, values, result.reason)
+        assert graph.plant.get_parameter("structure.mass").value == 1.0
+        assert graph.controller.get_parameter("mode").value == "open_loop"
+    finally:
+        graph.close()
+    fault_tally["bad inputs rejected"] += len(cases)
+
+
+def test_fault_bad_files_get_one_line_naming_the_file_the_key_and_the_problem(fault_tally, tmp_path):
+    import subprocess
+    import sys
+
+    from sma_nodes.bag import BagWriter, TopicInfo
+
+    unknown = tmp_path / "unknown.yaml"
+    unknown.write_text("trial: {samples: 2000, trails: 3}\n")
+    typed = tmp_path / "typed.yaml"
+    typed.write_text("sensors: {rate_hz: fast}\n")
+    foreign = tmp_path / "foreign_bag"
+    foreign.mkdir()
+    (foreign / "metadata.yaml").write_text("rosbag2_bagfile_information:\n  version: 9\n  storage_identifier: mcap\n")
+    truncated = tmp_path / "truncated_bag"
+    with BagWriter(truncated, topics=[TopicInfo(topics.SENSORS, "sensor_msgs/msg/JointState")]) as writer:
+        writer.start_trial(1)
+        writer.write(topics.SENSORS, _cdr(), 1)
+        writer.end_trial("ok")
+    mcap = next(truncated.glob("*.mcap"))
+    mcap.write_bytes(mcap.read_bytes()[:-100])
+    runs = [
+        (["campaign", "--config", str(unknown), "--out", str(tmp_path / "o")], "unknown.yaml: trial.trails: unknown key"),
+        (["campaign", "--config", str(typed), "--out", str(tmp_path / "o")], "typed.yaml: sensors.rate_hz: expected a number"),
+        (["identify", str(foreign), "--out", str(tmp_path / "o")], "foreign_bag"),
+        (["identify", str(truncated), "--out", str(tmp_path / "o")], mcap.name),
+    ]
+    for args, message in runs:
+        run = subprocess.run([sys.executable, "-m", "sma_nodes.cli", *args], capture_output=True, text=True, timeout=60)
+        assert run.returncode == 2 and message in run.stderr and "Traceback" not in run.stderr, (args, run.stderr)
+    fault_tally["bad inputs rejected"] += len(runs)
+
+
+def _cdr():
+    from rclpy.serialization import serialize_message
+
+    return serialize_message(sensor_message(SampleKey("rig", 1, 0), 0, np.zeros(6)))
+
+
+def test_fault_a_restarted_plant_makes_the_others_discard_the_partial_trial(fault_tally):
+    graph = _rig()
+    graph.start()
+    try:
+        assert graph.probe.call(topics.NEW_TRIAL).success
+        wait_until(lambda: graph.plant.plant.sample > 200, 30, "the trial under way")
+        # the plant "restarts": a new process would announce a fresh trial id; do it in place
+        graph.plant.info = None
+        assert graph.probe.call(topics.NEW_TRIAL).success
+        wait_until(lambda: len(graph.identifier.book.discarded) == 1, 30, "the partial trial discarded")
+        assert "superseded" in graph.identifier.book.discarded[0][1]
+        wait_until(lambda: len(graph.identifier.populations.get("open_loop/healthy", [])) == 1, 60, "the new trial identified")
+    finally:
+        graph.close()
+    fault_tally["faults survived"] += 1
