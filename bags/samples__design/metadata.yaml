@@ -2,9 +2,9 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 26331110019
+    nanoseconds: 11064161453
   starting_time:
-    nanoseconds_since_epoch: 1797214221640546941
+    nanoseconds_since_epoch: 1797216915069023637
   message_count: 24015
   topics_with_message_count:
     - topic_metadata:
@@ -12,8 +12,8 @@ rosbag2_bagfile_information:
         type: sensor_msgs/msg/JointState
         serialization_format: cdr
         offered_qos_profiles:
-          - history: keep_all
-            depth: 10
+          - history: keep_last
+            depth: 5000
             reliability: reliable
             durability: volatile
             deadline:
@@ -34,8 +34,8 @@ rosbag2_bagfile_information:
         type: sensor_msgs/msg/JointState
         serialization_format: cdr
         offered_qos_profiles:
-          - history: keep_all
-            depth: 10
+          - history: keep_last
+            depth: 5000
             reliability: reliable
             durability: volatile
             deadline:
@@ -56,8 +56,8 @@ rosbag2_bagfile_information:
         type: sensor_msgs/msg/JointState
         serialization_format: cdr
         offered_qos_profiles:
-          - history: keep_all
-            depth: 10
+          - history: keep_last
+            depth: 5000
             reliability: reliable
             durability: volatile
             deadline:
@@ -81,7 +81,7 @@ rosbag2_bagfile_information:
           - history: keep_last
             depth: 100
             reliability: reliable
-            durability: transient_local
+            durability: volatile
             deadline:
               sec: 0
               nsec: 0
@@ -103,7 +103,7 @@ rosbag2_bagfile_information:
           - history: keep_last
             depth: 100
             reliability: reliable
-            durability: transient_local
+            durability: volatile
             deadline:
               sec: 0
               nsec: 0
@@ -236,21 +236,21 @@ rosbag2_bagfile_information:
   files:
     - path: samples__design_0.mcap
       starting_time:
-        nanoseconds_since_epoch: 1797214221640546941
+        nanoseconds_since_epoch: 1797216915069023637
       duration:
-        nanoseconds: 3167483274
+        nanoseconds: 3610833838
       message_count: 8005
     - path: samples__design_1.mcap
       starting_time:
-        nanoseconds_since_epoch: 1797214224831299972
+        nanoseconds_since_epoch: 1797216918689351157
       duration:
-        nanoseconds: 20040728274
+        nanoseconds: 3624485017
       message_count: 8005
     - path: samples__design_2.mcap
       starting_time:
-        nanoseconds_since_epoch: 1797214244926074398
+        nanoseconds_since_epoch: 1797216922328422341
       duration:
-        nanoseconds: 3045582562
+        nanoseconds: 3804762749
       message_count: 8005
   custom_data:
     campaign: samples

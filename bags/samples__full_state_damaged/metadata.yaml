@@ -2,9 +2,9 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 8884143261
+    nanoseconds: 13666454117
   starting_time:
-    nanoseconds_since_epoch: 1797214257279392541
+    nanoseconds_since_epoch: 1797216937925850367
   message_count: 24018
   topics_with_message_count:
     - topic_metadata:
@@ -12,8 +12,8 @@ rosbag2_bagfile_information:
         type: sensor_msgs/msg/JointState
         serialization_format: cdr
         offered_qos_profiles:
-          - history: keep_all
-            depth: 10
+          - history: keep_last
+            depth: 5000
             reliability: reliable
             durability: volatile
             deadline:
@@ -34,8 +34,8 @@ rosbag2_bagfile_information:
         type: sensor_msgs/msg/JointState
         serialization_format: cdr
         offered_qos_profiles:
-          - history: keep_all
-            depth: 10
+          - history: keep_last
+            depth: 5000
             reliability: reliable
             durability: volatile
             deadline:
@@ -56,8 +56,8 @@ rosbag2_bagfile_information:
         type: sensor_msgs/msg/JointState
         serialization_format: cdr
         offered_qos_profiles:
-          - history: keep_all
-            depth: 10
+          - history: keep_last
+            depth: 5000
             reliability: reliable
             durability: volatile
             deadline:
@@ -81,7 +81,7 @@ rosbag2_bagfile_information:
           - history: keep_last
             depth: 100
             reliability: reliable
-            durability: transient_local
+            durability: volatile
             deadline:
               sec: 0
               nsec: 0
@@ -103,7 +103,7 @@ rosbag2_bagfile_information:
           - history: keep_last
             depth: 100
             reliability: reliable
-            durability: transient_local
+            durability: volatile
             deadline:
               sec: 0
               nsec: 0
@@ -236,21 +236,21 @@ rosbag2_bagfile_information:
   files:
     - path: samples__full_state_damaged_0.mcap
       starting_time:
-        nanoseconds_since_epoch: 1797214257279392541
+        nanoseconds_since_epoch: 1797216937925850367
       duration:
-        nanoseconds: 2911001958
+        nanoseconds: 4173011222
       message_count: 8006
     - path: samples__full_state_damaged_1.mcap
       starting_time:
-        nanoseconds_since_epoch: 1797214260200119184
+        nanoseconds_since_epoch: 1797216942111343216
       duration:
-        nanoseconds: 3167075654
+        nanoseconds: 5457894140
       message_count: 8006
     - path: samples__full_state_damaged_2.mcap
       starting_time:
-        nanoseconds_since_epoch: 1797214263402837268
+        nanoseconds_since_epoch: 1797216947581208417
       duration:
-        nanoseconds: 2760698534
+        nanoseconds: 4011096067
       message_count: 8006
   custom_data:
     campaign: samples

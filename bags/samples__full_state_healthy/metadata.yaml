@@ -2,9 +2,9 @@ rosbag2_bagfile_information:
   version: 9
   storage_identifier: mcap
   duration:
-    nanoseconds: 9182730113
+    nanoseconds: 11727840766
   starting_time:
-    nanoseconds_since_epoch: 1797214248063631898
+    nanoseconds_since_epoch: 1797216926177917977
   message_count: 24018
   topics_with_message_count:
     - topic_metadata:
@@ -12,8 +12,8 @@ rosbag2_bagfile_information:
         type: sensor_msgs/msg/JointState
         serialization_format: cdr
         offered_qos_profiles:
-          - history: keep_all
-            depth: 10
+          - history: keep_last
+            depth: 5000
             reliability: reliable
             durability: volatile
             deadline:
@@ -34,8 +34,8 @@ rosbag2_bagfile_information:
         type: sensor_msgs/msg/JointState
         serialization_format: cdr
         offered_qos_profiles:
-          - history: keep_all
-            depth: 10
+          - history: keep_last
+            depth: 5000
             reliability: reliable
             durability: volatile
             deadline:
@@ -56,8 +56,8 @@ rosbag2_bagfile_information:
         type: sensor_msgs/msg/JointState
         serialization_format: cdr
         offered_qos_profiles:
-          - history: keep_all
-            depth: 10
+          - history: keep_last
+            depth: 5000
             reliability: reliable
             durability: volatile
             deadline:
@@ -81,7 +81,7 @@ rosbag2_bagfile_information:
           - history: keep_last
             depth: 100
             reliability: reliable
-            durability: transient_local
+            durability: volatile
             deadline:
               sec: 0
               nsec: 0
@@ -103,7 +103,7 @@ rosbag2_bagfile_information:
           - history: keep_last
             depth: 100
             reliability: reliable
-            durability: transient_local
+            durability: volatile
             deadline:
               sec: 0
               nsec: 0
@@ -236,21 +236,21 @@ rosbag2_bagfile_information:
   files:
     - path: samples__full_state_healthy_0.mcap
       starting_time:
-        nanoseconds_since_epoch: 1797214248063631898
+        nanoseconds_since_epoch: 1797216926177917977
       duration:
-        nanoseconds: 3229267853
+        nanoseconds: 4017022491
       message_count: 8006
     - path: samples__full_state_healthy_1.mcap
       starting_time:
-        nanoseconds_since_epoch: 1797214251309204499
+        nanoseconds_since_epoch: 1797216930210241522
       duration:
-        nanoseconds: 3062643814
+        nanoseconds: 3784920815
       message_count: 8006
     - path: samples__full_state_healthy_2.mcap
       starting_time:
-        nanoseconds_since_epoch: 1797214254395531714
+        nanoseconds_since_epoch: 1797216934007127261
       duration:
-        nanoseconds: 2850830297
+        nanoseconds: 3898631482
       message_count: 8006
   custom_data:
     campaign: samples
