@@ -51,13 +51,19 @@ def _campaign(args) -> int:
         config = config.replace(trial=overrides)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    how = "through the node graph" if args.graph else f"offline, {args.jobs} worker(s)"
     print(f"campaign: {config.trial.trials} trials x {config.trial.samples} samples per population, "
-          f"cases {', '.join(config.control.cases)}, {args.jobs} worker(s)", file=sys.stderr)
+          f"cases {', '.join(config.control.cases)}, {how}", file=sys.stderr)
+    return run_and_report(config, out, graph=args.graph, jobs=args.jobs, domain_id=args.domain_id)
+
+
+def run_and_report(config, out: Path, graph: bool, jobs: int = 1, domain_id=None, start_nodes: bool = True) -> int:
+    """Run a campaign (offline or through the graph), write results.json and the report, print the table."""
     start = time.monotonic()
-    if args.graph:
+    if graph:
         from .driver import GraphCampaign
 
-        driver = GraphCampaign(config, out, progress=_progress_printer(sys.stderr), domain_id=args.domain_id)
+        driver = GraphCampaign(config, out, progress=_progress_printer(sys.stderr), domain_id=domain_id, start_nodes=start_nodes)
         try:
             document = driver.run()
         finally:
@@ -65,7 +71,7 @@ def _campaign(args) -> int:
         if any(codes.values()):
             print(f"sma-rig: warning: node exit codes {codes}", file=sys.stderr)
     else:
-        document = run_campaign(config, progress=_progress_printer(sys.stderr), jobs=args.jobs)
+        document = run_campaign(config, progress=_progress_printer(sys.stderr), jobs=jobs)
     document["wall_time_s"] = time.monotonic() - start
     path = out / "results.json"
     _write_json(path, document)
@@ -134,16 +140,21 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+def guarded(run, prog: str = "sma-rig") -> int:
+    """``run()``'s exit code; a user mistake is one line and exit 2, Ctrl-C exit 130."""
     try:
-        return args.run(args)
+        return run()
     except SmaError as exc:
-        print(f"sma-rig: error: {exc}", file=sys.stderr)
+        print(f"{prog}: error: {exc}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("sma-rig: interrupted", file=sys.stderr)
+        print(f"{prog}: interrupted; run the same command again to resume", file=sys.stderr)
         return 130
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    return guarded(lambda: args.run(args))
 
 
 if __name__ == "__main__":

@@ -166,14 +166,14 @@ class GraphCampaign:
         done = self.store.done_indices(label)
         measurement, process = noise_levels(self.config, mode, gain)
         damage = campaign_damage(self.config, population)
-        self._set(
-            "plant_simulator",
-            label=label,
-            population=population,
-            **{"damage.fraction": damage[1] if damage else 0.0},
-            measurement_noise_std=measurement.tolist(),
-            process_noise_std=process.tolist(),
-        )
+        plant_setup = {
+            "label": label,
+            "population": population,
+            "damage.fraction": damage[1] if damage else 0.0,
+            "measurement_noise_std": measurement.tolist(),
+            "process_noise_std": process.tolist(),
+        }
+        self._set("plant_simulator", **plant_setup)
         for index in range(trials):
             if index in done:
                 self._tick(mode, label, index, trials, skipped=True)
@@ -188,14 +188,7 @@ class GraphCampaign:
                 # DDS discovery of a restarted node finishes at the writers a little later than at its
                 # readers, which is all a heartbeat shows: back off before the next attempt
                 time.sleep(min(2.0 ** (attempt - 1), 8.0))
-                self._set(
-                    "plant_simulator",
-                    label=label,
-                    population=population,
-                    **{"damage.fraction": damage[1] if damage else 0.0},
-                    measurement_noise_std=measurement.tolist(),
-                    process_noise_std=process.tolist(),
-                )
+                self._set("plant_simulator", **plant_setup)  # a restarted plant starts from its params file
             else:
                 raise SmaError(f"{label} trial {index} failed {self.attempts} times; last: {reason}")
             self._tick(mode, label, index, trials)

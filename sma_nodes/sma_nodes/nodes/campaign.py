@@ -35,9 +35,7 @@ class CampaignParameters(Node):
 
 
 def main(args=None) -> int:
-    from ..cli import _progress_printer, _write_json, _write_report
-    from ..driver import GraphCampaign
-    from ..report.table import results_table
+    from ..cli import guarded, run_and_report
 
     rclpy.init(args=args)
     try:
@@ -51,21 +49,7 @@ def main(args=None) -> int:
         return 2
     finally:
         rclpy.try_shutdown()
-    driver = GraphCampaign(config, out, progress=_progress_printer(sys.stderr), start_nodes=start_nodes)
-    try:
-        document = driver.run()
-    except SmaError as exc:
-        print(f"campaign: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("campaign: interrupted; run it again to resume", file=sys.stderr)
-        return 130
-    finally:
-        driver.stop()
-    _write_json(out / "results.json", document)
-    print(results_table(document))
-    print(f"results in {out / 'results.json'}; report in {_write_report(document, config, out)}")
-    return 0
+    return guarded(lambda: run_and_report(config, out, graph=True, start_nodes=start_nodes), prog="campaign")
 
 
 if __name__ == "__main__":
