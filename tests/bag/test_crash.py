@@ -201,6 +201,7 @@ def test_a_resumed_recording_appends_after_the_repaired_trial(tmp_path):
     first.write("/rig/sensors", serialize_message(joint_state(0, 0)), 5_000)
     first.flush()
     first._lock.release()  # what the kernel does at SIGKILL; the file stays cut
+    (bag / "resumed_3.mcap").write_bytes(b"")  # a file killed before its header reached the disk
     second = BagWriter(bag, topics=topics_, custom_data={"population": "p"}, append=True)
     second.start_trial("c-again")
     second.write("/rig/sensors", serialize_message(joint_state(0, 0)), 9_000)
@@ -209,5 +210,6 @@ def test_a_resumed_recording_appends_after_the_repaired_trial(tmp_path):
     reopened = open_bag(bag)
     assert [(t.trial_id, t.status) for t in reopened.trials] == [("a", "ok"), ("b", "ok"), ("c", "aborted"), ("c-again", "ok")]
     assert reopened.topics["/rig/sensors"].message_count == 4
+    assert reopened.trials[-1].file == "resumed_4.mcap"  # the unrepairable leftover is stepped over
     with pytest.raises(Exception, match="population"):
         BagWriter(bag, topics=topics_, custom_data={"population": "other"}, append=True)

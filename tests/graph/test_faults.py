@@ -178,8 +178,13 @@ def test_fault_killed_nodes_are_restarted_and_the_campaign_equals_an_uninterrupt
         np.testing.assert_allclose(document["cases"]["open_loop"][population]["K_diag"], offline["cases"]["open_loop"][population]["K_diag"], rtol=0, atol=1e-12)
     np.testing.assert_array_equal(document["design"]["K"], offline["design"]["K"])
     # every bag opens, and no completed trial is missing from it
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
     lost = 0
     for label in ("design", "open_loop_healthy", "open_loop_damaged"):
+        with AnyReader([tmp_path / "run" / "bags" / f"paper__{label}"], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+            assert sum(c.msgcount for c in reader.connections if c.topic == topics.SENSORS) >= 3 * SAMPLES
         bag = open_bag(tmp_path / "run" / "bags" / f"paper__{label}")
         ok = [t for t in bag.trials if t.status == "ok"]
         assert len(ok) == 3, (label, [(t.trial_id, t.status) for t in bag.trials])
@@ -188,6 +193,22 @@ def test_fault_killed_nodes_are_restarted_and_the_campaign_equals_an_uninterrupt
     fault_tally["faults survived"] += len(kills)
     fault_tally["recorded samples lost"] += lost
     assert lost == 0
+
+
+def test_fault_realtime_plant_stops_when_the_controller_is_lost(fault_tally):
+    graph = _rig(mode="realtime", command_timeout_s=0.6)
+    graph.start()
+    try:
+        assert graph.probe.call(topics.NEW_TRIAL).success
+        wait_until(lambda: graph.plant.plant.sample >= 5, 30, "a few realtime samples")
+        graph.executor.remove_node(graph.controller)  # the controller falls silent
+        wait_until(lambda: graph.plant.info.state == "aborted", 30, "the plant to give up")
+        assert "deadlines missed in a row" in graph.plant.info.note and graph.plant.missed_deadlines >= 3
+        assert np.all(graph.plant.plant.state == 0.0)  # at rest, no force
+    finally:
+        graph.executor.add_node(graph.controller)
+        graph.close()
+    fault_tally["faults survived"] += 1
 
 
 def _mid_trial(driver):

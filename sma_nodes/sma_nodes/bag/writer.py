@@ -283,8 +283,9 @@ class BagWriter:
         extra = _trial_record_info(info, "start_trial")
         index = len(self._files)
         path = self._dir / f"{self._name}_{index}.mcap"
-        if path.exists():
-            raise BagError(f"{path} already exists")
+        while path.exists():  # a resumed bag can hold a file a crash left too short to repair
+            index += 1
+            path = self._dir / f"{self._name}_{index}.mcap"
         stream = open(path, "xb")
         try:
             mcap = make_writer(stream, self._chunk_size, self._compression)

@@ -71,7 +71,7 @@ class PlantSimulator(Node):
             "process_noise_std": ([0.0], "absolute force noise std per actuator; [0.0]: from sensors.*"),
             "max_displacement": (100.0, "interlock: largest |z| in m before the trial is stopped"),
             "max_force": (1000.0, "interlock: largest commanded |u| in N before the trial is stopped"),
-            "command_timeout_s": (5.0, "lockstep: wall time without the next command before the trial is aborted"),
+            "command_timeout_s": (5.0, "wall time without commands (lockstep) or of missed deadlines in a row (realtime) before the trial is aborted"),
         }
         for name, (default, doc) in own.items():
             self.declare_parameter(name, default, ParameterDescriptor(description=doc, read_only=name == "rig_id"))
@@ -98,6 +98,7 @@ class PlantSimulator(Node):
         self._last_sample_wall = time.monotonic()
         steady_timer(self, 0.2, self._watchdog)
         self.missed_deadlines = 0
+        self._missed_in_a_row = 0
         self.diagnostics = Diagnostics(self, lambda: {**{f"rejected_{k}": v for k, v in self.rejected.counts.items()}, "interlock_trips": self.trips, "missed_deadlines": self.missed_deadlines}, [commands])
 
     # --- parameters -------------------------------------------------------
@@ -236,8 +237,14 @@ class PlantSimulator(Node):
     def _on_tick(self):
         if self._pending is None:
             self.missed_deadlines += 1
+            self._missed_in_a_row += 1
             if self.missed_deadlines == 1 or self.missed_deadlines % 50 == 0:
                 self.get_logger().warning(f"{self.missed_deadlines} command deadline(s) missed; holding the last command")
+            periods = self.get_parameter("command_timeout_s").value * self.info.rate_hz
+            if self._missed_in_a_row >= periods:
+                return self._trip(f"{self._missed_in_a_row} command deadlines missed in a row (controller lost?)")
+        else:
+            self._missed_in_a_row = 0
         self._pending = None
         self._advance(self._held)
 

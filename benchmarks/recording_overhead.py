@@ -1,0 +1,108 @@
+"""Benchmark of recording and replay through the node graph (prints, asserts nothing).
+
+    .venv/bin/python benchmarks/recording_overhead.py [--samples N] [--trials N]
+
+1. The lockstep loop (plant, controller and identifier as processes, open
+   loop) without and with the identifier recording bags: samples/s from the
+   trial's ``running`` to its ``complete`` announcement, and the slowdown.
+2. The recorded bag: size per trial and messages per trial.
+3. Replay: ``bag_replay`` at ``rate:=0`` into a subscriber in this process,
+   messages/s from the first to the last message received.
+"""
+
+import os
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+
+import argparse  # noqa: E402
+import statistics  # noqa: E402
+import tempfile  # noqa: E402
+import time  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+
+from sma_msgs_py import topics  # noqa: E402
+from sma_msgs_py.convert import read_trial  # noqa: E402
+from sma_nodes.bag import open_bag  # noqa: E402
+from sma_nodes.graph import InProcessGraph, RigClient, wait_until  # noqa: E402
+from sma_nodes.processes import start_node, write_params_file  # noqa: E402
+
+PARAMS = Path(__file__).resolve().parents[1] / "sma_nodes" / "sma_nodes" / "config" / "paper_params.yaml"
+
+
+def lockstep(samples, trials, record_dir, domain, work):
+    overrides = {"identifier": {"record_dir": str(record_dir), "campaign": "bench"}} if record_dir else {}
+    params = write_params_file(work / f"p{domain}.yaml", {"trial.samples": samples}, overrides)
+    env = {**os.environ, "ROS_DOMAIN_ID": str(domain)}
+    processes = [start_node(n, (PARAMS, params), env=env, log=open(work / f"{n}{domain}.log", "w")) for n in ("plant_simulator", "sma_controller", "identifier")]
+    graph = InProcessGraph(domain)
+    client = graph.add(RigClient)
+    events = []
+    client.create_subscription(DiagnosticArray, topics.TRIAL, lambda m: events.append((time.monotonic(), read_trial(m))), topics.EVENT_QOS)
+    graph.start()
+    try:
+        wait_until(lambda: client.count_subscribers(topics.SENSORS) >= 2 and client.count_subscribers(topics.EXCITATION) >= 1 and client.count_subscribers(topics.ACTUATOR) >= 1, 60, "the graph")
+        rates = []
+        for _ in range(trials):
+            trial = int(client.call(topics.NEW_TRIAL).message)
+            wait_until(lambda: any(i.trial == trial and i.state == "complete" for _, i in events), 600, "the trial")
+            start = next(t for t, i in events if i.trial == trial and i.state == "running")
+            end = next(t for t, i in events if i.trial == trial and i.state == "complete")
+            rates.append(samples / (end - start))
+        if record_dir:
+            wait_until(lambda: any(open_bag(p).trials for p in record_dir.iterdir()) if record_dir.exists() and any(record_dir.iterdir()) else False, 60, "the bag")
+    finally:
+        for p in processes:
+            p.stop()
+        graph.close()
+    return rates
+
+
+def replay(bag, domain):
+    from sma_nodes.nodes.bag_replay import BagReplay
+
+    graph = InProcessGraph(domain)
+    client = graph.add(RigClient)
+    arrivals = []
+    client.create_subscription(JointState, topics.SENSORS, lambda m: arrivals.append(time.monotonic()), topics.STREAM_QOS)
+    client.create_subscription(JointState, topics.EXCITATION, lambda m: arrivals.append(time.monotonic()), topics.STREAM_QOS)
+    client.create_subscription(JointState, topics.ACTUATOR, lambda m: arrivals.append(time.monotonic()), topics.STREAM_QOS)
+    replayer = graph.add(BagReplay, {"bag": str(bag), "rate": 0.0, "wait_for_subscribers": 1, "topics": [topics.SENSORS, topics.EXCITATION, topics.ACTUATOR]})
+    graph.start()
+    try:
+        wait_until(replayer.done.is_set, 600, "the replay")
+        expected = replayer.published
+        wait_until(lambda: len(arrivals) >= expected, 60, "every replayed message")
+    finally:
+        graph.close()
+    return expected / (max(arrivals) - min(arrivals))
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--samples", type=int, default=4000)
+    parser.add_argument("--trials", type=int, default=3)
+    args = parser.parse_args(argv)
+    base = 150 + os.getpid() % 40
+    with tempfile.TemporaryDirectory() as tmp:
+        work = Path(tmp)
+        plain = lockstep(args.samples, args.trials, None, base, work)
+        recorded = lockstep(args.samples, args.trials, work / "bags", base + 1, work)
+        bag = next((work / "bags").iterdir())
+        opened = open_bag(bag)
+        sizes = [f.path.stat().st_size for f in opened.files]
+        counts = [t.message_count for t in opened.trials]
+        replay_rate = replay(bag, base + 2)
+    slow = 1 - statistics.median(recorded) / statistics.median(plain)
+    print(f"lockstep, 3 processes, {args.samples} samples x {args.trials} trials: "
+          f"{statistics.median(plain):.0f} samples/s without recording, {statistics.median(recorded):.0f} with; slowdown {100 * slow:.1f} %")
+    print(f"bag: {statistics.mean(sizes) / 1e6:.2f} MB and {statistics.mean(counts):.0f} messages per {args.samples}-sample trial "
+          f"({statistics.mean(sizes) / args.samples:.0f} B per sample)")
+    print(f"replay (bag_replay rate:=0, 3 sample topics, to a subscriber in another node): {replay_rate:.0f} messages/s")
+
+
+if __name__ == "__main__":
+    main()
