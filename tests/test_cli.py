@@ -32,7 +32,7 @@ def test_campaign_writes_results_and_prints_the_table(tmp_path):
     np.testing.assert_allclose(identified, true, atol=0.05)  # 2,000-sample records
     assert np.all((true > 0.02 * 10) & (true < 0.1 * 20))
     assert "K33" in run.stdout and "open_loop" in run.stdout and "results in" in run.stdout
-    assert "trial   3/3" in run.stderr
+    assert "trial   3/3" in run.stderr and "[####################]  15/15" in run.stderr
     assert not (tmp_path / "out" / "results.json.partial").exists()
 
 

@@ -24,8 +24,10 @@ def _progress_printer(stream):
     interactive = stream.isatty()
     last = {"line": 0.0}
 
-    def show(case, population, trial, trials, rate, eta):
-        text = f"{case:>10} {population:<8} trial {trial:>3}/{trials:<3} {rate:9.0f} samples/s  ETA {eta:5.0f} s"
+    def show(case, population, trial, trials, rate, eta, done, total):
+        filled = round(20 * done / total)
+        text = (f"[{'#' * filled}{'.' * (20 - filled)}] {done:>3}/{total} | {case:>10} {population:<8} "
+                f"trial {trial:>3}/{trials:<3} | {rate:6.0f} samples/s | ETA {eta // 60:3.0f} min {eta % 60:02.0f} s")
         if interactive:
             stream.write("\r" + text)
             if trial == trials:

@@ -62,7 +62,7 @@ class GraphCampaign:
     out : path
         Campaign directory: ``bags/``, ``trials/``, ``logs/``, ``results.json``.
     progress : callable, optional
-        ``progress(case, population, trial, trials, samples_per_s, eta_s)``.
+        ``progress(case, population, trial, trials, samples_per_s, eta_s, done, total)``.
     start_nodes : bool
         Start the three nodes as processes (else drive nodes already running).
     domain_id : int, optional
@@ -240,7 +240,7 @@ class GraphCampaign:
             elapsed = max(time.monotonic() - self._start, 1e-9)
             rate = self._done_samples / elapsed
             eta = (self._total - self._finished) * (elapsed / self._ran if self._ran else 0.0)
-            self.progress(case, label.split("/")[-1], index + 1, trials, rate, eta)
+            self.progress(case, label.split("/")[-1], index + 1, trials, rate, eta, self._finished, self._total)
 
     def run(self) -> dict:
         """Run (or resume) the campaign; returns the ``results.json`` document."""

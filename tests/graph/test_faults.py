@@ -154,7 +154,7 @@ def test_fault_killed_nodes_are_restarted_and_the_campaign_equals_an_uninterrupt
         wait_until(lambda: _mid_trial(driver), 60, "the next trial under way")
         os.kill(driver.processes[target].pid, signal.SIGKILL)
 
-    def progress(case, population, trial, trials, rate, eta):
+    def progress(case, population, trial, trials, rate, eta, done, total):
         # after the first design trial kill the controller, after the first healthy one the identifier
         target = {("design", 1): "sma_controller", ("healthy", 1): "identifier"}.get((population, trial))
         if target is not None and target not in kills:

@@ -207,7 +207,7 @@ def compare_populations(healthy: dict, present: dict) -> dict:
 
 
 class _Progress:
-    """Calls ``callback(case, population, done, total, samples_per_s, eta_s)``."""
+    """Calls ``callback(case, population, trial, trials, samples_per_s, eta_s, done, total)``."""
 
     def __init__(self, callback, total_trials, samples):
         self.callback, self.total, self.samples = callback, total_trials, samples
@@ -220,7 +220,7 @@ class _Progress:
         elapsed = max(time.monotonic() - self.start, 1e-9)
         rate = self.done * self.samples / elapsed
         eta = (self.total - self.done) * elapsed / self.done
-        self.callback(case, population, index, size, rate, eta)
+        self.callback(case, population, index, size, rate, eta, self.done, self.total)
 
 
 def _run_population(pool, config, mode, gain, population, noise, progress, case):
@@ -241,8 +241,8 @@ def run_campaign(config: CampaignConfig, progress=None, jobs: int = 1) -> dict:
     ----------
     config : CampaignConfig
     progress : callable, optional
-        ``progress(case, population, trial, trials, samples_per_s, eta_s)``
-        after every trial.
+        ``progress(case, population, trial, trials, samples_per_s, eta_s, done, total)``
+        after every trial (``done`` of ``total`` trials of the whole campaign).
     jobs : int
         Worker processes for the trials (results do not depend on it).
 
