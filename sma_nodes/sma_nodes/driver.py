@@ -127,17 +127,27 @@ class GraphCampaign:
                 self._heard[status.name[4:]] = (time.monotonic(), {kv.key: kv.value for kv in status.values})
 
     def _wait_for_graph(self, timeout=60.0):
-        """Every node's subscriptions matched: a sample published now reaches all of them."""
-        c = self.client
-        wanted = (
-            ("the controller and identifier on the sensors", lambda: c.count_subscribers(topics.SENSORS) >= 2),
-            ("the identifier on the excitation", lambda: c.count_subscribers(topics.EXCITATION) >= 1),
-            ("the plant on the actuator commands", lambda: c.count_subscribers(topics.ACTUATOR) >= 1),
-            ("the controller and identifier on the trial announcements", lambda: c.count_subscribers(topics.TRIAL) >= 2),
-            ("the identifier's design service", lambda: c.count_publishers(topics.DESIGNED_GAIN) >= 1),
-        )
-        for what, ready in wanted:
-            wait_until(lambda: self._check_alive() and ready(), timeout, what)
+        """Every node connected, as its own heartbeat on ``/diagnostics`` says.
+
+        Readers matched at the plant's and the controller's writers, and no
+        node with an unmatched subscription: a sample published now reaches
+        every node. (Graph counts seen from here are not enough: a writer
+        matches a new reader a little after the reader is discovered.)
+        """
+        wanted = {
+            "plant_simulator": {"readers_sensors": 2, "readers_trial": 2},
+            "sma_controller": {"readers_excitation": 1, "readers_commands": 1},
+            "identifier": {},
+        }
+
+        def connected(name):
+            values = self._heard.get(name, (0.0, {}))[1]
+            if values.get("unmatched_inputs") != "0":
+                return False
+            return all(int(values.get(key, 0)) >= count for key, count in wanted[name].items())
+
+        for name in wanted:
+            wait_until(lambda: self._check_alive() and connected(name), timeout, f"{name} to connect (its /diagnostics heartbeat)")
 
     # --- driving ------------------------------------------------------------------
     def _set(self, node, **values):

@@ -19,7 +19,7 @@ from .core.structure import Structure
 
 __all__ = ["ReadyTrial", "TrialBook", "trial_of"]
 
-_EARLY_LIMIT = 1000  # samples kept per unannounced trial
+_EARLY_LIMIT = 1000  # samples kept per trial whose announcement is late
 
 
 @dataclass
@@ -78,6 +78,10 @@ class TrialBook:
             return []
         if trial is None:
             if info.state != "running":
+                if self._early.pop(info.trial, None) is not None:
+                    # its samples came, its start announcement did not: it cannot be trusted
+                    self.discarded.append((info, "its start announcement was not received"))
+                    self.rejected("unannounced", f"trial {info.trial} ended but its start was never announced here")
                 return []
             # a plant runs one trial at a time: one still running was cut off (a restarted plant)
             for other_id, other in list(self._open.items()):

@@ -44,10 +44,11 @@ class Diagnostics:
     when sim time stands still.
     """
 
-    def __init__(self, node, counters, inputs=()):
+    def __init__(self, node, counters, inputs=(), outputs=()):
         self._node = node
         self._counters = counters
         self._inputs = list(inputs)
+        self._outputs = dict(outputs)  # name -> publisher
         self._publisher = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
         steady_timer(node, 1.0, self.publish)
 
@@ -57,7 +58,9 @@ class Diagnostics:
         values["unmatched_inputs"] = sum(s.get_publisher_count() == 0 for s in self._inputs)
         level = DiagnosticStatus.WARN if any(values.values()) else DiagnosticStatus.OK
         status = DiagnosticStatus(level=level, name=f"rig/{self._node.get_name()}", message=f"{sum(values.values())} fault(s) counted")
-        status.values = [KeyValue(key=k, value=str(v)) for k, v in sorted(values.items())]
+        # readers matched at this node's writers: what a driver must wait for before publishing matters
+        readers = {f"readers_{name}": p.get_subscription_count() for name, p in self._outputs.items()}
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in sorted({**values, **readers}.items())]
         self._publisher.publish(DiagnosticArray(status=[status]))
 
 

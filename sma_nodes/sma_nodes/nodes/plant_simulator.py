@@ -99,7 +99,7 @@ class PlantSimulator(Node):
         steady_timer(self, 0.2, self._watchdog)
         self.missed_deadlines = 0
         self._missed_in_a_row = 0
-        self.diagnostics = Diagnostics(self, lambda: {**{f"rejected_{k}": v for k, v in self.rejected.counts.items()}, "interlock_trips": self.trips, "missed_deadlines": self.missed_deadlines}, [commands])
+        self.diagnostics = Diagnostics(self, lambda: {**{f"rejected_{k}": v for k, v in self.rejected.counts.items()}, "interlock_trips": self.trips, "missed_deadlines": self.missed_deadlines}, [commands], {"sensors": self._sensor_pub, "trial": self._trial_pub})
 
     # --- parameters -------------------------------------------------------
     def _validate_own(self, parameters) -> SetParametersResult:

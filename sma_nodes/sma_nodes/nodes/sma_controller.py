@@ -67,7 +67,7 @@ class SmaController(Node):
         self.stepper = None
         self._early = []  # samples of a trial whose announcement has not arrived yet
         self.rejected = Rejections(self.get_logger(), "sensor samples")
-        self.diagnostics = Diagnostics(self, lambda: {f"rejected_{k}": v for k, v in self.rejected.counts.items()}, inputs)
+        self.diagnostics = Diagnostics(self, lambda: {f"rejected_{k}": v for k, v in self.rejected.counts.items()}, inputs, {"excitation": self._excitation_pub, "commands": self._command_pub})
         self._publish_active_gain()
 
     # --- gain ---------------------------------------------------------------
