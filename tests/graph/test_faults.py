@@ -111,6 +111,7 @@ def test_fault_lossy_link_gives_a_gap_that_is_never_identified(fault_tally, tmp_
         info, reason = graph.identifier.book.discarded[0]
         assert reason == f"gap: samples missing {{'measured': {len(dropped)}}}" and len(dropped) == 15
         assert "open_loop/healthy" not in graph.identifier.populations
+        wait_until(lambda: any(tmp_path.glob("open_loop_healthy/invalid_*.json")), 10, "the invalid marker")
         assert json.loads(next(tmp_path.glob("open_loop_healthy/invalid_*.json")).read_text())["reason"] == reason
         wait_until(lambda: _diagnostics(graph.probe, "identifier").get("discarded_trials") == 1, 10, "the identifier's /diagnostics")
     finally:
