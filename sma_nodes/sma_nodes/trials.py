@@ -17,7 +17,7 @@ from .core.assembly import TrialAssembler
 from .core.errors import SmaError
 from .core.structure import Structure
 
-__all__ = ["ReadyTrial", "TrialBook", "trial_of"]
+__all__ = ["ReadyTrial", "TrialBook", "trial_of", "trial_of_cdr"]
 
 _EARLY_LIMIT = 1000  # samples kept per trial whose announcement is late
 
@@ -175,6 +175,21 @@ class TrialBook:
     def incomplete(self) -> list:
         """Announced trials still waiting, with their missing sample counts."""
         return [(t.info, t.assembler.missing()) for t in self._open.values()]
+
+
+def trial_of_cdr(data: bytes):
+    """The trial id in a serialized (CDR) stamped message's frame_id key, or None.
+
+    A ``std_msgs/Header`` leads the message: encapsulation (4 bytes), stamp
+    (8), then frame_id as a length-prefixed string; read without decoding the rest.
+    """
+    try:
+        order = "little" if data[1] == 1 else "big"
+        length = int.from_bytes(data[12:16], order)
+        key = bytes(data[16 : 16 + length - 1]).decode("ascii")
+        return int(key.rsplit("/", 2)[1])
+    except (IndexError, ValueError, UnicodeDecodeError):
+        return None
 
 
 def trial_of(msg):

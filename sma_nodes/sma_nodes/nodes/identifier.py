@@ -35,7 +35,7 @@ from ..core.errors import SmaError
 from ..core.structure import Structure
 from ..recorder import RECORDED_QOS, TrialRecorder
 from ..results import ResultStore
-from ..trials import TrialBook, trial_of
+from ..trials import TrialBook, trial_of, trial_of_cdr
 from .common import Diagnostics, Rejections, run_node, steady_timer
 from .parameters import ConfigParameters
 
@@ -96,14 +96,15 @@ class Identifier(Node):
         record_dir = self.get_parameter("record_dir").value
         if record_dir:
             self.recorder = TrialRecorder(record_dir, self.get_parameter("campaign").value, self.rig_id, self.get_logger())
-            # topics the identifier records but does not use
+            # topics the identifier records but does not use: taken serialized, never decoded
             for msg_type, topic in ((JointState, topics.ACTUATOR), (Clock, topics.CLOCK), (Float64MultiArray, topics.DESIGNED_GAIN)):
-                self.create_subscription(msg_type, topic, self._recording(topic, None), RECORDED_QOS[topic])
+                self.create_subscription(msg_type, topic, self._recording(topic, None), RECORDED_QOS[topic], raw=True)
 
     def _recording(self, topic, callback):
         def receive(msg):
             if self.recorder is not None:
-                self.recorder.record(topic, msg, time.time_ns(), trial_of(msg))
+                key = trial_of_cdr(msg) if topic == topics.ACTUATOR else None if isinstance(msg, bytes) else trial_of(msg)
+                self.recorder.record(topic, msg, time.time_ns(), key)
             if callback is not None:
                 callback(msg)
 
