@@ -23,14 +23,11 @@ from sma_nodes.offline import identify_bags
 from sma_nodes.processes import start_node, write_params_file
 from sma_nodes.recorder import bag_name
 
-from ..graph.harness import InProcessGraph, Probe, fresh_domain, wait_until
+from ..graph.harness import SAMPLE_STREAMS, InProcessGraph, Probe, fresh_domain, wait_until
 
 SAMPLES = 1500
 INPUTS = [topics.TRIAL, topics.TRUTH, topics.ACTIVE_GAIN, topics.SENSORS, topics.EXCITATION, topics.CLOCK]
-PUBLISHED = [
-    (JointState, topics.SENSORS, topics.STREAM_QOS),
-    (JointState, topics.EXCITATION, topics.STREAM_QOS),
-    (JointState, topics.ACTUATOR, topics.STREAM_QOS),
+PUBLISHED = SAMPLE_STREAMS + [
     (Clock, topics.CLOCK, topics.CLOCK_QOS),
     (DiagnosticArray, topics.TRIAL, topics.EVENT_QOS),
     (Float64MultiArray, topics.TRUTH, topics.EVENT_QOS),

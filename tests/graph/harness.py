@@ -4,10 +4,20 @@ import itertools
 import os
 import time
 
+from sensor_msgs.msg import JointState
+
+from sma_msgs_py import topics
 from sma_nodes.graph import InProcessGraph as _Graph
 from sma_nodes.graph import RigClient, wait_until
 
-__all__ = ["fresh_domain", "wait_until", "Probe", "InProcessGraph"]
+__all__ = ["SAMPLE_STREAMS", "fresh_domain", "wait_until", "Probe", "InProcessGraph"]
+
+#: Probe subscriptions to the three sample streams (sensors, excitation, actuator commands).
+SAMPLE_STREAMS = [
+    (JointState, topics.SENSORS, topics.STREAM_QOS),
+    (JointState, topics.EXCITATION, topics.STREAM_QOS),
+    (JointState, topics.ACTUATOR, topics.STREAM_QOS),
+]
 
 _domains = itertools.count()
 

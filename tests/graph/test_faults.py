@@ -11,7 +11,6 @@ import signal
 import threading
 
 import numpy as np
-import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 
@@ -59,7 +58,6 @@ def test_fault_malformed_and_foreign_samples_are_rejected_counted_and_reported(f
     try:
         wait_until(lambda: sensors.get_subscription_count() >= 3 and commands.get_subscription_count() >= 1, 10, "the stranger to connect")
         bad = []
-        good = sensor_message(SampleKey("rig", 1, 0), 0, np.zeros(6))
         nan = sensor_message(SampleKey("rig", 1, 1), 0, np.zeros(6)); nan.position[0] = math.nan
         short = sensor_message(SampleKey("rig", 1, 2), 0, np.zeros(6)); short.velocity = [0.0]
         names = sensor_message(SampleKey("rig", 1, 3), 0, np.zeros(6)); names.name = ["a", "b", "c"]

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-from sensor_msgs.msg import JointState
 from diagnostic_msgs.msg import DiagnosticArray
 
 from sma_msgs_py import topics
@@ -15,7 +14,7 @@ from sma_nodes.nodes.identifier import Identifier
 from sma_nodes.nodes.plant_simulator import PlantSimulator
 from sma_nodes.nodes.sma_controller import SmaController
 
-from .harness import InProcessGraph, Probe, wait_until
+from .harness import SAMPLE_STREAMS, InProcessGraph, Probe, wait_until
 
 SAMPLES, SEED = 1500, 11
 CONFIG = CampaignConfig().replace(trial={"samples": SAMPLES, "seed": SEED})
@@ -30,10 +29,7 @@ def rig():
     graph.identifier = graph.add(Identifier)
     graph.probe = graph.add(
         Probe,
-        subscriptions=[
-            (JointState, topics.SENSORS, topics.STREAM_QOS),
-            (JointState, topics.EXCITATION, topics.STREAM_QOS),
-            (JointState, topics.ACTUATOR, topics.STREAM_QOS),
+        subscriptions=SAMPLE_STREAMS + [
             (DiagnosticArray, topics.DAMAGE_REPORT, topics.REPORT_QOS),
         ],
     )

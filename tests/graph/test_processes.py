@@ -7,7 +7,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
-from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from sma_msgs_py import topics
@@ -16,7 +15,7 @@ from sma_nodes.core.campaign import noise_levels, run_population_trial
 from sma_nodes.core.config import CampaignConfig
 from sma_nodes.processes import start_node, write_params_file
 
-from .harness import InProcessGraph, Probe, fresh_domain, wait_until
+from .harness import SAMPLE_STREAMS, InProcessGraph, Probe, fresh_domain, wait_until
 
 PARAMS = Path(__file__).resolve().parents[2] / "sma_nodes" / "sma_nodes" / "config" / "paper_params.yaml"
 NODES = ("plant_simulator", "sma_controller", "identifier")
@@ -44,10 +43,7 @@ class Rig:
     def _connect(self):
         self.probe = self.graph.add(
             Probe,
-            subscriptions=[
-                (JointState, topics.SENSORS, topics.STREAM_QOS),
-                (JointState, topics.EXCITATION, topics.STREAM_QOS),
-                (JointState, topics.ACTUATOR, topics.STREAM_QOS),
+            subscriptions=SAMPLE_STREAMS + [
                 (Float64MultiArray, topics.IDENTIFIED, topics.REPORT_QOS),
                 (DiagnosticArray, topics.DAMAGE_REPORT, topics.REPORT_QOS),
             ],

@@ -181,12 +181,11 @@ class BagWriter:
         self._trials: list = []
         self._trial: Optional[_Trial] = None
         self._closed = False
-        resumed = None
         if self._dir.exists():
             if not self._dir.is_dir():
                 raise BagError(f"{self._dir} exists and is not a directory")
             if append and (self._dir / METADATA_FILE).is_file():
-                resumed = self._resume()
+                self._resume()
             elif any(self._dir.iterdir()):
                 raise BagError(f"{self._dir} already exists and is not empty; "
                                "a bag is never written over another")
@@ -217,7 +216,6 @@ class BagWriter:
             topic.entry.message_count = counts[topic.entry.name]
         self._files = list(bag.metadata.files)
         self._trials = list(bag.trials)
-        return bag
 
     # --- set-up -----------------------------------------------------------------
 

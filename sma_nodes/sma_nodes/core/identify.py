@@ -2,8 +2,6 @@
 
 from dataclasses import dataclass, field
 
-import numpy as np
-
 from .cbsi import SecondOrderModel, cbsi
 from .era import EraResult, EraSettings, robust_era
 from .errors import IdentificationError
