@@ -1,10 +1,11 @@
 """Benchmark of recording and replay through the node graph (prints, asserts nothing).
 
-    .venv/bin/python benchmarks/recording_overhead.py [--samples N] [--trials N]
+    .venv/bin/python benchmarks/recording_overhead.py [--samples N] [--trials N] [--rounds N]
 
 1. The lockstep loop (plant, controller and identifier as processes, open
    loop) without and with the identifier recording bags: samples/s from the
-   trial's ``running`` to its ``complete`` announcement, and the slowdown.
+   trial's ``running`` to its ``complete`` announcement, the slowdown, and
+   each node's CPU time per sample (from ``/proc``).
 2. The recorded bag: size per trial and messages per trial.
 3. Replay: ``bag_replay`` at ``rate:=0`` into a subscriber in this process,
    messages/s from the first to the last message received.
@@ -30,35 +31,49 @@ from sma_nodes.bag import open_bag  # noqa: E402
 from sma_nodes.graph import InProcessGraph, RigClient, wait_until  # noqa: E402
 from sma_nodes.processes import start_node, write_params_file  # noqa: E402
 
+NODES = ("plant_simulator", "sma_controller", "identifier")
 PARAMS = Path(__file__).resolve().parents[1] / "sma_nodes" / "sma_nodes" / "config" / "paper_params.yaml"
 
 
+def cpu_seconds(pid):
+    """User plus system CPU time of a process and all its threads."""
+    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def lockstep(samples, trials, record_dir, domain, work):
+    """Samples/s of each trial after a warm-up one, and each node's CPU time per sample over them."""
     overrides = {"identifier": {"record_dir": str(record_dir), "campaign": "bench"}} if record_dir else {}
     params = write_params_file(work / f"p{domain}.yaml", {"trial.samples": samples}, overrides)
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain)}
-    processes = [start_node(n, (PARAMS, params), env=env, log=open(work / f"{n}{domain}.log", "w")) for n in ("plant_simulator", "sma_controller", "identifier")]
+    processes = [start_node(n, (PARAMS, params), env=env, log=open(work / f"{n}{domain}.log", "w")) for n in NODES]
     graph = InProcessGraph(domain)
     client = graph.add(RigClient)
     events = []
     client.create_subscription(DiagnosticArray, topics.TRIAL, lambda m: events.append((time.monotonic(), read_trial(m))), topics.EVENT_QOS)
     graph.start()
     try:
-        wait_until(lambda: client.count_subscribers(topics.SENSORS) >= 2 and client.count_subscribers(topics.EXCITATION) >= 1 and client.count_subscribers(topics.ACTUATOR) >= 1, 60, "the graph")
+        # a recording identifier reads the commands too
+        client.wait_connected({"plant_simulator": {"sensors": 2, "trial": 2}, "sma_controller": {"excitation": 1, "commands": 1 + bool(record_dir)}, "identifier": {}})
         rates = []
-        for _ in range(trials):
+        for k in range(trials + 1):
+            if k == 1:
+                cpu = [cpu_seconds(p.pid) for p in processes]
             trial = int(client.call(topics.NEW_TRIAL).message)
             wait_until(lambda: any(i.trial == trial and i.state == "complete" for _, i in events), 600, "the trial")
             start = next(t for t, i in events if i.trial == trial and i.state == "running")
             end = next(t for t, i in events if i.trial == trial and i.state == "complete")
-            rates.append(samples / (end - start))
+            if k:
+                rates.append(samples / (end - start))
+        cpu = {p.name: (cpu_seconds(p.pid) - c) / (samples * trials) for p, c in zip(processes, cpu)}
         if record_dir:
-            wait_until(lambda: any(open_bag(p).trials for p in record_dir.iterdir()) if record_dir.exists() and any(record_dir.iterdir()) else False, 60, "the bag")
+            # every trial's file is closed once its identification is in
+            wait_until(lambda: sum(len(open_bag(p).trials) for p in record_dir.iterdir()) == trials + 1 if record_dir.exists() else False, 60, "the bag")
     finally:
         for p in processes:
             p.stop()
         graph.close()
-    return rates
+    return rates, cpu
 
 
 def replay(bag, domain):
@@ -84,21 +99,29 @@ def replay(bag, domain):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=4000)
-    parser.add_argument("--trials", type=int, default=3)
+    parser.add_argument("--trials", type=int, default=4, help="measured trials per graph, after one warm-up trial")
+    parser.add_argument("--rounds", type=int, default=2, help="graphs without and with recording, alternated")
     args = parser.parse_args(argv)
     base = 150 + os.getpid() % 40
+    runs = {False: [], True: []}
     with tempfile.TemporaryDirectory() as tmp:
         work = Path(tmp)
-        plain = lockstep(args.samples, args.trials, None, base, work)
-        recorded = lockstep(args.samples, args.trials, work / "bags", base + 1, work)
-        bag = next((work / "bags").iterdir())
+        for round_ in range(args.rounds):
+            for recording in (False, True):
+                domain = base + 2 * round_ + recording
+                runs[recording].append(lockstep(args.samples, args.trials, work / f"bags{round_}" if recording else None, domain, work))
+        bag = next((work / "bags0").iterdir())
         opened = open_bag(bag)
         sizes = [f.path.stat().st_size for f in opened.files]
         counts = [t.message_count for t in opened.trials]
-        replay_rate = replay(bag, base + 2)
-    slow = 1 - statistics.median(recorded) / statistics.median(plain)
-    print(f"lockstep, 3 processes, {args.samples} samples x {args.trials} trials: "
-          f"{statistics.median(plain):.0f} samples/s without recording, {statistics.median(recorded):.0f} with; slowdown {100 * slow:.1f} %")
+        replay_rate = replay(bag, base + 2 * args.rounds)
+    rate = {r: statistics.median(x for rates, _ in runs[r] for x in rates) for r in runs}
+    print(f"lockstep, 3 processes, {args.samples} samples x {args.trials} trials x {args.rounds} graphs each (after a warm-up trial): "
+          f"median {rate[False]:.0f} samples/s without recording, {rate[True]:.0f} with; slowdown {100 * (1 - rate[True] / rate[False]):.1f} %")
+    for recording in runs:
+        rates = ", ".join(f"{x:.0f}" for rates, _ in runs[recording] for x in rates)
+        cpu = ", ".join(f"{n} {1e6 * statistics.mean(c[n] for _, c in runs[recording]):.0f}" for n in NODES)
+        print(f"  {'with' if recording else 'without'} recording: trials {rates} samples/s; CPU per sample (us): {cpu}")
     print(f"bag: {statistics.mean(sizes) / 1e6:.2f} MB and {statistics.mean(counts):.0f} messages per {args.samples}-sample trial "
           f"({statistics.mean(sizes) / args.samples:.0f} B per sample)")
     print(f"replay (bag_replay rate:=0, 3 sample topics, to a subscriber in another node): {replay_rate:.0f} messages/s")

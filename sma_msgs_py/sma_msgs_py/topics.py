@@ -20,11 +20,13 @@ __all__ = [
     "NEW_TRIAL",
     "DESIGN_GAIN",
     "STREAM_QOS",
+    "BEST_EFFORT_STREAM_QOS",
     "LATCHED_QOS",
     "EVENT_QOS",
     "REPORT_QOS",
     "CLOCK_QOS",
     "TOPIC_TYPES",
+    "SAMPLE_TOPICS",
 ]
 
 #: ``sensor_msgs/JointState``: noisy displacement (position) and velocity of every mass.
@@ -60,6 +62,12 @@ DESIGN_GAIN = "/rig/identifier/design_gain"
 STREAM_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=5000, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE
 )
+#: For a subscriber on a lossy link (Wi-Fi, a congested network) that would
+#: rather lose a sample than hold up the writer; it matches the reliable
+#: writers too. A trial with a lost sample has a gap and is never identified.
+BEST_EFFORT_STREAM_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=5000, reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE
+)
 #: State a late joiner must still get: the active and designed gains.
 LATCHED_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
@@ -91,3 +99,6 @@ TOPIC_TYPES = {
     DAMAGE_REPORT: "diagnostic_msgs/msg/DiagnosticArray",
     CLOCK: "rosgraph_msgs/msg/Clock",
 }
+
+#: The topics whose messages carry a sample key ``<rig>/<trial>/<index>`` in ``header.frame_id``.
+SAMPLE_TOPICS = (SENSORS, EXCITATION, ACTUATOR)

@@ -24,7 +24,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray
 
 from sma_msgs_py import topics
 
@@ -37,6 +36,11 @@ from .processes import start_node, write_params_file
 from .results import ResultStore
 
 __all__ = ["GraphCampaign", "node_parameters"]
+
+
+class _NodeDied(Exception):
+    """A node process of the campaign died (its message says which)."""
+
 
 NODES = ("plant_simulator", "sma_controller", "identifier")
 
@@ -121,37 +125,23 @@ class GraphCampaign:
         self.processes.clear()
         return codes
 
-    def _on_diagnostics(self, msg):
-        for status in msg.status:
-            if status.name.startswith("rig/"):
-                self._heard[status.name[4:]] = (time.monotonic(), {kv.key: kv.value for kv in status.values})
-
     def _wait_for_graph(self, timeout=60.0):
         """Every node connected, as its own heartbeat on ``/diagnostics`` says.
 
         Readers matched at the plant's and the controller's writers, and no
         node with an unmatched subscription: a sample published now reaches
-        every node. (Graph counts seen from here are not enough: a writer
-        matches a new reader a little after the reader is discovered.)
+        every node.
         """
         wanted = {
-            "plant_simulator": {"readers_sensors": 2, "readers_trial": 2},
-            "sma_controller": {"readers_excitation": 1, "readers_commands": 1},
+            "plant_simulator": {"sensors": 2, "trial": 2},
+            "sma_controller": {"excitation": 1, "commands": 1},
             "identifier": {},
         }
-
-        def connected(name):
-            values = self._heard.get(name, (0.0, {}))[1]
-            if values.get("unmatched_inputs") != "0":
-                return False
-            return all(int(values.get(key, 0)) >= count for key, count in wanted[name].items())
-
-        for name in wanted:
-            wait_until(lambda: self._check_alive() and connected(name), timeout, f"{name} to connect (its /diagnostics heartbeat)")
+        self.client.wait_connected(wanted, timeout, self._check_alive)
 
     # --- driving ------------------------------------------------------------------
-    def _set(self, node, **values):
-        result = self.client.set_remote(node, **values)
+    def _set(self, node, alive=None, **values):
+        result = self.client.set_remote(node, alive=alive, **values)
         if not result.successful:
             raise SmaError(f"{node} refused {values}: {result.reason}")
 
@@ -205,18 +195,23 @@ class GraphCampaign:
 
     def _run_trial(self, label, index):
         """Run one trial; None when its result is stored, else why it was lost."""
-        self._set("plant_simulator", trial_index=index)
-        response = self.client.call(topics.NEW_TRIAL)
+        try:
+            self._set("plant_simulator", alive=self._none_died, trial_index=index)
+            response = self.client.call(topics.NEW_TRIAL, alive=self._none_died)
+        except _NodeDied as exc:
+            return str(exc)
         if not response.success:
             raise SmaError(f"the plant refused a new trial: {response.message}")
         trial_id = int(response.message)
         outcome = {}
 
         def settled():
-            dead = [name for name, p in self.processes.items() if not p.alive()]
-            if dead:
-                outcome["reason"] = f"{', '.join(dead)} died"
-            elif index in self.store.done_indices(label):
+            try:
+                self._none_died()
+            except _NodeDied as exc:
+                outcome["reason"] = str(exc)
+                return True
+            if index in self.store.done_indices(label):
                 outcome["reason"] = None
             else:
                 invalid = self.store.invalid(label, index, trial_id)
@@ -227,6 +222,12 @@ class GraphCampaign:
         wait_until(settled, self.trial_timeout, f"{label} trial {index}")
         return outcome["reason"]
 
+    def _none_died(self):
+        dead = [name for name, p in self.processes.items() if not p.alive()]
+        if dead:
+            raise _NodeDied(f"{', '.join(dead)} died")
+        return True
+
     def _recover(self):
         """Restart the nodes that died, then wait for the graph to be connected again."""
         for name, process in list(self.processes.items()):
@@ -235,7 +236,7 @@ class GraphCampaign:
                 restarted = time.monotonic()
                 self.processes[name] = start_node(name, (self._params,), env=self._env, log=self._logs[name])
                 # a killed node stays in DDS discovery for a while: wait for the new one to speak
-                wait_until(lambda: self._check_alive() and self._heard.get(name, (0.0, {}))[0] > restarted and self._heard[name][1].get("unmatched_inputs") == "0", 60, f"the restarted {name} to connect")
+                wait_until(lambda: self._check_alive() and self.client.connected(name, since=restarted), 60, f"the restarted {name} to connect")
         self._wait_for_graph()
 
     def _say(self, text):
@@ -262,8 +263,6 @@ class GraphCampaign:
             self._start_processes()
         self.graph = InProcessGraph(self.domain_id)
         self.client = self.graph.add(RigClient, name="campaign_driver")
-        self._heard = {}  # node name -> (wall time, key-values) of its last /diagnostics
-        self.client.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
         self.graph.start()
         try:
             self._wait_for_graph()

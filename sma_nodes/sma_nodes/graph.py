@@ -10,6 +10,7 @@ import threading
 import time
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -30,29 +31,66 @@ def wait_until(predicate, timeout=30.0, what="condition"):
 
 
 class RigClient(Node):
-    """Calls services and sets parameters of the rig's nodes; must be spun by an executor."""
+    """Calls services and sets parameters of the rig's nodes; must be spun by an executor.
+
+    It also keeps each node's last ``/diagnostics`` heartbeat in :attr:`heard`
+    (node name -> (monotonic time, key-values)).
+    """
 
     def __init__(self, context, name="rig_client"):
         super().__init__(name, context=context)
+        self.heard = {}
+        self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
 
-    def call(self, service, srv_type=Trigger, request=None, timeout=30.0):
+    def call(self, service, srv_type=Trigger, request=None, timeout=30.0, alive=None):
+        """Call ``service`` and return its response.
+
+        ``alive()``, if given, is polled while waiting and may raise: a server
+        killed after taking the request never answers, and the caller should
+        hear about that rather than wait out ``timeout``.
+        """
+        alive = alive or (lambda: True)
         client = self.create_client(srv_type, service)
         try:
-            if not client.wait_for_service(timeout_sec=timeout):
-                raise TimeoutError(f"service {service} did not appear")
+            wait_until(lambda: alive() and client.wait_for_service(timeout_sec=0.05), timeout, f"service {service} to appear")
             future = client.call_async(request or srv_type.Request())
-            wait_until(future.done, timeout, f"a response from {service}")
+            wait_until(lambda: alive() and future.done(), timeout, f"a response from {service}")
             return future.result()
         finally:
             self.destroy_client(client)
 
-    def set_remote(self, node_name, timeout=30.0, **values):
+    def set_remote(self, node_name, timeout=30.0, alive=None, **values):
         """Set parameters of another node together, through its ``set_parameters_atomically`` service.
 
         Returns the ``SetParametersResult`` (successful, reason).
         """
         request = SetParametersAtomically.Request(parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()])
-        return self.call(f"/{node_name}/set_parameters_atomically", SetParametersAtomically, request, timeout).result
+        return self.call(f"/{node_name}/set_parameters_atomically", SetParametersAtomically, request, timeout, alive).result
+
+    def _on_diagnostics(self, msg):
+        for status in msg.status:
+            if status.name.startswith("rig/"):
+                self.heard[status.name[4:]] = (time.monotonic(), {kv.key: kv.value for kv in status.values})
+
+    def connected(self, node_name, since=0.0, **readers) -> bool:
+        """Whether ``node_name``'s last heartbeat (newer than ``since``) has every input matched
+        and at least the given number of readers at its writers (``readers_sensors=2``, ...).
+
+        Writer-side matching is what a publisher's next message depends on, and
+        it lags what graph counts seen from here show.
+        """
+        heard, values = self.heard.get(node_name, (0.0, {}))
+        if heard <= since or values.get("unmatched_inputs") != "0":
+            return False
+        return all(int(values.get(f"readers_{output}", 0)) >= count for output, count in readers.items())
+
+    def wait_connected(self, wanted: dict, timeout=60.0, alive=lambda: True) -> None:
+        """Wait until :meth:`connected` holds for every ``{node name: {output: readers}}``.
+
+        ``alive()`` is polled too: it may raise to stop waiting for a dead node.
+        """
+        for name, readers in wanted.items():
+            wait_until(lambda: alive() and self.connected(name, **readers), timeout, f"{name} to connect (its /diagnostics heartbeat)")
 
 
 class InProcessGraph:

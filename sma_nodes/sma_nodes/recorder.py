@@ -11,7 +11,10 @@ loses only the trial in progress (see :mod:`sma_nodes.bag.writer`).
 import threading
 from pathlib import Path
 
-from rclpy.serialization import serialize_message
+import numpy as np
+
+from diagnostic_msgs.msg import DiagnosticArray
+from rclpy.serialization import deserialize_message, serialize_message
 
 from sma_msgs_py import topics
 from sma_msgs_py.convert import MessageError, read_trial
@@ -48,7 +51,10 @@ class TrialRecorder:
 
     Keyed samples go to their own trial; other messages (clock, gains,
     results) to the trial in progress. A sample of a trial already closed
-    is counted in :attr:`late` and not written.
+    is counted in :attr:`late` and not written. A trial's file is ``ok``
+    only if the plant completed the trial and every sample of it was
+    recorded; a file closed with samples missing (the next trial began
+    first) is ``invalid`` and says how many.
     """
 
     def __init__(self, directory, campaign: str, rig_id: str, logger):
@@ -62,8 +68,10 @@ class TrialRecorder:
         self._state = {}
         self._latched = {}
         self._announced_ns = 0
-        self._samples = self._commands = 0
-        self._finish_when_commands = None
+        self._samples = 0
+        self._received = {}  # sample topic -> which indices of the trial in progress were recorded
+        self._distinct = {}  # sample topic -> how many
+        self._finish_when_commands = False
         self._lock = threading.Lock()  # the identification worker records its results too
         self.late = 0
         self.recorded = 0
@@ -77,24 +85,32 @@ class TrialRecorder:
             self._logger.info(f"recording population {label!r} into {path}")
         return self._writers[label]
 
-    def record(self, topic: str, msg, log_ns: int, trial_id=None) -> None:
-        """Record ``msg`` (a message or its serialized bytes) received at ``log_ns``."""
-        data = msg if isinstance(msg, (bytes, bytearray)) else serialize_message(msg)
+    def record(self, topic: str, msg, log_ns: int, key=None) -> None:
+        """Record ``msg`` received at ``log_ns``; ``key`` is a sample's ``(trial, index)``.
+
+        ``msg`` is a message (serialized here), or the bytes of a raw
+        subscription's take, exactly as DDS delivered them.
+        """
+        taken = isinstance(msg, bytes)
+        data = msg if taken else serialize_message(msg)
         with self._lock:
             if topic in _LATCHED:
-                self._latched[topic] = data
-            if topic == topics.TRIAL and not isinstance(msg, (bytes, bytearray)):
+                self._latched[topic] = (data, taken)
+            if topic == topics.TRIAL:
                 self._announced_ns = log_ns
-                self._on_announcement(msg)
-            if self._current is None or (trial_id is not None and trial_id != self._current[0]):
-                self.late += trial_id is not None and trial_id in self._closed
+                self._on_announcement(deserialize_message(msg, DiagnosticArray) if taken else msg)
+            if self._current is None or (key is not None and key[0] != self._current[0]):
+                self.late += key is not None and key[0] in self._closed
                 return
-            self._writers[self._current[1]].write(topic, data, log_ns)
+            self._writers[self._current[1]].write(topic, data, log_ns, exact_length=taken)
             self.recorded += 1
-            if topic == topics.ACTUATOR:
-                self._commands += 1
-                if self._finish_when_commands is not None and self._commands >= self._finish_when_commands:
-                    self._end(self._current[0])
+            if key is not None and 0 <= key[1] < self._samples and topic in self._received:
+                received = self._received[topic]
+                if not received[key[1]]:
+                    received[key[1]] = True
+                    self._distinct[topic] += 1
+                    if self._finish_when_commands and self._distinct[topics.ACTUATOR] == self._samples:
+                        self._end(self._current[0])
 
     def _on_announcement(self, msg):
         try:
@@ -111,14 +127,21 @@ class TrialRecorder:
             writer.start_trial(info.trial, population=info.label, index=info.index, samples=info.samples, seed=info.seed)
             self._current = (info.trial, info.label)
             # latched state (the gains) as it stands at the trial's start, so each file is self-contained
-            for topic, data in self._latched.items():
-                writer.write(topic, data, self._announced_ns)
-            self._samples, self._commands, self._finish_when_commands = info.samples, 0, None
+            for topic, (data, taken) in self._latched.items():
+                writer.write(topic, data, self._announced_ns, exact_length=taken)
+            self._samples, self._finish_when_commands = info.samples, False
+            self._received = {topic: np.zeros(info.samples, dtype=bool) for topic in topics.SAMPLE_TOPICS}
+            self._distinct = dict.fromkeys(topics.SAMPLE_TOPICS, 0)
 
     def _end(self, trial_id, status=None, **info):
         label = self._current[1]
         state = self._state.pop(trial_id, "aborted")
-        self._writers[label].end_trial(status or ("ok" if state == "complete" else "aborted"), **info)
+        if status is None:
+            missing = {topic: self._samples - n for topic, n in self._distinct.items() if n < self._samples}
+            status = "aborted" if state != "complete" else "invalid" if missing else "ok"
+            if status == "invalid":
+                info["reason"] = f"closed with samples missing {missing}"
+        self._writers[label].end_trial(status, **info)
         self._closed.add(trial_id)
         self._current = None
 
@@ -127,10 +150,10 @@ class TrialRecorder:
         with self._lock:
             if self._current is None or self._current[0] != trial_id:
                 return
-            if self._commands >= self._samples:
+            if self._distinct[topics.ACTUATOR] >= self._samples:
                 self._end(trial_id)
             else:
-                self._finish_when_commands = self._samples
+                self._finish_when_commands = True
 
     def discard_trial(self, trial_id, reason: str) -> None:
         """Close the trial's file as ``invalid`` (the identifier will never identify it)."""

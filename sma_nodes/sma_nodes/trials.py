@@ -13,11 +13,11 @@ import numpy as np
 
 from sma_msgs_py.convert import MessageError, TrialInfo, read_force, read_matrices, read_sensor, read_trial
 
-from .core.assembly import TrialAssembler
+from .core.assembly import SampleOrderError, TrialAssembler
 from .core.errors import SmaError
 from .core.structure import Structure
 
-__all__ = ["ReadyTrial", "TrialBook", "trial_of", "trial_of_cdr"]
+__all__ = ["ReadyTrial", "TrialBook", "key_of_cdr", "trial_of"]
 
 _EARLY_LIMIT = 1000  # samples kept per trial whose announcement is late
 
@@ -143,8 +143,10 @@ class TrialBook:
 
     def _add(self, trial, stream, sample):
         try:
-            if not trial.assembler.add(stream, sample.key.index, sample.values):
+            if not trial.assembler.add(stream, sample.key.index, sample.values, sample.stamp_ns):
                 self.rejected("duplicate", f"duplicate {stream} sample {sample.key.encode()}")
+        except SampleOrderError as exc:
+            self.rejected("out_of_order", f"trial {sample.key.trial}: {exc}")
         except SmaError as exc:
             self.rejected("range", str(exc))
 
@@ -177,8 +179,8 @@ class TrialBook:
         return [(t.info, t.assembler.missing()) for t in self._open.values()]
 
 
-def trial_of_cdr(data: bytes):
-    """The trial id in a serialized (CDR) stamped message's frame_id key, or None.
+def key_of_cdr(data: bytes):
+    """``(trial, index)`` of the sample key in a serialized (CDR) stamped message's frame_id, or None.
 
     A ``std_msgs/Header`` leads the message: encapsulation (4 bytes), stamp
     (8), then frame_id as a length-prefixed string; read without decoding the rest.
@@ -186,8 +188,8 @@ def trial_of_cdr(data: bytes):
     try:
         order = "little" if data[1] == 1 else "big"
         length = int.from_bytes(data[12:16], order)
-        key = bytes(data[16 : 16 + length - 1]).decode("ascii")
-        return int(key.rsplit("/", 2)[1])
+        _, trial, index = bytes(data[16 : 16 + length - 1]).decode("ascii").rsplit("/", 2)
+        return int(trial), int(index)
     except (IndexError, ValueError, UnicodeDecodeError):
         return None
 

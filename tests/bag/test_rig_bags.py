@@ -153,7 +153,9 @@ def test_sigkill_of_the_recording_identifier_keeps_completed_trials(tmp_path):
     probe = graph.add(Probe, subscriptions=[(Float64MultiArray, topics.IDENTIFIED, topics.REPORT_QOS), (JointState, topics.SENSORS, topics.STREAM_QOS)])
     graph.start()
     try:
-        wait_until(lambda: probe.count_subscribers(topics.SENSORS) >= 3 and probe.count_publishers(topics.IDENTIFIED) >= 1, 30, "the graph")
+        # the recording identifier reads the commands too
+        probe.wait_connected({"plant_simulator": {"sensors": 3, "trial": 1}, "sma_controller": {"excitation": 1, "commands": 2}, "identifier": {}}, 30)
+        wait_until(lambda: probe.count_publishers(topics.IDENTIFIED) >= 1, 30, "the identifier's result writer")
         for done in (1, 2):
             assert probe.call(topics.NEW_TRIAL).success
             wait_until(lambda: len(probe.received[topics.IDENTIFIED]) == done, 60, f"trial {done} identified")

@@ -15,7 +15,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 
 from sma_msgs_py import topics
-from sma_msgs_py.convert import SampleKey, force_message, read_sensor, sensor_message
+from sma_msgs_py.convert import SampleKey, force_message, read_force, read_sensor, sensor_message
 from sma_nodes.bag import open_bag
 from sma_nodes.core.campaign import noise_levels, run_campaign, run_population_trial
 from sma_nodes.core.config import CampaignConfig
@@ -47,6 +47,20 @@ def _diagnostics(probe, node):
             if status.name == f"rig/{node}":
                 return {kv.key: int(kv.value) for kv in status.values}
     return {}
+
+
+def _recorded_samples_lost(bag_dir, ok_trials):
+    """Open a bag with rosbags and check it holds ``ok_trials`` completed trials; samples missing from them."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    with AnyReader([bag_dir], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        decoded = sum(1 for connection, _, raw in reader.messages() if connection.topic == topics.SENSORS and reader.deserialize(raw, connection.msgtype))
+    bag = open_bag(bag_dir)
+    ok = [t for t in bag.trials if t.status == "ok"]
+    assert len(ok) == ok_trials, (bag_dir.name, [(t.trial_id, t.status) for t in bag.trials])
+    assert decoded >= ok_trials * SAMPLES
+    return sum(SAMPLES - sum(1 for _ in bag.messages(topics=[topics.SENSORS], trials=[t.trial_id])) for t in ok)
 
 
 def test_fault_malformed_and_foreign_samples_are_rejected_counted_and_reported(fault_tally):
@@ -87,35 +101,121 @@ def test_fault_malformed_and_foreign_samples_are_rejected_counted_and_reported(f
     fault_tally["bad inputs rejected"] += len(bad) + len(intruder_commands) + 2
 
 
-def test_fault_lossy_link_gives_a_gap_that_is_never_identified(fault_tally, tmp_path):
-    # the identifier listens through a relay that drops every 100th sensor sample
-    graph = _rig(identifier_args=["--ros-args", "-r", f"{topics.SENSORS}:=/rig/sensors_lossy", "-p", f"results_dir:={tmp_path}", "-p", "gap_grace_s:=0.5"])
+def test_fault_a_lossy_best_effort_link_gives_gaps_that_are_never_identified(fault_tally, tmp_path):
+    """The identifier reads the samples best-effort through a relay that drops some.
+
+    Of three trials, the relay drops every 100th sensor sample of the first and
+    every 150th excitation sample of the third; only the second is identified.
+    """
+    lossy = {topics.SENSORS: "/rig/sensors_lossy", topics.EXCITATION: "/rig/excitation_lossy"}
+    remaps = [arg for topic, relayed in lossy.items() for arg in ("-r", f"{topic}:={relayed}")]
+    record = tmp_path / "bags"
+    graph = _rig(identifier_args=["--ros-args", *remaps, "-p", "sample_reliability:=best_effort", "-p", f"results_dir:={tmp_path}", "-p", "gap_grace_s:=0.5", "-p", f"record_dir:={record}"])
     relay = graph.add(Probe)
-    lossy = relay.create_publisher(JointState, "/rig/sensors_lossy", topics.STREAM_QOS)
-    dropped = []
+    trials, dropped = [], {1: {}, 2: {}, 3: {}}
+    drop_every = {(1, "measured"): 100, (3, "excitation"): 150}
 
-    def forward(msg):
-        if read_sensor(msg, 3).key.index % 100 == 50:
-            dropped.append(msg)
-        else:
-            lossy.publish(msg)
+    def relayed(topic, stream):
+        out = relay.create_publisher(JointState, lossy[topic], topics.BEST_EFFORT_STREAM_QOS)
 
-    relay.create_subscription(JointState, topics.SENSORS, forward, topics.STREAM_QOS)
+        def forward(msg):
+            key = read_sensor(msg, 3).key if stream == "measured" else read_force(msg, 3).key
+            if key.trial not in trials:
+                trials.append(key.trial)
+            ordinal = trials.index(key.trial) + 1
+            every = drop_every.get((ordinal, stream))
+            if every and key.index % every == every // 2:
+                dropped[ordinal][stream] = dropped[ordinal].get(stream, 0) + 1
+            else:
+                out.publish(msg)
+
+        relay.create_subscription(JointState, topic, forward, topics.STREAM_QOS)
+        return out
+
+    outputs = [relayed(topics.SENSORS, "measured"), relayed(topics.EXCITATION, "excitation")]
     graph.start()
     try:
-        wait_until(lambda: lossy.get_subscription_count() >= 1, 10, "the identifier behind the relay")
-        assert graph.probe.call(topics.NEW_TRIAL).success
-        wait_until(lambda: len(graph.identifier.book.discarded) == 1, 60, "the gap to be detected")
-        info, reason = graph.identifier.book.discarded[0]
-        assert reason == f"gap: samples missing {{'measured': {len(dropped)}}}" and len(dropped) == 15
-        assert "open_loop/healthy" not in graph.identifier.populations
-        wait_until(lambda: any(tmp_path.glob("open_loop_healthy/invalid_*.json")), 10, "the invalid marker")
-        assert json.loads(next(tmp_path.glob("open_loop_healthy/invalid_*.json")).read_text())["reason"] == reason
-        wait_until(lambda: _diagnostics(graph.probe, "identifier").get("discarded_trials") == 1, 10, "the identifier's /diagnostics")
+        wait_until(lambda: all(out.get_subscription_count() >= 1 for out in outputs), 10, "the identifier behind the relay")
+        for _ in range(3):
+            assert graph.probe.call(topics.NEW_TRIAL).success
+            wait_until(lambda: graph.plant.info.state == "complete", 60, "the trial to complete")
+        wait_until(lambda: len(graph.identifier.book.discarded) == 2 and graph.identifier.populations.get("open_loop/healthy"), 60, "two gaps and one identified trial")
+        assert dropped == {1: {"measured": 15}, 2: {}, 3: {"excitation": 10}}
+        reasons = {info.trial: reason for info, reason in graph.identifier.book.discarded}
+        assert reasons == {trials[0]: "gap: samples missing {'measured': 15}", trials[2]: "gap: samples missing {'excitation': 10}"}
+        assert [info.trial for info, _ in graph.identifier.populations["open_loop/healthy"]] == [trials[1]]
+        wait_until(lambda: len(list(tmp_path.glob("open_loop_healthy/invalid_*.json"))) == 2, 10, "the invalid markers")
+        for marker in tmp_path.glob("open_loop_healthy/invalid_*.json"):
+            assert json.loads(marker.read_text())["reason"] in reasons.values()
+        wait_until(lambda: _diagnostics(graph.probe, "identifier").get("discarded_trials") == 2, 10, "the identifier's /diagnostics")
+        assert _diagnostics(graph.probe, "identifier")["rejected_gap"] == 2
     finally:
         graph.close()
-    fault_tally["bad inputs rejected"] += len(dropped)
-    fault_tally["faults survived"] += 1
+    # the bag holds the identified trial whole and marks the two with gaps invalid
+    assert [t.status for t in open_bag(record / "campaign__open_loop_healthy").trials] == ["invalid", "ok", "invalid"]
+    lost = _recorded_samples_lost(record / "campaign__open_loop_healthy", 1)
+    fault_tally["bad inputs rejected"] += 25
+    fault_tally["faults survived"] += 2
+    fault_tally["recorded samples lost"] += lost
+    assert lost == 0
+
+
+def test_fault_duplicated_and_out_of_order_samples_are_refused_and_the_trial_still_identified_exactly(fault_tally):
+    """A relay between the plant and the controller and identifier repeats every
+    100th sensor sample and, before every 100th + 50, sends a forged next sample
+    stamped in the past; a stranger repeats every 100th + 20 command."""
+    meddled = "/rig/sensors_meddled"
+    remap = ["--ros-args", "-r", f"{topics.SENSORS}:={meddled}"]
+    graph = InProcessGraph()
+    common = {"trial.samples": SAMPLES, "trial.seed": 21}
+    graph.plant = graph.add(PlantSimulator, common)
+    graph.controller = graph.add(SmaController, common, cli_args=remap)
+    graph.identifier = graph.add(Identifier, cli_args=remap)
+    graph.probe = graph.add(Probe, subscriptions=[(DiagnosticArray, "/diagnostics", 10)])
+    relay = graph.add(Probe)
+    out = relay.create_publisher(JointState, meddled, topics.STREAM_QOS)
+    repeat = relay.create_publisher(JointState, topics.ACTUATOR, topics.STREAM_QOS)
+    injected = {"duplicate": 0, "out_of_order": 0, "stale": 0}
+
+    def forward(msg):
+        sample = read_sensor(msg, 3)
+        k = sample.key.index
+        if k % 100 == 50:
+            forged = sensor_message(SampleKey(sample.key.rig, sample.key.trial, k + 1), sample.stamp_ns - 200_000_000, np.full(6, 1e3))
+            out.publish(forged)
+            injected["out_of_order"] += 1
+        out.publish(msg)
+        if k % 100 == 10:
+            out.publish(msg)
+            injected["duplicate"] += 1
+
+    repeated = set()
+
+    def repeat_command(msg):
+        key = read_force(msg, 3).key
+        if key.index % 100 == 20 and key not in repeated:  # the relay hears its own repeats too
+            repeated.add(key)
+            repeat.publish(msg)
+            injected["stale"] += 1
+
+    relay.create_subscription(JointState, topics.SENSORS, forward, topics.STREAM_QOS)
+    relay.create_subscription(JointState, topics.ACTUATOR, repeat_command, topics.STREAM_QOS)
+    graph.start()
+    try:
+        wait_until(lambda: out.get_subscription_count() >= 2 and repeat.get_subscription_count() >= 1, 10, "the relay to connect")
+        assert graph.probe.call(topics.NEW_TRIAL).success
+        wait_until(lambda: len(graph.identifier.populations.get("open_loop/healthy", [])) == 1, 60, "the trial identified")
+        assert injected == {"duplicate": 15, "out_of_order": 15, "stale": 15}
+        assert graph.controller.rejected.counts == {"duplicate": 15, "out_of_order": 15}
+        assert graph.identifier.rejected.counts == {"duplicate": 15, "out_of_order": 15}
+        assert graph.plant.rejected.counts == {"stale": 15}
+        # not one forged or repeated sample reached the identification
+        offline = run_population_trial(CONFIG, "open_loop", None, "healthy", 0, noise_levels(CONFIG, "open_loop", None))
+        np.testing.assert_allclose(graph.identifier.populations["open_loop/healthy"][0][1].K, offline.K, rtol=0, atol=1e-12)
+        wait_until(lambda: _diagnostics(graph.probe, "sma_controller").get("rejected_out_of_order") == 15, 10, "the controller's /diagnostics")
+    finally:
+        graph.close()
+    fault_tally["bad inputs rejected"] += sum(injected.values())
 
 
 def test_fault_a_destabilising_gain_trips_the_interlock_within_one_sample(fault_tally):
@@ -144,7 +244,10 @@ def test_fault_a_destabilising_gain_trips_the_interlock_within_one_sample(fault_
 
 
 def test_fault_killed_nodes_are_restarted_and_the_campaign_equals_an_uninterrupted_one(fault_tally, tmp_path):
-    """SIGKILL the controller, then the identifier, mid-trial: the driver restarts them and retries."""
+    """SIGKILL the controller, the identifier, then the plant, mid-trial: the driver restarts them and retries.
+
+    The restarted plant announces a new trial id; the identifier discards the cut trial as superseded.
+    """
     config = CampaignConfig().replace(trial={"samples": SAMPLES, "trials": 3, "seed": 4}, control={"cases": ["open_loop"]})
     driver = GraphCampaign(config, tmp_path / "run", domain_id=fresh_domain(), trial_timeout=120, node_overrides={"plant_simulator": {"command_timeout_s": 1.0}})
     kills, killers = [], []
@@ -154,8 +257,9 @@ def test_fault_killed_nodes_are_restarted_and_the_campaign_equals_an_uninterrupt
         os.kill(driver.processes[target].pid, signal.SIGKILL)
 
     def progress(case, population, trial, trials, rate, eta, done, total):
-        # after the first design trial kill the controller, after the first healthy one the identifier
-        target = {("design", 1): "sma_controller", ("healthy", 1): "identifier"}.get((population, trial))
+        # after the first design trial kill the controller, after the first healthy one the identifier,
+        # after the first damaged one the plant
+        target = {("design", 1): "sma_controller", ("healthy", 1): "identifier", ("damaged", 1): "plant_simulator"}.get((population, trial))
         if target is not None and target not in kills:
             kills.append(target)
             killers.append(threading.Thread(target=kill_during_next_trial, args=(target,)))
@@ -168,27 +272,17 @@ def test_fault_killed_nodes_are_restarted_and_the_campaign_equals_an_uninterrupt
         for thread in killers:
             thread.join()
         codes = driver.stop()
-    assert kills == ["sma_controller", "identifier"]
+    assert kills == ["sma_controller", "identifier", "plant_simulator"]
     reasons = [reason for _, _, reason in driver.retried]
-    assert "sma_controller died" in reasons and "identifier died" in reasons, driver.retried
+    assert {"sma_controller died", "identifier died", "plant_simulator died"} <= set(reasons), driver.retried
+    cut = [json.loads(p.read_text())["reason"] for p in (tmp_path / "run" / "trials" / "open_loop_damaged").glob("invalid_*.json")]
+    assert len(cut) == 1 and cut[0].startswith("superseded by trial"), cut
     assert all(code == 0 for code in codes.values()), codes
     offline = run_campaign(config)
     for population in ("healthy", "damaged"):
         np.testing.assert_allclose(document["cases"]["open_loop"][population]["K_diag"], offline["cases"]["open_loop"][population]["K_diag"], rtol=0, atol=1e-12)
     np.testing.assert_array_equal(document["design"]["K"], offline["design"]["K"])
-    # every bag opens, and no completed trial is missing from it
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import Stores, get_typestore
-
-    lost = 0
-    for label in ("design", "open_loop_healthy", "open_loop_damaged"):
-        with AnyReader([tmp_path / "run" / "bags" / f"paper__{label}"], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-            assert sum(c.msgcount for c in reader.connections if c.topic == topics.SENSORS) >= 3 * SAMPLES
-        bag = open_bag(tmp_path / "run" / "bags" / f"paper__{label}")
-        ok = [t for t in bag.trials if t.status == "ok"]
-        assert len(ok) == 3, (label, [(t.trial_id, t.status) for t in bag.trials])
-        for trial in ok:
-            lost += SAMPLES - sum(1 for _ in bag.messages(topics=[topics.SENSORS], trials=[trial.trial_id]))
+    lost = sum(_recorded_samples_lost(tmp_path / "run" / "bags" / f"paper__{label}", 3) for label in ("design", "open_loop_healthy", "open_loop_damaged"))
     fault_tally["faults survived"] += len(kills)
     fault_tally["recorded samples lost"] += lost
     assert lost == 0

@@ -49,10 +49,10 @@ class Rig:
             ],
         )
         self.graph.start()
-        # wait for the graph to be connected, not for a fixed time
-        for topic, what in ((topics.SENSORS, "the plant"), (topics.ACTUATOR, "the controller"), (topics.DAMAGE_REPORT, "the identifier")):
-            wait_until(lambda: self._all_alive() and self.probe.count_publishers(topic) >= 1, 30, f"{what} to publish {topic}")
-        wait_until(lambda: self.probe.count_subscribers(topics.SENSORS) >= 3, 30, "the controller, identifier and probe to subscribe")
+        # connected as the nodes' own writers see it (the probe counts as a reader), not after a fixed time
+        wanted = {"plant_simulator": {"sensors": 3}, "sma_controller": {"excitation": 2, "commands": 2}, "identifier": {}}
+        self.probe.wait_connected(wanted, 30, self._all_alive)
+        wait_until(lambda: self.probe.count_publishers(topics.DAMAGE_REPORT) >= 1, 30, "the identifier's report writer")
 
     def run(self, count, **plant):
         if plant:

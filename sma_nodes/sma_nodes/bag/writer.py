@@ -320,8 +320,13 @@ class BagWriter:
                              len(self._topics), extra)
         return path
 
-    def write(self, topic: str, data, log_time_ns: int, publish_time_ns: Optional[int] = None) -> None:
-        """Append one serialized (CDR) message of ``topic`` to the trial in progress."""
+    def write(self, topic: str, data, log_time_ns: int, publish_time_ns: Optional[int] = None,
+              exact_length: bool = False) -> None:
+        """Append one serialized (CDR) message of ``topic`` to the trial in progress.
+
+        ``exact_length``: ``data`` is exactly one message as DDS delivered it (a
+        raw subscription's take), so the length walk of ``trim_cdr`` is skipped.
+        """
         trial = self._trial
         if trial is None:
             self._check_open()
@@ -333,7 +338,7 @@ class BagWriter:
         if not isinstance(data, (bytes, bytearray, memoryview)):
             raise BagError(f"{self._dir}: message data of {topic!r} must be bytes, "
                            f"not {type(data).__name__}")
-        length = self._lengths[index]
+        length = None if exact_length else self._lengths[index]
         if length is not None:
             try:
                 end = length(data)

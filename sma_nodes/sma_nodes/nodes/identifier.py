@@ -19,7 +19,9 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from rcl_interfaces.msg import ParameterDescriptor
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -33,17 +35,22 @@ from ..core.campaign import compare_populations, evaluate_trial, population_summ
 from ..core.design import design_gain
 from ..core.errors import SmaError
 from ..core.structure import Structure
-from ..recorder import RECORDED_QOS, TrialRecorder
+from ..recorder import TrialRecorder
 from ..results import ResultStore
-from ..trials import TrialBook, trial_of, trial_of_cdr
+from ..trials import TrialBook, key_of_cdr
 from .common import Diagnostics, Rejections, run_node, steady_timer
 from .parameters import ConfigParameters
 
 __all__ = ["Identifier", "main"]
 
+_SAMPLE_QOS = {"reliable": topics.STREAM_QOS, "best_effort": topics.BEST_EFFORT_STREAM_QOS}
+
 
 class Identifier(Node):
     """OKID-ERA-CBSI identification of every trial, populations and damage statistics."""
+
+    #: its wait set (five inputs, timers, a service) costs the single-threaded executor most of the node's CPU
+    executor_class = EventsExecutor
 
     def __init__(self, **kwargs):
         super().__init__("identifier", **kwargs)
@@ -59,22 +66,36 @@ class Identifier(Node):
             "campaign": ("campaign", "campaign name, the first part of every bag's name"),
             "results_dir": ("", "directory of per-trial results, reloaded at start-up; empty: memory only"),
             "gap_grace_s": (2.0, "wall time after a trial's completion before missing samples count as a gap"),
+            "sample_reliability": ("reliable", "QoS reliability of the sample subscriptions: reliable, or best_effort on a lossy link"),
         }
         for name, (default, doc) in own.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=doc, read_only=name == "rig_id"))
+            self.declare_parameter(name, default, ParameterDescriptor(description=doc, read_only=name in ("rig_id", "sample_reliability")))
         self.rig_id = self.get_parameter("rig_id").value
+        reliability = self.get_parameter("sample_reliability").value
+        if reliability not in _SAMPLE_QOS:
+            raise SmaError(f"sample_reliability must be one of {', '.join(_SAMPLE_QOS)}, got {reliability!r}")
+        sample_qos = _SAMPLE_QOS[reliability]
 
         self._identified_pub = self.create_publisher(Float64MultiArray, topics.IDENTIFIED, topics.REPORT_QOS)
         self._report_pub = self.create_publisher(DiagnosticArray, topics.DAMAGE_REPORT, topics.REPORT_QOS)
         self._designed_pub = self.create_publisher(Float64MultiArray, topics.DESIGNED_GAIN, topics.LATCHED_QOS)
         subscriptions = (
             (DiagnosticArray, topics.TRIAL, self._on_trial, topics.EVENT_QOS),
-            (JointState, topics.SENSORS, lambda m: self._on_sample("measured", m), topics.STREAM_QOS),
-            (JointState, topics.EXCITATION, lambda m: self._on_sample("excitation", m), topics.STREAM_QOS),
+            (JointState, topics.SENSORS, lambda m: self._on_sample("measured", m), sample_qos),
+            (JointState, topics.EXCITATION, lambda m: self._on_sample("excitation", m), sample_qos),
             (Float64MultiArray, topics.TRUTH, self._on_truth, topics.EVENT_QOS),
             (Float64MultiArray, topics.ACTIVE_GAIN, self._on_active_gain, topics.LATCHED_QOS),
         )
-        inputs = [self.create_subscription(msg_type, topic, self._recording(topic, callback), qos) for msg_type, topic, callback, qos in subscriptions]
+        record_dir = self.get_parameter("record_dir").value
+        self.recorder = TrialRecorder(record_dir, self.get_parameter("campaign").value, self.rig_id, self.get_logger()) if record_dir else None
+        if self.recorder is None:
+            inputs = [self.create_subscription(msg_type, topic, callback, qos) for msg_type, topic, callback, qos in subscriptions]
+        else:
+            # taken serialized: recorded as DDS delivered them, decoded once for the trial book
+            inputs = [self.create_subscription(msg_type, topic, self._recording(msg_type, topic, callback), qos, raw=True) for msg_type, topic, callback, qos in subscriptions]
+            # recorded, never decoded
+            for msg_type, topic, qos in ((JointState, topics.ACTUATOR, sample_qos), (Clock, topics.CLOCK, topics.CLOCK_QOS), (Float64MultiArray, topics.DESIGNED_GAIN, topics.LATCHED_QOS)):
+                self.create_subscription(msg_type, topic, self._recording(msg_type, topic, None), qos, raw=True)
         self.create_service(Trigger, topics.DESIGN_GAIN, self._on_design_gain, callback_group=MutuallyExclusiveCallbackGroup())
 
         self.rejected = Rejections(self.get_logger(), "samples")
@@ -92,21 +113,14 @@ class Identifier(Node):
         self.design = None
         self.diagnostics = Diagnostics(self, lambda: {**{f"rejected_{k}": v for k, v in self.rejected.counts.items()}, "discarded_trials": len(self.book.discarded)}, inputs)
         steady_timer(self, 0.5, self._expire_gaps)
-        self.recorder = None
-        record_dir = self.get_parameter("record_dir").value
-        if record_dir:
-            self.recorder = TrialRecorder(record_dir, self.get_parameter("campaign").value, self.rig_id, self.get_logger())
-            # topics the identifier records but does not use: taken serialized, never decoded
-            for msg_type, topic in ((JointState, topics.ACTUATOR), (Clock, topics.CLOCK), (Float64MultiArray, topics.DESIGNED_GAIN)):
-                self.create_subscription(msg_type, topic, self._recording(topic, None), RECORDED_QOS[topic], raw=True)
 
-    def _recording(self, topic, callback):
-        def receive(msg):
-            if self.recorder is not None:
-                key = trial_of_cdr(msg) if topic == topics.ACTUATOR else None if isinstance(msg, bytes) else trial_of(msg)
-                self.recorder.record(topic, msg, time.time_ns(), key)
+    def _recording(self, msg_type, topic, callback):
+        keyed = topic in topics.SAMPLE_TOPICS
+
+        def receive(data):
+            self.recorder.record(topic, data, time.time_ns(), key_of_cdr(data) if keyed else None)
             if callback is not None:
-                callback(msg)
+                callback(deserialize_message(data, msg_type))
 
         return receive
 

@@ -3,7 +3,8 @@
 It wraps :class:`sma_nodes.core.controller.ControllerStepper`. For each trial
 the plant announces, it seeds its excitation stream from the announcement's
 (seed, population, index), exactly as the offline campaign does; then it
-answers every sensor sample with the excitation and the command.
+answers every sensor sample with the excitation and the command, once and
+in order: a duplicated or out-of-order sample is refused and counted.
 """
 
 import sys
@@ -65,6 +66,7 @@ class SmaController(Node):
 
         self.trial = None
         self.stepper = None
+        self._answered = None  # (index, stamp) of the last sample of this trial answered
         self._early = []  # samples of a trial whose announcement has not arrived yet
         self.rejected = Rejections(self.get_logger(), "sensor samples")
         self.diagnostics = Diagnostics(self, lambda: {f"rejected_{k}": v for k, v in self.rejected.counts.items()}, inputs, {"excitation": self._excitation_pub, "commands": self._command_pub})
@@ -134,6 +136,7 @@ class SmaController(Node):
         mode = self.get_parameter("mode").value
         self.stepper = make_controller(config, mode, self.gain, info.population, info.index)
         self.trial = info
+        self._answered = None
         early, self._early = [m for m in self._early if m.key.trial == info.trial], []
         for sample in early:
             self._respond(sample)
@@ -152,6 +155,14 @@ class SmaController(Node):
         self._respond(sample)
 
     def _respond(self, sample):
+        # each sample is answered once, in order: a second answer would draw the excitation stream twice
+        if self._answered is not None:
+            index, stamp = self._answered
+            if sample.key.index == index:
+                return self.rejected("duplicate", f"sample {sample.key.encode()} was already answered")
+            if sample.key.index < index or sample.stamp_ns <= stamp:
+                return self.rejected("out_of_order", f"sample {sample.key.encode()} (stamp {sample.stamp_ns} ns) after sample {index} (stamp {stamp} ns)")
+        self._answered = (sample.key.index, sample.stamp_ns)
         u_c, u = self.stepper.command(sample.values)
         self._excitation_pub.publish(force_message(sample.key, sample.stamp_ns, u_c))
         self._command_pub.publish(force_message(sample.key, sample.stamp_ns, u))
