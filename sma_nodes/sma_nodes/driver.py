@@ -19,7 +19,9 @@ for the same config.
 """
 
 import os
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -92,6 +94,7 @@ class GraphCampaign:
         self.attempts = attempts
         self.node_overrides = node_overrides or {}
         self.retried = []  # (label, index, reason) of every lost and retried trial
+        self._interrupted = threading.Event()
         self.processes = {}
         self._logs = {}
         self._done_samples = 0
@@ -111,6 +114,7 @@ class GraphCampaign:
             self.processes[name] = start_node(name, (self._params,), env=self._env, log=self._logs[name])
 
     def _check_alive(self):
+        self._check_interrupted()
         for name, process in self.processes.items():
             if not process.alive():
                 self._logs[name].flush()
@@ -141,7 +145,7 @@ class GraphCampaign:
 
     # --- driving ------------------------------------------------------------------
     def _set(self, node, alive=None, **values):
-        result = self.client.set_remote(node, alive=alive, **values)
+        result = self.client.set_remote(node, alive=alive or self._check_alive, **values)
         if not result.successful:
             raise SmaError(f"{node} refused {values}: {result.reason}")
 
@@ -151,12 +155,12 @@ class GraphCampaign:
             self._set("sma_controller", mode="open_loop", gain_source="parameter")
             return None
         self._set("identifier", design_mode=mode)
-        response = self.client.call(topics.DESIGN_GAIN)
+        response = self.client.call(topics.DESIGN_GAIN, alive=self._check_alive)
         if not response.success:
             raise SmaError(f"the identifier could not design the {mode} gain: {response.message}")
 
         def switched():
-            return self.client.set_remote("sma_controller", mode=mode, gain_source="topic").successful
+            return self.client.set_remote("sma_controller", alive=self._check_alive, mode=mode, gain_source="topic").successful
 
         wait_until(lambda: self._check_alive() and switched(), 30, f"the controller to take the designed {mode} gain")
         return np.asarray(self.store.load_design(mode)["gain"])
@@ -223,10 +227,16 @@ class GraphCampaign:
         return outcome["reason"]
 
     def _none_died(self):
+        self._check_interrupted()
         dead = [name for name, p in self.processes.items() if not p.alive()]
         if dead:
             raise _NodeDied(f"{', '.join(dead)} died")
         return True
+
+    def _check_interrupted(self):
+        """Ctrl-C, raised here: at a known point of a wait, never inside a finalizer that would swallow it."""
+        if self._interrupted.is_set():
+            raise KeyboardInterrupt
 
     def _recover(self):
         """Restart the nodes that died, then wait for the graph to be connected again."""
@@ -254,7 +264,20 @@ class GraphCampaign:
             self.progress(case, label.split("/")[-1], index + 1, trials, rate, eta, self._finished, self._total)
 
     def run(self) -> dict:
-        """Run (or resume) the campaign; returns the ``results.json`` document."""
+        """Run (or resume) the campaign; returns the ``results.json`` document.
+
+        Ctrl-C raises ``KeyboardInterrupt`` at the next check of a wait (see
+        :meth:`_check_interrupted`); what is stored is kept for a resume.
+        """
+        main_thread = threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGINT, lambda *_: self._interrupted.set()) if main_thread else None
+        try:
+            return self._run()
+        finally:
+            if main_thread:
+                signal.signal(signal.SIGINT, previous)
+
+    def _run(self) -> dict:
         cases = list(self.config.control.cases)
         self._total = self.config.trial.trials * (1 + 2 * len(cases))
         self._finished = self._ran = 0

@@ -156,10 +156,11 @@ class TrialRecorder:
                 self._finish_when_commands = True
 
     def discard_trial(self, trial_id, reason: str) -> None:
-        """Close the trial's file as ``invalid`` (the identifier will never identify it)."""
+        """Close the trial's file (the identifier will never identify it): ``aborted`` if the plant
+        aborted it, else ``invalid``; with the reason either way."""
         with self._lock:
             if self._current is not None and self._current[0] == trial_id:
-                self._end(trial_id, "invalid", reason=reason)
+                self._end(trial_id, "aborted" if self._state.get(trial_id) == "aborted" else "invalid", reason=reason)
 
     def close(self) -> None:
         """Close every bag; a trial still open is ended as aborted."""

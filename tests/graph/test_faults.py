@@ -92,13 +92,22 @@ def test_fault_malformed_and_foreign_samples_are_rejected_counted_and_reported(f
         assert graph.probe.call(topics.NEW_TRIAL).success
         sensors.publish(foreign)
         commands.publish(force_message(SampleKey("intruder", graph.plant.trial_id, 0), 0, [100.0, 0.0, 0.0]))
+        # malformed commands while the trial runs
+        running = SampleKey("rig", graph.plant.trial_id, 1)
+        nan_force = force_message(running, 0, [math.nan, 0.0, 0.0])
+        short_force = force_message(running, 0, [1.0, 0.0, 0.0]); short_force.effort = [1.0]
+        named_force = force_message(running, 0, [1.0, 0.0, 0.0]); named_force.name = ["a", "b", "c"]
+        bad_commands = [nan_force, short_force, named_force]
+        for msg in bad_commands:
+            commands.publish(msg)
         wait_until(lambda: len(graph.identifier.populations.get("open_loop/healthy", [])) == 1, 60, "the trial identified")
+        assert {k: graph.plant.rejected.counts.get(k) for k in ("non_finite", "length", "names")} == {"non_finite": 1, "length": 1, "names": 1}
         offline = run_population_trial(CONFIG, "open_loop", None, "healthy", 0, noise_levels(CONFIG, "open_loop", None))
         np.testing.assert_allclose(graph.identifier.populations["open_loop/healthy"][0][1].K, offline.K, rtol=0, atol=1e-12)
         assert graph.plant.rejected.counts.get("foreign") == 1
     finally:
         graph.close()
-    fault_tally["bad inputs rejected"] += len(bad) + len(intruder_commands) + 2
+    fault_tally["bad inputs rejected"] += len(bad) + len(intruder_commands) + 2 + len(bad_commands)
 
 
 def test_fault_a_lossy_best_effort_link_gives_gaps_that_are_never_identified(fault_tally, tmp_path):
@@ -218,8 +227,8 @@ def test_fault_duplicated_and_out_of_order_samples_are_refused_and_the_trial_sti
     fault_tally["bad inputs rejected"] += sum(injected.values())
 
 
-def test_fault_a_destabilising_gain_trips_the_interlock_within_one_sample(fault_tally):
-    graph = _rig(max_displacement=5.0)
+def test_fault_a_destabilising_gain_trips_the_interlock_within_one_sample(fault_tally, tmp_path):
+    graph = _rig(identifier_args=["--ros-args", "-p", f"record_dir:={tmp_path}"], max_displacement=5.0)
     graph.start()
     try:
         # a hand-set gain that makes the sampled loop unstable (refused at design time, see test_design)
@@ -240,7 +249,13 @@ def test_fault_a_destabilising_gain_trips_the_interlock_within_one_sample(fault_
         wait_until(lambda: len(graph.identifier.populations.get("open_loop/healthy", [])) == 1, 60, "a trial after the trip")
     finally:
         graph.close()
+    # the bag: the tripped trial aborted, the next one whole
+    bag = tmp_path / "campaign__open_loop_healthy"
+    assert [t.status for t in open_bag(bag).trials] == ["aborted", "ok"]
+    lost = _recorded_samples_lost(bag, 1)
     fault_tally["faults survived"] += 1
+    fault_tally["recorded samples lost"] += lost
+    assert lost == 0
 
 
 def test_fault_killed_nodes_are_restarted_and_the_campaign_equals_an_uninterrupted_one(fault_tally, tmp_path):
@@ -288,8 +303,8 @@ def test_fault_killed_nodes_are_restarted_and_the_campaign_equals_an_uninterrupt
     assert lost == 0
 
 
-def test_fault_realtime_plant_stops_when_the_controller_is_lost(fault_tally):
-    graph = _rig(mode="realtime", command_timeout_s=0.6)
+def test_fault_realtime_plant_stops_when_the_controller_is_lost(fault_tally, tmp_path):
+    graph = _rig(identifier_args=["--ros-args", "-p", f"record_dir:={tmp_path}"], mode="realtime", command_timeout_s=0.6)
     graph.start()
     try:
         assert graph.probe.call(topics.NEW_TRIAL).success
@@ -298,9 +313,12 @@ def test_fault_realtime_plant_stops_when_the_controller_is_lost(fault_tally):
         wait_until(lambda: graph.plant.info.state == "aborted", 30, "the plant to give up")
         assert "deadlines missed in a row" in graph.plant.info.note and graph.plant.missed_deadlines >= 3
         assert np.all(graph.plant.plant.state == 0.0)  # at rest, no force
+        wait_until(lambda: len(graph.identifier.book.discarded) == 1, 10, "the identifier to discard the trial")
     finally:
         graph.executor.add_node(graph.controller)
         graph.close()
+    assert [t.status for t in open_bag(tmp_path / "campaign__open_loop_healthy").trials] == ["aborted"]
+    _recorded_samples_lost(tmp_path / "campaign__open_loop_healthy", 0)
     fault_tally["faults survived"] += 1
 
 
