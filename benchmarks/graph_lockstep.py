@@ -67,7 +67,7 @@ from std_srvs.srv import Trigger  # noqa: E402
 
 from sma_msgs_py import topics  # noqa: E402
 from sma_msgs_py.convert import MessageError, SampleKey, read_sensor, read_trial, sensor_message  # noqa: E402
-from sma_nodes.processes import start_node, write_params_file  # noqa: E402
+from sma_nodes.processes import dead_report, start_node, write_params_file  # noqa: E402
 
 PARAMS = _REPO / "sma_nodes" / "sma_nodes" / "config" / "paper_params.yaml"
 #: K of the paper's 3-DOF grounded chain (10 N/m springs); F = -0.5 K halves it, a stable position loop.
@@ -346,11 +346,9 @@ class Graph:
         self.processes[name] = start_node(name, (PARAMS, self.overrides), env=child_env(self.domain), log=self.logs[name])
 
     def alive(self):
-        for name, process in self.processes.items():
-            if not process.alive():
-                self.logs[name].flush()
-                tail = Path(self.logs[name].name).read_text()[-2000:]
-                raise RuntimeError(f"{name} exited with {process.popen.returncode}:\n{tail}")
+        dead = dead_report(self.processes.values())
+        if dead is not None:
+            raise RuntimeError(dead)
         return True
 
     def wait_graph(self, sensor_readers, excitation_readers):

@@ -34,7 +34,7 @@ from .core.config import CampaignConfig
 from .core.controller import feedback_outputs
 from .core.errors import SmaError
 from .graph import InProcessGraph, RigClient, wait_until
-from .processes import start_node, write_params_file
+from .processes import dead_report, start_node, write_params_file
 from .results import ResultStore
 
 __all__ = ["GraphCampaign", "node_parameters"]
@@ -115,11 +115,9 @@ class GraphCampaign:
 
     def _check_alive(self):
         self._check_interrupted()
-        for name, process in self.processes.items():
-            if not process.alive():
-                self._logs[name].flush()
-                tail = Path(self._logs[name].name).read_text()[-1500:]
-                raise SmaError(f"{name} exited with code {process.popen.returncode}; its log ends:\n{tail}")
+        dead = dead_report(self.processes.values())
+        if dead is not None:
+            raise SmaError(dead)
         return True
 
     def stop(self) -> dict:

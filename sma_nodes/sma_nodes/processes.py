@@ -10,7 +10,7 @@ import signal
 import subprocess
 from pathlib import Path
 
-__all__ = ["installed_executable", "NodeProcess", "write_params_file", "start_node"]
+__all__ = ["installed_executable", "NodeProcess", "write_params_file", "start_node", "dead_report"]
 
 _REPO = Path(__file__).resolve().parents[2]
 
@@ -36,9 +36,10 @@ def installed_executable(name: str) -> Path:
 class NodeProcess:
     """One node process; :meth:`stop` sends SIGINT and waits for a clean exit."""
 
-    def __init__(self, name: str, popen: subprocess.Popen):
+    def __init__(self, name: str, popen: subprocess.Popen, log=None):
         self.name = name
         self.popen = popen
+        self.log = log  # the file its output goes to, if any
 
     @property
     def pid(self) -> int:
@@ -57,6 +58,14 @@ class NodeProcess:
                 self.popen.kill()
                 self.popen.wait()
         return self.popen.returncode
+
+    def exit_report(self, tail_chars: int = 1500) -> str:
+        """Its exit code and the end of its log, for an error message."""
+        text = f"{self.name} exited with code {self.popen.returncode}"
+        if self.log is None:
+            return text
+        self.log.flush()
+        return f"{text}; its log ends:\n{Path(self.log.name).read_text()[-tail_chars:]}"
 
     def kill(self) -> None:
         """SIGKILL, for fault injection."""
@@ -114,4 +123,12 @@ def start_node(name: str, params_files=(), parameters=None, env=None, log=None) 
         text = "[" + ", ".join(map(str, value)) + "]" if isinstance(value, (list, tuple)) else str(value).lower() if isinstance(value, bool) else str(value)
         args += ["-p", f"{key}:={text}"]
     popen = subprocess.Popen(args, env=env, stdout=log, stderr=subprocess.STDOUT if log is not None else None, stdin=subprocess.DEVNULL)
-    return NodeProcess(name, popen)
+    return NodeProcess(name, popen, log)
+
+
+def dead_report(processes):
+    """:meth:`NodeProcess.exit_report` of the first process that has exited, or None if all run."""
+    for process in processes:
+        if not process.alive():
+            return process.exit_report()
+    return None

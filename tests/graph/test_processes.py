@@ -13,7 +13,7 @@ from sma_msgs_py import topics
 from sma_msgs_py.convert import read_damage_report, read_force, read_matrices, read_sensor
 from sma_nodes.core.campaign import noise_levels, run_population_trial
 from sma_nodes.core.config import CampaignConfig
-from sma_nodes.processes import start_node, write_params_file
+from sma_nodes.processes import dead_report, start_node, write_params_file
 
 from .harness import SAMPLE_STREAMS, InProcessGraph, Probe, fresh_domain, wait_until
 
@@ -65,10 +65,9 @@ class Rig:
             wait_until(lambda: len(self.probe.received[topics.IDENTIFIED]) > before, 120, "the trial to be identified")
 
     def _all_alive(self):
-        for name, process in self.processes.items():
-            if not process.alive():
-                self.logs[name].flush()
-                raise RuntimeError(f"{name} exited with {process.popen.returncode}: {Path(self.logs[name].name).read_text()[-2000:]}")
+        dead = dead_report(self.processes.values())
+        if dead is not None:
+            raise RuntimeError(dead)
         return True
 
     def report(self, present_label, n_present):
