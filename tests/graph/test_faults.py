@@ -11,7 +11,6 @@ import signal
 import threading
 
 import numpy as np
-from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 
 from sma_msgs_py import topics
@@ -36,17 +35,13 @@ def _rig(identifier_args=None, **plant):
     graph.plant = graph.add(PlantSimulator, {**common, **plant})
     graph.controller = graph.add(SmaController, common)
     graph.identifier = graph.add(Identifier, cli_args=identifier_args) if identifier_args else graph.add(Identifier)
-    graph.probe = graph.add(Probe, subscriptions=[(JointState, topics.SENSORS, topics.STREAM_QOS), (DiagnosticArray, "/diagnostics", 10)])
+    graph.probe = graph.add(Probe, subscriptions=[(JointState, topics.SENSORS, topics.STREAM_QOS)])
     return graph
 
 
 def _diagnostics(probe, node):
-    """The last /diagnostics key-values a node published."""
-    for _, msg in reversed(probe.received["/diagnostics"]):
-        for status in msg.status:
-            if status.name == f"rig/{node}":
-                return {kv.key: int(kv.value) for kv in status.values}
-    return {}
+    """The last /diagnostics key-values a node published, as the probe heard them."""
+    return {key: int(value) for key, value in probe.heard.get(node, (0.0, {}))[1].items()}
 
 
 def _recorded_samples_lost(bag_dir, ok_trials):
@@ -180,7 +175,7 @@ def test_fault_duplicated_and_out_of_order_samples_are_refused_and_the_trial_sti
     graph.plant = graph.add(PlantSimulator, common)
     graph.controller = graph.add(SmaController, common, cli_args=remap)
     graph.identifier = graph.add(Identifier, cli_args=remap)
-    graph.probe = graph.add(Probe, subscriptions=[(DiagnosticArray, "/diagnostics", 10)])
+    graph.probe = graph.add(Probe)
     relay = graph.add(Probe)
     out = relay.create_publisher(JointState, meddled, topics.STREAM_QOS)
     repeat = relay.create_publisher(JointState, topics.ACTUATOR, topics.STREAM_QOS)
