@@ -52,7 +52,7 @@ class RigClient(Node):
         alive = alive or (lambda: True)
         client = self.create_client(srv_type, service)
         try:
-            wait_until(lambda: alive() and client.wait_for_service(timeout_sec=0.05), timeout, f"service {service} to appear")
+            wait_until(lambda: alive() and client.service_is_ready(), timeout, f"service {service} to appear")
             future = client.call_async(request or srv_type.Request())
             wait_until(lambda: alive() and future.done(), timeout, f"a response from {service}")
             return future.result()
