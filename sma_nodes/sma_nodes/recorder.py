@@ -39,6 +39,7 @@ RECORDED_QOS = {
 
 
 _LATCHED = (topics.ACTIVE_GAIN, topics.DESIGNED_GAIN)
+_EARLY_LIMIT = 3000  # messages of an unannounced trial kept (the trial book keeps 1000 samples)
 
 
 def bag_name(campaign: str, label: str) -> str:
@@ -72,6 +73,7 @@ class TrialRecorder:
         self._received = {}  # sample topic -> which indices of the trial in progress were recorded
         self._distinct = {}  # sample topic -> how many
         self._finish_when_commands = False
+        self._early = {}  # trial id -> messages that came before its start announcement
         self._lock = threading.Lock()  # the identification worker records its results too
         self.late = 0
         self.recorded = 0
@@ -100,17 +102,26 @@ class TrialRecorder:
                 self._announced_ns = log_ns
                 self._on_announcement(deserialize_message(msg, DiagnosticArray) if taken else msg)
             if self._current is None or (key is not None and key[0] != self._current[0]):
-                self.late += key is not None and key[0] in self._closed
+                if key is not None and key[0] in self._closed:
+                    self.late += 1
+                elif key is not None:
+                    # a sample whose trial's start announcement is still on its way, as the trial book keeps it
+                    early = self._early.setdefault(key[0], [])
+                    if len(early) < _EARLY_LIMIT:
+                        early.append((topic, data, log_ns, taken, key))
                 return
-            self._writers[self._current[1]].write(topic, data, log_ns, exact_length=taken)
-            self.recorded += 1
-            if key is not None and 0 <= key[1] < self._samples and topic in self._received:
-                received = self._received[topic]
-                if not received[key[1]]:
-                    received[key[1]] = True
-                    self._distinct[topic] += 1
-                    if self._finish_when_commands and self._distinct[topics.ACTUATOR] == self._samples:
-                        self._end(self._current[0])
+            self._write(topic, data, log_ns, taken, key)
+
+    def _write(self, topic, data, log_ns, taken, key):
+        self._writers[self._current[1]].write(topic, data, log_ns, exact_length=taken)
+        self.recorded += 1
+        if key is not None and 0 <= key[1] < self._samples and topic in self._received:
+            received = self._received[topic]
+            if not received[key[1]]:
+                received[key[1]] = True
+                self._distinct[topic] += 1
+                if self._finish_when_commands and self._distinct[topics.ACTUATOR] == self._samples:
+                    self._end(self._current[0])
 
     def _on_announcement(self, msg):
         try:
@@ -132,6 +143,10 @@ class TrialRecorder:
             self._samples, self._finish_when_commands = info.samples, False
             self._received = {topic: np.zeros(info.samples, dtype=bool) for topic in topics.SAMPLE_TOPICS}
             self._distinct = dict.fromkeys(topics.SAMPLE_TOPICS, 0)
+            # one trial runs at a time: early samples of any other trial belong to none that will start
+            early, self._early = self._early.pop(info.trial, []), {}
+            for message in early:
+                self._write(*message)
 
     def _end(self, trial_id, status=None, **info):
         label = self._current[1]

@@ -1,0 +1,65 @@
+"""The identifier's TrialRecorder fed directly (no DDS): which file each message lands in, and each file's status."""
+
+import dataclasses
+import logging
+
+import numpy as np
+from rclpy.serialization import serialize_message
+
+from sma_msgs_py import topics
+from sma_msgs_py.convert import SampleKey, TrialInfo, force_message, sensor_message, trial_message
+from sma_nodes.bag import open_bag
+from sma_nodes.recorder import TrialRecorder, bag_name
+
+SAMPLES = 20
+PERIOD = 200_000_000
+
+
+def _announce(recorder, info, state):
+    recorder.record(topics.TRIAL, trial_message(dataclasses.replace(info, state=state), 0), 0)
+
+
+def _sample(recorder, trial, index, topics_=topics.SAMPLE_TOPICS):
+    key = SampleKey("rig", trial, index)
+    for topic in topics_:
+        msg = sensor_message(key, index * PERIOD, np.zeros(6)) if topic == topics.SENSORS else force_message(key, index * PERIOD, np.zeros(3))
+        # as a raw subscription takes it: exact bytes (serialize_message pads JointState by 4)
+        data = serialize_message(msg)[:-4]
+        recorder.record(topic, data, index + 1, (trial, index))
+
+
+def _info(trial):
+    return TrialInfo(rig="rig", trial=trial, population="healthy", index=0, seed=1, samples=SAMPLES, rate_hz=5.0,
+                     label="open_loop/healthy", state="running", dofs=3, start_ns=0)
+
+
+def test_samples_before_their_announcement_are_kept_and_a_whole_trial_is_ok(tmp_path):
+    recorder = TrialRecorder(tmp_path, "unit", "rig", logging.getLogger("recorder"))
+    info = _info(7)
+    _sample(recorder, 7, 0)  # overtook the start announcement
+    _announce(recorder, info, "running")
+    for index in range(1, SAMPLES):
+        _sample(recorder, 7, index)
+    _announce(recorder, info, "complete")
+    recorder.finish_trial(7)
+    recorder.close()
+    bag = open_bag(tmp_path / bag_name("unit", info.label))
+    assert [(t.trial_id, t.status) for t in bag.trials] == [("7", "ok")]
+    assert sum(1 for _ in bag.messages(topics=[topics.SENSORS])) == SAMPLES
+    assert recorder.late == 0
+
+
+def test_a_file_closed_with_samples_missing_is_invalid_and_says_how_many(tmp_path):
+    recorder = TrialRecorder(tmp_path, "unit", "rig", logging.getLogger("recorder"))
+    first, second = _info(7), _info(8)
+    _announce(recorder, first, "running")
+    for index in range(SAMPLES):
+        _sample(recorder, 7, index, topics.SAMPLE_TOPICS if index != 5 else (topics.SENSORS, topics.ACTUATOR))
+    _announce(recorder, first, "complete")
+    _announce(recorder, second, "running")  # the next trial starts before the first is identified
+    _sample(recorder, 7, 5, (topics.EXCITATION,))  # too late for its closed file
+    recorder.close()
+    trials = open_bag(tmp_path / bag_name("unit", first.label)).trials
+    assert [(t.trial_id, t.status) for t in trials] == [("7", "invalid"), ("8", "aborted")]
+    assert trials[0].info["reason"] == "closed with samples missing {'/rig/excitation': 1}"
+    assert recorder.late == 1
