@@ -136,7 +136,7 @@ class GraphCampaign:
         """
         wanted = {
             "plant_simulator": {"sensors": 2, "trial": 2},
-            "sma_controller": {"excitation": 1, "commands": 1},
+            "sma_controller": {"excitation": 1, "commands": 2},  # the plant, and the identifier recording them
             "identifier": {},
         }
         self.client.wait_connected(wanted, timeout, self._check_alive)

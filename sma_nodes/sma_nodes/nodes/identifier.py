@@ -93,9 +93,9 @@ class Identifier(Node):
         else:
             # taken serialized: recorded as DDS delivered them, decoded once for the trial book
             inputs = [self.create_subscription(msg_type, topic, self._recording(msg_type, topic, callback), qos, raw=True) for msg_type, topic, callback, qos in subscriptions]
-            # recorded, never decoded
+            # recorded, never decoded; inputs too, so the heartbeat says when they are matched
             for msg_type, topic, qos in ((JointState, topics.ACTUATOR, sample_qos), (Clock, topics.CLOCK, topics.CLOCK_QOS), (Float64MultiArray, topics.DESIGNED_GAIN, topics.LATCHED_QOS)):
-                self.create_subscription(msg_type, topic, self._recording(msg_type, topic, None), qos, raw=True)
+                inputs.append(self.create_subscription(msg_type, topic, self._recording(msg_type, topic, None), qos, raw=True))
         self.create_service(Trigger, topics.DESIGN_GAIN, self._on_design_gain, callback_group=MutuallyExclusiveCallbackGroup())
 
         self.rejected = Rejections(self.get_logger(), "samples")
