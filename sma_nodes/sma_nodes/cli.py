@@ -142,8 +142,8 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def guarded(run, prog: str = "sma-rig") -> int:
-    """``run()``'s exit code; a user mistake is one line and exit 2, Ctrl-C exit 130."""
+def guarded(run, prog: str = "sma-rig", interrupted: int = 130) -> int:
+    """``run()``'s exit code; a user mistake is one line and exit 2, Ctrl-C exit ``interrupted``."""
     try:
         return run()
     except SmaError as exc:
@@ -151,7 +151,7 @@ def guarded(run, prog: str = "sma-rig") -> int:
         return 2
     except KeyboardInterrupt:
         print(f"{prog}: interrupted; run the same command again to resume", file=sys.stderr)
-        return 130
+        return interrupted
 
 
 def main(argv=None) -> int:

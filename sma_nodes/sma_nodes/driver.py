@@ -19,7 +19,6 @@ for the same config.
 """
 
 import os
-import signal
 import sys
 import threading
 import time
@@ -33,6 +32,7 @@ from .core.campaign import campaign_damage, compare_populations, noise_levels, p
 from .core.config import CampaignConfig
 from .core.controller import feedback_outputs
 from .core.errors import SmaError
+from .nodes.common import StopSignals
 from .graph import InProcessGraph, RigClient, wait_until
 from .processes import dead_report, start_node, write_params_file
 from .results import ResultStore
@@ -264,16 +264,14 @@ class GraphCampaign:
     def run(self) -> dict:
         """Run (or resume) the campaign; returns the ``results.json`` document.
 
-        Ctrl-C raises ``KeyboardInterrupt`` at the next check of a wait (see
+        Ctrl-C (or SIGTERM) raises ``KeyboardInterrupt`` at the next check of a wait (see
         :meth:`_check_interrupted`); what is stored is kept for a resume.
         """
-        main_thread = threading.current_thread() is threading.main_thread()
-        previous = signal.signal(signal.SIGINT, lambda *_: self._interrupted.set()) if main_thread else None
-        try:
+        if threading.current_thread() is not threading.main_thread():
             return self._run()
-        finally:
-            if main_thread:
-                signal.signal(signal.SIGINT, previous)
+        with StopSignals() as signals:
+            self._interrupted = signals.stopped
+            return self._run()
 
     def _run(self) -> dict:
         cases = list(self.config.control.cases)

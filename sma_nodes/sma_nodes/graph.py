@@ -18,6 +18,8 @@ from rclpy.parameter import Parameter
 from rcl_interfaces.srv import SetParametersAtomically
 from std_srvs.srv import Trigger
 
+from .nodes.common import init_rclpy
+
 __all__ = ["wait_until", "RigClient", "InProcessGraph"]
 
 
@@ -98,10 +100,7 @@ class InProcessGraph:
 
     def __init__(self, domain_id=None):
         self.context = Context()
-        if domain_id is None:
-            rclpy.init(context=self.context)
-        else:
-            rclpy.init(context=self.context, domain_id=domain_id)
+        init_rclpy(context=self.context, domain_id=domain_id)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.nodes = []
         self._thread = None

@@ -16,6 +16,7 @@ from rclpy.node import Node
 from rcl_interfaces.msg import ParameterDescriptor
 
 from ..core.errors import SmaError
+from .common import create_node, init_rclpy
 from .parameters import ConfigParameters
 
 __all__ = ["CampaignParameters", "main"]
@@ -37,9 +38,9 @@ class CampaignParameters(Node):
 def main(args=None) -> int:
     from ..cli import guarded, run_and_report
 
-    rclpy.init(args=args)
     try:
-        node = CampaignParameters()
+        init_rclpy(args)
+        node = create_node(CampaignParameters)
         config = node.settings.config
         out = Path(node.get_parameter("out").value)
         start_nodes = node.get_parameter("start_nodes").value
@@ -49,7 +50,8 @@ def main(args=None) -> int:
         return 2
     finally:
         rclpy.try_shutdown()
-    return guarded(lambda: run_and_report(config, out, graph=True, start_nodes=start_nodes), prog="campaign")
+    # a ROS node exits 0 on Ctrl-C, as every other rig node does; sma-rig keeps the shell's 130
+    return guarded(lambda: run_and_report(config, out, graph=True, start_nodes=start_nodes), prog="campaign", interrupted=0)
 
 
 if __name__ == "__main__":

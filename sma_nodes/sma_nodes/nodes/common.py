@@ -1,15 +1,20 @@
 """What every rig node shares: counting rejected messages, and ``main``."""
 
+import os
+import signal
 import sys
+import threading
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
+from rclpy._rclpy_pybind11 import RCLError
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
 
 from ..core.errors import SmaError
 
-__all__ = ["Rejections", "Diagnostics", "steady_timer", "run_node"]
+__all__ = ["Rejections", "Diagnostics", "steady_timer", "StopSignals", "init_rclpy", "create_node", "security_requested", "run_node"]
 
 
 class Rejections:
@@ -64,27 +69,103 @@ class Diagnostics:
         self._publisher.publish(DiagnosticArray(status=[status]))
 
 
-def run_node(node_class, args=None) -> int:
-    """Spin one node until Ctrl-C, shutdown or its ``done`` event; a user mistake exits 2 with one line.
+class StopSignals:
+    """SIGINT and SIGTERM set :attr:`stopped` instead of tearing the rclpy context down.
 
-    The executor is the node class's ``executor_class`` (default: single-threaded).
+    rclpy's own SIGINT handler shuts the context at once, and a callback that
+    is publishing at that moment dies with "publisher's context is invalid".
+    With this one, the spin loop sees the flag between callbacks, the node is
+    destroyed (bags closed) while its context is still valid, and only then is
+    rclpy shut down. Use it as a context manager in the main thread, around
+    ``rclpy.init(..., signal_handler_options=SignalHandlerOptions.NO)``.
     """
-    rclpy.init(args=args)
-    node = None
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self):
+        self.stopped = threading.Event()
+        self._previous = {}
+
+    def __enter__(self):
+        for number in self.SIGNALS:
+            self._previous[number] = signal.signal(number, lambda *_: self.stopped.set())
+        return self
+
+    def __exit__(self, *exc):
+        for number, handler in self._previous.items():
+            signal.signal(number, handler)
+        return False
+
+
+#: Why a node refuses to start when DDS security is requested and cannot be had.
+SECURITY_UNAVAILABLE = (
+    "DDS security was requested (ROS_SECURITY_ENABLE=true) but could not be set up, and this rig "
+    "never runs unsecured instead. The PyPI Fast DDS wheels are built without security "
+    "(HAVE_SECURITY 0); SROS2 needs a ROS install whose Fast DDS has it, a keystore "
+    "(ROS_SECURITY_KEYSTORE) and an enclave for this node"
+)
+
+
+def security_requested() -> bool:
+    return os.environ.get("ROS_SECURITY_ENABLE", "").strip().lower() == "true"
+
+
+def init_rclpy(args=None, context=None, domain_id=None) -> None:
+    """``rclpy.init`` without rclpy's signal handler (see :class:`StopSignals`).
+
+    With security requested, the strategy is forced to ``Enforce``: in rcl's
+    default ``Permissive`` mode a node whose enclave is missing runs
+    unsecured with only a hint on stderr.
+
+    Raises
+    ------
+    SmaError
+        Security was requested and rcl could not initialise it.
+    """
+    if security_requested():
+        os.environ["ROS_SECURITY_STRATEGY"] = "Enforce"
     try:
-        node = node_class()
-        executor = getattr(node_class, "executor_class", SingleThreadedExecutor)()
-        executor.add_node(node)
-        done = getattr(node, "done", None)
-        while rclpy.ok() and not (done is not None and done.is_set()):
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except SmaError as exc:
-        print(f"{node_class.__name__}: error: {exc}", file=sys.stderr)
-        return 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+        rclpy.init(args=args, context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+    except RCLError as exc:
+        if security_requested():
+            raise SmaError(f"{SECURITY_UNAVAILABLE} ({exc})") from None
+        raise
+
+
+def create_node(node_class, **kwargs):
+    """``node_class(**kwargs)``; a node that security keeps from starting raises :class:`SmaError`."""
+    try:
+        return node_class(**kwargs)
+    except RCLError as exc:
+        if security_requested():
+            raise SmaError(f"{SECURITY_UNAVAILABLE} ({exc})") from None
+        raise
+
+
+def run_node(node_class, args=None) -> int:
+    """Spin one node until SIGINT/SIGTERM, shutdown or its ``done`` event; exit 0 then.
+
+    A user mistake exits 2 with one line. The executor is the node class's
+    ``executor_class`` (default: single-threaded). See :class:`StopSignals`
+    for why rclpy's signal handler is off.
+    """
+    with StopSignals() as signals:
+        node = None
+        try:
+            init_rclpy(args)
+            node = create_node(node_class)
+            executor = getattr(node_class, "executor_class", SingleThreadedExecutor)()
+            executor.add_node(node)
+            done = getattr(node, "done", None)
+            while rclpy.ok() and not signals.stopped.is_set() and not (done is not None and done.is_set()):
+                executor.spin_once(timeout_sec=0.1)
+        except ExternalShutdownException:
+            pass
+        except SmaError as exc:
+            print(f"{node_class.__name__}: error: {exc}", file=sys.stderr)
+            return 2
+        finally:
+            if node is not None:
+                node.destroy_node()
+            rclpy.try_shutdown()
     return 0
