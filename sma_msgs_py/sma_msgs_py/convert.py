@@ -10,14 +10,16 @@ trials are assembled by sample index, never by arrival order, and the plant
 can tell its own controller's commands from a stranger's.
 """
 
+import json
 import math
+from pathlib import PurePosixPath
 from dataclasses import dataclass, field
 
 import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
 __all__ = [
     "MessageError",
@@ -38,6 +40,8 @@ __all__ = [
     "ElementReport",
     "damage_report_message",
     "read_damage_report",
+    "record_message",
+    "read_record",
 ]
 
 
@@ -292,3 +296,27 @@ def read_damage_report(msg: DiagnosticArray) -> list:
         extra = {k: v for k, v in values.items() if k not in known}
         reports.append(ElementReport(name=status.name.rsplit("/", 1)[1], extra=extra, **fields))
     return reports
+
+
+def _record_name(name: str) -> str:
+    path = PurePosixPath(name)
+    if path.is_absolute() or ".." in path.parts or path.suffix != ".json" or not path.parts:
+        raise MessageError("layout", f"a record is named by a relative path to a .json file, got {name!r}")
+    return str(path)
+
+
+def record_message(name: str, document: dict) -> String:
+    """A stored record (``name``: its path relative to the result store) as JSON text."""
+    return String(data=json.dumps({"name": _record_name(name), "document": document}, allow_nan=False))
+
+
+def read_record(msg: String):
+    """``(name, document)`` of a stored record; :class:`MessageError` if it is not one."""
+    try:
+        record = json.loads(msg.data)
+        name, document = record["name"], record["document"]
+    except (ValueError, TypeError, KeyError) as exc:
+        raise MessageError("layout", f"a record is JSON with a name and a document: {exc}") from None
+    if not isinstance(name, str) or not isinstance(document, dict):
+        raise MessageError("layout", "a record's name is text and its document an object")
+    return _record_name(name), document

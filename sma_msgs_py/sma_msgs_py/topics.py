@@ -16,6 +16,7 @@ __all__ = [
     "DESIGNED_GAIN",
     "IDENTIFIED",
     "DAMAGE_REPORT",
+    "RESULT_RECORDS",
     "CLOCK",
     "NEW_TRIAL",
     "DESIGN_GAIN",
@@ -25,6 +26,7 @@ __all__ = [
     "EVENT_QOS",
     "REPORT_QOS",
     "CLOCK_QOS",
+    "RECORDS_QOS",
     "TOPIC_TYPES",
     "SAMPLE_TOPICS",
 ]
@@ -47,6 +49,10 @@ DESIGNED_GAIN = "/rig/identifier/designed_gain"
 IDENTIFIED = "/rig/identified/structure"
 #: ``diagnostic_msgs/DiagnosticArray``: one status per stiffness element.
 DAMAGE_REPORT = "/rig/damage_report"
+#: ``std_msgs/String``: every record the identifier stores (a trial's result, a discarded
+#: trial, a designed gain) as JSON, so a driver on another host keeps a copy of the results
+#: without sharing the identifier's file system.
+RESULT_RECORDS = "/rig/identifier/records"
 #: ``rosgraph_msgs/Clock``: the plant's sim time.
 CLOCK = "/clock"
 
@@ -83,10 +89,15 @@ EVENT_QOS = QoSProfile(
 REPORT_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
 )
+#: The identifier's stored records: a driver that joins (or resumes) late gets every one.
+RECORDS_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=100_000, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+)
 #: As rclpy's own ``/clock`` subscription expects.
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
-#: Every rig topic and its ROS type, for recorders and tools.
+#: Every recorded rig topic and its ROS type, for recorders and tools (the identifier's
+#: ``RESULT_RECORDS``, ``std_msgs/msg/String``, are its store, not data to record).
 TOPIC_TYPES = {
     SENSORS: "sensor_msgs/msg/JointState",
     EXCITATION: "sensor_msgs/msg/JointState",

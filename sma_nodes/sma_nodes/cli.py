@@ -53,19 +53,24 @@ def _campaign(args) -> int:
         config = config.replace(trial=overrides)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    how = "through the node graph" if args.graph else f"offline, {args.jobs} worker(s)"
+    if args.attach and not args.graph:
+        raise SmaError("--attach drives a running node graph: give --graph too")
+    if args.wait_s <= 0:
+        raise SmaError(f"--wait-s must be positive, got {args.wait_s:g}")
+    how = ("through running nodes (attached)" if args.attach else "through the node graph") if args.graph else f"offline, {args.jobs} worker(s)"
     print(f"campaign: {config.trial.trials} trials x {config.trial.samples} samples per population, "
           f"cases {', '.join(config.control.cases)}, {how}", file=sys.stderr)
-    return run_and_report(config, out, graph=args.graph, jobs=args.jobs, domain_id=args.domain_id)
+    return run_and_report(config, out, graph=args.graph, jobs=args.jobs, domain_id=args.domain_id,
+                          start_nodes=not args.attach, wait_s=args.wait_s)
 
 
-def run_and_report(config, out: Path, graph: bool, jobs: int = 1, domain_id=None, start_nodes: bool = True) -> int:
+def run_and_report(config, out: Path, graph: bool, jobs: int = 1, domain_id=None, start_nodes: bool = True, wait_s: float = 30.0) -> int:
     """Run a campaign (offline or through the graph), write results.json and the report, print the table."""
     start = time.monotonic()
     if graph:
         from .driver import GraphCampaign
 
-        driver = GraphCampaign(config, out, progress=_progress_printer(sys.stderr), domain_id=domain_id, start_nodes=start_nodes)
+        driver = GraphCampaign(config, out, progress=_progress_printer(sys.stderr), domain_id=domain_id, start_nodes=start_nodes, wait_s=wait_s)
         try:
             document = driver.run()
         finally:
@@ -124,6 +129,8 @@ def build_parser() -> argparse.ArgumentParser:
     campaign.add_argument("--config", required=True, help="campaign YAML (see sma_nodes/config/paper.yaml)")
     campaign.add_argument("--out", required=True, help="output directory for results.json")
     campaign.add_argument("--graph", action="store_true", help="run through the ROS node graph (separate processes over DDS), recording bags")
+    campaign.add_argument("--attach", action="store_true", help="with --graph: drive nodes already running (this host or others) instead of starting them")
+    campaign.add_argument("--wait-s", type=float, default=30.0, help="with --attach: how long to wait for a missing or lost node (default: %(default)s s)")
     campaign.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID of the graph (default: $ROS_DOMAIN_ID or one from the pid)")
     campaign.add_argument("--jobs", type=int, default=default_jobs(), help="offline worker processes (default: %(default)s)")
     campaign.add_argument("--samples", type=int, help="override trial.samples")

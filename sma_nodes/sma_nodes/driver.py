@@ -11,11 +11,19 @@ parameters:
 3. each case's healthy and damaged populations, the damage injected through
    the plant's ``damage.fraction`` parameter.
 
-The identifier records the bags (``DIR/bags``) and stores every trial's
-result (``DIR/trials``); a trial whose result is stored is never run again,
-so an interrupted campaign resumes where it stopped. The random streams are
-the offline campaign's, so the numbers equal ``sma-rig campaign`` (offline)
-for the same config.
+The identifier records the bags and stores every trial's result; it
+publishes each stored record, and the driver keeps a copy in ``DIR/trials``
+(the two may live on different hosts). A trial whose result is stored is
+never run again, so an interrupted campaign resumes where it stopped. The
+random streams are the offline campaign's, so the numbers equal
+``sma-rig campaign`` (offline) for the same config.
+
+With ``start_nodes=False`` (``--attach``) the driver drives nodes that run
+already, on this host or others, on the current ``ROS_DOMAIN_ID`` and with
+the user's discovery settings. It pushes the campaign's settings to them
+through their parameters; a node it loses (no heartbeat) cannot be restarted
+from here, so it waits for the node to come back, then runs the lost trial
+again.
 """
 
 import os
@@ -26,7 +34,10 @@ from pathlib import Path
 
 import numpy as np
 
+from std_msgs.msg import String
+
 from sma_msgs_py import topics
+from sma_msgs_py.convert import MessageError, read_record
 
 from .core.campaign import campaign_damage, compare_populations, noise_levels, population_summary
 from .core.config import CampaignConfig
@@ -45,18 +56,41 @@ class _NodeDied(Exception):
 
 
 NODES = ("plant_simulator", "sma_controller", "identifier")
+#: An attached node whose heartbeat (1 Hz) is this much older is taken as lost.
+LOST_AFTER_S = 5.0
+#: The identifier's own settings on its own host: an attaching driver never pushes them.
+IDENTIFIER_STORAGE = ("record_dir", "results_dir", "campaign")
 
 
 def node_parameters(config: CampaignConfig, out: Path, campaign: str):
-    """``(common, per_node)`` ROS parameters of the three nodes for a campaign."""
+    """``(common, per_node)`` ROS parameters of the three nodes for a campaign.
+
+    The identifier keeps its own store (``DIR/identifier``); the driver's copy
+    of it is ``DIR/trials``.
+    """
     data = config.to_dict()
     common = {f"{section}.{key}": (0.0 if value is None else value) for section, values in data.items() if section != "damage" for key, value in values.items()}
     per_node = {
         "plant_simulator": {"damage.spring": config.damage.spring, "damage.fraction": 0.0},
         "sma_controller": {"use_sim_time": True},
-        "identifier": {"use_sim_time": True, "record_dir": str(out / "bags"), "results_dir": str(out / "trials"), "campaign": campaign},
+        "identifier": {"use_sim_time": True, "record_dir": str(out / "bags"), "results_dir": str(out / "identifier"), "campaign": campaign},
     }
     return common, per_node
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, (list, tuple)) or isinstance(b, (list, tuple)):
+        return isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)) and len(a) == len(b) and all(map(_same, a, b))
+    return a == b
+
+
+def _like(current, wanted):
+    """``wanted`` in the ROS type of ``current`` (a double parameter refuses an integer)."""
+    if isinstance(current, float) and isinstance(wanted, int) and not isinstance(wanted, bool):
+        return float(wanted)
+    if isinstance(current, (list, tuple)) and current and isinstance(current[0], float) and isinstance(wanted, (list, tuple)):
+        return [float(v) for v in wanted]
+    return wanted
 
 
 class GraphCampaign:
@@ -70,9 +104,12 @@ class GraphCampaign:
     progress : callable, optional
         ``progress(case, population, trial, trials, samples_per_s, eta_s, done, total)``.
     start_nodes : bool
-        Start the three nodes as processes (else drive nodes already running).
+        Start the three nodes as processes (else attach: drive nodes already running).
     domain_id : int, optional
-        DDS domain of the started nodes and of the driver.
+        DDS domain of the started nodes and of the driver (attached: default
+        ``$ROS_DOMAIN_ID`` or 0, as every ROS node).
+    wait_s : float
+        Attached: how long to wait for a node that is missing or lost.
     trial_timeout : float
         Longest wall time one trial may take before the campaign stops.
     node_overrides : dict, optional
@@ -82,12 +119,14 @@ class GraphCampaign:
         has a gap) before the campaign stops; dead nodes are restarted.
     """
 
-    def __init__(self, config: CampaignConfig, out, progress=None, start_nodes=True, domain_id=None, trial_timeout=600.0, campaign="paper", attempts=5, node_overrides=None):
+    def __init__(self, config: CampaignConfig, out, progress=None, start_nodes=True, domain_id=None, trial_timeout=600.0, campaign="paper", attempts=5, node_overrides=None, wait_s=30.0):
         self.config = config
         self.out = Path(out)
         self.progress = progress
         self.start_nodes = start_nodes
-        self.domain_id = domain_id if domain_id is not None else int(os.environ.get("ROS_DOMAIN_ID", 100 + os.getpid() % 100))
+        self.wait_s = wait_s
+        default_domain = 100 + os.getpid() % 100 if start_nodes else 0
+        self.domain_id = domain_id if domain_id is not None else int(os.environ.get("ROS_DOMAIN_ID", default_domain))
         self.trial_timeout = trial_timeout
         self.campaign = campaign
         self.store = ResultStore(self.out / "trials")
@@ -120,6 +159,11 @@ class GraphCampaign:
             raise SmaError(dead)
         return True
 
+    def _lost_nodes(self) -> list:
+        """Attached nodes whose last heartbeat is older than :data:`LOST_AFTER_S`."""
+        now = time.monotonic()
+        return [name for name in NODES if now - self.client.heard.get(name, (0.0, {}))[0] > LOST_AFTER_S]
+
     def stop(self) -> dict:
         codes = {name: p.stop() for name, p in self.processes.items()}
         for log in self._logs.values():
@@ -139,7 +183,56 @@ class GraphCampaign:
             "sma_controller": {"excitation": 1, "commands": 2},  # the plant, and the identifier recording them
             "identifier": {},
         }
-        self.client.wait_connected(wanted, timeout, self._check_alive)
+        if self.start_nodes:
+            self.client.wait_connected(wanted, timeout, self._check_alive)
+            return
+        try:
+            self.client.wait_connected(wanted, self.wait_s, self._check_alive)
+        except TimeoutError:
+            missing = [name for name, readers in wanted.items() if not self.client.connected(name, **readers)]
+            raise SmaError(
+                f"no connected {' or '.join(missing)} on ROS_DOMAIN_ID {self.domain_id} after {self.wait_s:g} s "
+                f"(heard from: {', '.join(sorted(self.client.heard)) or 'no node'}): start it on its host "
+                "(ros2 run sma_nodes NAME), or check ROS_AUTOMATIC_DISCOVERY_RANGE and ROS_STATIC_PEERS"
+            ) from None
+
+    def _push_settings(self):
+        """Every campaign setting to the nodes, through their parameters.
+
+        A read-only parameter that differs from the config stops the campaign
+        (the node must be restarted with it); values already equal are not sent.
+        """
+        common, per_node = node_parameters(self.config, self.out, self.campaign)
+        for name in NODES:
+            wanted = {**common, **per_node[name], **self.node_overrides.get(name, {})}
+            if not self.start_nodes and name == "identifier":
+                wanted = {k: v for k, v in wanted.items() if k not in IDENTIFIER_STORAGE}
+            current = self.client.get_remote(name, alive=self._check_alive)
+            wanted = {k: _like(current[k], v) for k, v in wanted.items() if k in current and not _same(current[k], v)}
+            read_only = self.client.read_only_remote(name, list(wanted), alive=self._check_alive)
+            for key, value in wanted.items():
+                if read_only[key]:
+                    raise SmaError(f"{name}: read-only parameter {key} is {current[key]!r} there but {value!r} in the config; "
+                                   f"restart {name} with {key}:={value}")
+            if wanted:
+                self._set(name, **wanted)
+
+    def _on_record(self, msg):
+        try:
+            name, document = read_record(msg)
+            self.store.write_record(name, document)
+        except (MessageError, ValueError) as exc:
+            self._say(f"ignoring a malformed result record: {exc}")
+        self._records_received += 1
+
+    def _wait_for_records(self):
+        """Until the copy in ``DIR/trials`` holds every record the identifier has published."""
+        def caught_up():
+            self._check_alive()
+            heard = self.client.heard.get("identifier", (0.0, {}))[1]
+            return "records" in heard and self._records_received >= int(heard["records"])
+
+        wait_until(caught_up, max(self.wait_s, 30.0), "the identifier's stored records")
 
     # --- driving ------------------------------------------------------------------
     def _set(self, node, alive=None, **values):
@@ -153,9 +246,11 @@ class GraphCampaign:
             self._set("sma_controller", mode="open_loop", gain_source="parameter")
             return None
         self._set("identifier", design_mode=mode)
+        self.store.forget_design(mode)
         response = self.client.call(topics.DESIGN_GAIN, alive=self._check_alive)
         if not response.success:
             raise SmaError(f"the identifier could not design the {mode} gain: {response.message}")
+        wait_until(lambda: self._check_alive() and self.store.load_design(mode) is not None, 30, f"the identifier's {mode} design record")
 
         def switched():
             return self.client.set_remote("sma_controller", alive=self._check_alive, mode=mode, gain_source="topic").successful
@@ -229,6 +324,9 @@ class GraphCampaign:
         dead = [name for name, p in self.processes.items() if not p.alive()]
         if dead:
             raise _NodeDied(f"{', '.join(dead)} died")
+        lost = [] if self.start_nodes else self._lost_nodes()
+        if lost:
+            raise _NodeDied(f"{', '.join(lost)} lost (no heartbeat for {LOST_AFTER_S:g} s)")
         return True
 
     def _check_interrupted(self):
@@ -237,7 +335,9 @@ class GraphCampaign:
             raise KeyboardInterrupt
 
     def _recover(self):
-        """Restart the nodes that died, then wait for the graph to be connected again."""
+        """Restart the nodes that died (attached: wait for them), then wait for the graph to be connected again."""
+        if not self.start_nodes:
+            return self._wait_for_return()
         for name, process in list(self.processes.items()):
             if not process.alive():
                 self._say(f"restarting {name} (exit code {process.popen.returncode})")
@@ -246,6 +346,19 @@ class GraphCampaign:
                 # a killed node stays in DDS discovery for a while: wait for the new one to speak
                 wait_until(lambda: self._check_alive() and self.client.connected(name, since=restarted), 60, f"the restarted {name} to connect")
         self._wait_for_graph()
+
+    def _wait_for_return(self):
+        """Attached: wait for every lost node to speak again (a supervisor restarts it), then set it up again."""
+        lost = {name: self.client.heard.get(name, (0.0, {}))[0] for name in self._lost_nodes()}
+        for name, last in lost.items():
+            self._say(f"{name} is lost; waiting up to {self.wait_s:g} s for it to come back (it cannot be restarted from here)")
+            try:
+                wait_until(lambda: self._check_alive() and self.client.connected(name, since=last), self.wait_s, f"{name} to come back")
+            except TimeoutError:
+                raise SmaError(f"{name} did not come back within {self.wait_s:g} s; the stored trials are kept: "
+                               "run the same command again to resume") from None
+        self._wait_for_graph()
+        self._push_settings()  # a restarted node starts from its own parameters
 
     def _say(self, text):
         print(f"campaign: {text}", file=sys.stderr, flush=True)
@@ -282,9 +395,14 @@ class GraphCampaign:
             self._start_processes()
         self.graph = InProcessGraph(self.domain_id)
         self.client = self.graph.add(RigClient, name="campaign_driver")
+        self._records_received = 0
+        self.client.create_subscription(String, topics.RESULT_RECORDS, self._on_record, topics.RECORDS_QOS)
         self.graph.start()
         try:
             self._wait_for_graph()
+            self._push_settings()
+            self._bags = self.client.get_remote("identifier", alive=self._check_alive)["record_dir"]
+            self._wait_for_records()
             self._run_population("open_loop", None, "design", "design")
             gains = {}
             for mode in cases:
@@ -314,7 +432,7 @@ class GraphCampaign:
                 "achieved": {mode: {**d["achieved"], "stiffness_error": d["stiffness_error"], "spectral_radius": d["spectral_radius"]} for mode, d in designs.items()},
             },
             "cases": {},
-            "graph": {"bags": str(self.out / "bags"), "domain_id": self.domain_id},
+            "graph": {"bags": self._bags, "domain_id": self.domain_id, "attached": not self.start_nodes},
         }
         dofs = self.config.structure.dofs
         for mode, gain in gains.items():

@@ -14,8 +14,8 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rcl_interfaces.srv import SetParametersAtomically
+from rclpy.parameter import Parameter, parameter_value_to_python
+from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters, SetParametersAtomically
 from std_srvs.srv import Trigger
 
 from .nodes.common import init_rclpy
@@ -68,6 +68,20 @@ class RigClient(Node):
         """
         request = SetParametersAtomically.Request(parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()])
         return self.call(f"/{node_name}/set_parameters_atomically", SetParametersAtomically, request, timeout, alive).result
+
+    def get_remote(self, node_name, timeout=30.0, alive=None) -> dict:
+        """Every parameter of another node: ``{name: value}``."""
+        listed = self.call(f"/{node_name}/list_parameters", ListParameters, ListParameters.Request(), timeout, alive)
+        names = list(listed.result.names)
+        values = self.call(f"/{node_name}/get_parameters", GetParameters, GetParameters.Request(names=names), timeout, alive)
+        return {name: parameter_value_to_python(value) for name, value in zip(names, values.values)}
+
+    def read_only_remote(self, node_name, names, timeout=30.0, alive=None) -> dict:
+        """``{name: read_only}`` of another node's parameters ``names``."""
+        if not names:
+            return {}
+        response = self.call(f"/{node_name}/describe_parameters", DescribeParameters, DescribeParameters.Request(names=list(names)), timeout, alive)
+        return {d.name: d.read_only for d in response.descriptors}
 
     def _on_diagnostics(self, msg):
         for status in msg.status:

@@ -4,6 +4,11 @@
 announcement and identification; ``<dir>/design_<mode>.json`` one designed
 gain. Files are written atomically (temp file, then ``os.replace``): a file
 that exists is complete.
+
+Every file is a *record*, named by its path relative to the store. The
+identifier publishes each record it writes (``on_record``), and a driver on
+another host writes the same records into its own store
+(:meth:`ResultStore.write_record`), so both hold the same files.
 """
 
 import dataclasses
@@ -22,7 +27,8 @@ __all__ = ["ResultStore"]
 
 def _write(path: Path, document) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    partial = path.with_name(path.name + ".partial")
+    # one partial file per writer: a mirror may share the directory with the identifier's store
+    partial = path.with_name(f"{path.name}.{os.getpid()}.partial")
     partial.write_text(json.dumps(document, indent=1, allow_nan=False))
     os.replace(partial, path)
 
@@ -32,16 +38,43 @@ def _array(value):
 
 
 class ResultStore:
-    """Trial results and designs of one campaign directory."""
+    """Trial results and designs of one campaign directory.
 
-    def __init__(self, directory):
+    ``on_record(name, document)``, if given, is called after each record is written.
+    """
+
+    def __init__(self, directory, on_record=None):
         self.directory = Path(directory)
+        self._on_record = on_record
+
+    def _save(self, path: Path, document: dict) -> None:
+        _write(path, document)
+        if self._on_record is not None:
+            self._on_record(path.relative_to(self.directory).as_posix(), document)
+
+    def write_record(self, name: str, document: dict) -> None:
+        """Store a record another store wrote (``name`` as it gave it)."""
+        path = (self.directory / name).resolve()
+        if self.directory.resolve() not in path.parents:
+            raise ValueError(f"record {name!r} lies outside {self.directory}")
+        if path.is_file() and json.loads(path.read_text()) == document:
+            return  # a record published again (a restarted identifier reloads its store): keep the file
+        _write(path, document)
+
+    def records(self):
+        """``(name, document)`` of every stored record, in name order."""
+        for path in sorted(self.directory.glob("**/*.json")):
+            yield path.relative_to(self.directory).as_posix(), json.loads(path.read_text())
+
+    def forget_design(self, mode: str) -> None:
+        """Drop a stored design, so that the next one to arrive is known to be new."""
+        (self.directory / f"design_{mode}.json").unlink(missing_ok=True)
 
     def _trial_path(self, label: str, index: int) -> Path:
         return self.directory / label.replace("/", "_") / f"trial_{index:04d}.json"
 
     def save_trial(self, info: TrialInfo, result: TrialResult) -> None:
-        _write(self._trial_path(info.label, info.index), {"info": dataclasses.asdict(info), "result": result.to_dict()})
+        self._save(self._trial_path(info.label, info.index), {"info": dataclasses.asdict(info), "result": result.to_dict()})
 
     def load_trials(self) -> dict:
         """``label -> [(TrialInfo, TrialResult)]`` in index order."""
@@ -60,7 +93,7 @@ class ResultStore:
 
     def save_invalid(self, info: TrialInfo, reason: str) -> None:
         """Mark a trial that will never be identified (aborted, or with a gap), for the driver to retry."""
-        _write(self.directory / info.label.replace("/", "_") / f"invalid_{info.index:04d}_{info.trial}.json", {"info": dataclasses.asdict(info), "reason": reason})
+        self._save(self.directory / info.label.replace("/", "_") / f"invalid_{info.index:04d}_{info.trial}.json", {"info": dataclasses.asdict(info), "reason": reason})
 
     def invalid(self, label: str, index: int, trial: int):
         """The reason a trial of ``label`` was discarded, or None."""
@@ -68,7 +101,7 @@ class ResultStore:
         return json.loads(path.read_text())["reason"] if path.is_file() else None
 
     def save_design(self, mode: str, design, trials: int) -> None:
-        _write(
+        self._save(
             self.directory / f"design_{mode}.json",
             {
                 "mode": mode,

@@ -94,9 +94,12 @@ def test_bag_replay_exits_cleanly_on_sigint_mid_replay(tmp_path):
             before = len(probe.received[topics.SENSORS])
             with open(log_path, "w") as log:
                 process = start_node("bag_replay", parameters={"bag": SAMPLE_BAG, "rate": 1.0 + round_, "wait_for_subscribers": 1, "topics": [topics.SENSORS]}, env=env, log=log)
-                wait_until(lambda: len(probe.received[topics.SENSORS]) > before + 10 * (round_ + 1), 60, "replayed samples")
-                process.popen.send_signal(signal.SIGINT)
-                code = process.popen.wait(20)
+                try:
+                    wait_until(lambda: len(probe.received[topics.SENSORS]) > before + 10 * (round_ + 1), 60, "replayed samples")
+                    process.popen.send_signal(signal.SIGINT)
+                    code = process.popen.wait(20)
+                finally:
+                    process.stop()
             assert_clean_exit("bag_replay", code, log_path)
     finally:
         graph.close()
@@ -116,11 +119,15 @@ def test_campaign_node_exits_cleanly_on_ctrl_c_and_resumes(tmp_path):
             popen = subprocess.Popen(args, env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                      start_new_session=True)
             before = len(list((out / "trials").rglob("*.json"))) if (out / "trials").is_dir() else 0
-            wait_until(lambda: popen.poll() is not None or (out / "trials").is_dir()
-                       and len(list((out / "trials").rglob("*.json"))) > before, 120, "one more stored trial")
-            if popen.poll() is None:
-                os.killpg(popen.pid, signal.SIGINT)
-            code = popen.wait(60)
+            try:
+                wait_until(lambda: popen.poll() is not None or (out / "trials").is_dir()
+                           and len(list((out / "trials").rglob("*.json"))) > before, 120, "one more stored trial")
+                if popen.poll() is None:
+                    os.killpg(popen.pid, signal.SIGINT)
+                code = popen.wait(60)
+            finally:
+                if popen.poll() is None:
+                    os.killpg(popen.pid, signal.SIGKILL)
         assert_clean_exit("campaign", code, log_path)
         for node_log in (out / "logs").glob("*.log"):
             assert_clean_exit(node_log.stem, 0, node_log)

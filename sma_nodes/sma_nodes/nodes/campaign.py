@@ -30,7 +30,8 @@ class CampaignParameters(Node):
         self.settings = ConfigParameters(self, ("structure", "sensors", "trial", "damage", "control", "identification"))
         for name, default, doc in (
             ("out", "out/campaign", "campaign directory: bags, trials, results.json, report"),
-            ("start_nodes", True, "start plant_simulator, sma_controller and identifier as processes"),
+            ("start_nodes", True, "start plant_simulator, sma_controller and identifier as processes; false: attach to running ones"),
+            ("wait_s", 30.0, "attached: how long to wait for a missing or lost node"),
         ):
             self.declare_parameter(name, default, ParameterDescriptor(description=doc, read_only=True))
 
@@ -44,6 +45,7 @@ def main(args=None) -> int:
         config = node.settings.config
         out = Path(node.get_parameter("out").value)
         start_nodes = node.get_parameter("start_nodes").value
+        wait_s = node.get_parameter("wait_s").value
         node.destroy_node()
     except SmaError as exc:
         print(f"campaign: error: {exc}", file=sys.stderr)
@@ -51,7 +53,7 @@ def main(args=None) -> int:
     finally:
         rclpy.try_shutdown()
     # a ROS node exits 0 on Ctrl-C, as every other rig node does; sma-rig keeps the shell's 130
-    return guarded(lambda: run_and_report(config, out, graph=True, start_nodes=start_nodes), prog="campaign", interrupted=0)
+    return guarded(lambda: run_and_report(config, out, graph=True, start_nodes=start_nodes, wait_s=wait_s), prog="campaign", interrupted=0)
 
 
 if __name__ == "__main__":

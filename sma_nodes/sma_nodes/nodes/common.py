@@ -43,15 +43,17 @@ def steady_timer(node, period_s: float, callback):
 class Diagnostics:
     """Publishes a node's counters on ``/diagnostics`` once a second: a heartbeat and a tally.
 
-    ``counters()`` returns ``{name: int}``; WARN while any is non-zero. The
+    ``counters()`` returns ``{name: int}``; WARN while any is non-zero;
+    ``state()`` returns more ``{name: int}`` that are not faults. The
     status also says how many of ``inputs`` (subscriptions) no publisher is
     matched with yet. The timer runs on the steady clock, so it ticks even
     when sim time stands still.
     """
 
-    def __init__(self, node, counters, inputs=(), outputs=()):
+    def __init__(self, node, counters, inputs=(), outputs=(), state=None):
         self._node = node
         self._counters = counters
+        self._state = state or dict  # values that say how far the node is, not faults
         self._inputs = list(inputs)
         self._outputs = dict(outputs)  # name -> publisher
         self._publisher = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -65,7 +67,8 @@ class Diagnostics:
         status = DiagnosticStatus(level=level, name=f"rig/{self._node.get_name()}", message=f"{sum(values.values())} fault(s) counted")
         # readers matched at this node's writers: what a driver must wait for before publishing matters
         readers = {f"readers_{name}": p.get_subscription_count() for name, p in self._outputs.items()}
-        status.values = [KeyValue(key=k, value=str(v)) for k, v in sorted({**values, **readers}.items())]
+        state = {k: int(v) for k, v in self._state().items()}
+        status.values = [KeyValue(key=k, value=str(v)) for k, v in sorted({**values, **readers, **state}.items())]
         self._publisher.publish(DiagnosticArray(status=[status]))
 
 

@@ -25,11 +25,11 @@ from rclpy.serialization import deserialize_message
 from rcl_interfaces.msg import ParameterDescriptor
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
+from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
 from sma_msgs_py import topics
-from sma_msgs_py.convert import ElementReport, damage_report_message, matrices_message
+from sma_msgs_py.convert import ElementReport, damage_report_message, matrices_message, record_message
 
 from ..core.campaign import compare_populations, evaluate_trial, population_summary
 from ..core.design import design_gain
@@ -103,7 +103,12 @@ class Identifier(Node):
         self._discarded_reported = 0
         self._lock = threading.Lock()  # guards populations (worker thread vs service)
         results_dir = self.get_parameter("results_dir").value
-        self.store = ResultStore(results_dir) if results_dir else None
+        self._records_pub = self.create_publisher(String, topics.RESULT_RECORDS, topics.RECORDS_QOS)
+        self._records_published = 0
+        self._records_lock = threading.Lock()
+        self.store = ResultStore(results_dir, on_record=self._publish_record) if results_dir else None
+        for name, document in self.store.records() if self.store is not None else ():
+            self._publish_record(name, document)  # a driver that mirrors them gets the reloaded ones too
         # label -> list of (TrialInfo, TrialResult); what an earlier run of this node identified counts too
         self.populations = self.store.load_trials() if self.store is not None else {}
         if self.populations:
@@ -111,8 +116,14 @@ class Identifier(Node):
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="identify")
         self.pending = []  # futures of identifications in progress
         self.design = None
-        self.diagnostics = Diagnostics(self, lambda: {**{f"rejected_{k}": v for k, v in self.rejected.counts.items()}, "discarded_trials": len(self.book.discarded)}, inputs)
+        self.diagnostics = Diagnostics(self, lambda: {**{f"rejected_{k}": v for k, v in self.rejected.counts.items()}, "discarded_trials": len(self.book.discarded)}, inputs, state=lambda: {"records": self._records_published})
         steady_timer(self, 0.5, self._expire_gaps)
+
+    def _publish_record(self, name, document):
+        """Any thread: a stored record, for drivers that keep a copy of the results."""
+        with self._records_lock:
+            self._records_pub.publish(record_message(name, document))
+            self._records_published += 1
 
     def _recording(self, msg_type, topic, callback):
         keyed = topic in topics.SAMPLE_TOPICS
