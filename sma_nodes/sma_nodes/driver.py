@@ -171,30 +171,44 @@ class GraphCampaign:
         self.processes.clear()
         return codes
 
-    def _wait_for_graph(self, timeout=60.0):
+    def _wait_for_graph(self):
         """Every node connected, as its own heartbeat on ``/diagnostics`` says.
 
         Readers matched at the plant's and the controller's writers, and no
         node with an unmatched subscription: a sample published now reaches
-        every node.
+        every node. Attached, a node missing after ``wait_s`` stops the
+        campaign with a message that says which.
         """
+        commands = 2 if self._identifier_records else 1  # the plant, and the identifier recording them
         wanted = {
             "plant_simulator": {"sensors": 2, "trial": 2},
-            "sma_controller": {"excitation": 1, "commands": 2},  # the plant, and the identifier recording them
+            "sma_controller": {"excitation": 1, "commands": commands},
             "identifier": {},
         }
         if self.start_nodes:
-            self.client.wait_connected(wanted, timeout, self._check_alive)
+            self.client.wait_connected(wanted, 60.0, self._check_alive)
             return
         try:
             self.client.wait_connected(wanted, self.wait_s, self._check_alive)
         except TimeoutError:
-            missing = [name for name, readers in wanted.items() if not self.client.connected(name, **readers)]
-            raise SmaError(
-                f"no connected {' or '.join(missing)} on ROS_DOMAIN_ID {self.domain_id} after {self.wait_s:g} s "
-                f"(heard from: {', '.join(sorted(self.client.heard)) or 'no node'}): start it on its host "
-                "(ros2 run sma_nodes NAME), or check ROS_AUTOMATIC_DISCOVERY_RANGE and ROS_STATIC_PEERS"
-            ) from None
+            raise self._missing("connected", [name for name, readers in wanted.items() if not self.client.connected(name, **readers)]) from None
+
+    def _wait_for_heartbeats(self):
+        """Every node heard from at least once (attached: within ``wait_s``, else a message that says which)."""
+        try:
+            wait_until(lambda: self._check_alive() and all(name in self.client.heard for name in NODES),
+                       60.0 if self.start_nodes else self.wait_s, "the nodes' heartbeats")
+        except TimeoutError:
+            if self.start_nodes:
+                raise
+            raise self._missing("", [name for name in NODES if name not in self.client.heard]) from None
+
+    def _missing(self, what: str, names) -> SmaError:
+        return SmaError(
+            f"no {what + ' ' if what else ''}{' or '.join(names)} on ROS_DOMAIN_ID {self.domain_id} after {self.wait_s:g} s "
+            f"(heard from: {', '.join(sorted(self.client.heard)) or 'no node'}): start it on its host "
+            "(ros2 run sma_nodes NAME), or check ROS_AUTOMATIC_DISCOVERY_RANGE and ROS_STATIC_PEERS"
+        )
 
     def _push_settings(self):
         """Every campaign setting to the nodes, through their parameters.
@@ -216,6 +230,12 @@ class GraphCampaign:
                                    f"restart {name} with {key}:={value}")
             if wanted:
                 self._set(name, **wanted)
+        storage = self.client.get_remote("identifier", alive=self._check_alive)
+        if not storage["results_dir"]:
+            raise SmaError("identifier: results_dir is empty, so it stores and publishes no results; "
+                           "set results_dir (and record_dir for bags) on the identifier's host")
+        self._bags = storage["record_dir"]
+        self._identifier_records = bool(storage["record_dir"])
 
     def _on_record(self, msg):
         try:
@@ -357,8 +377,8 @@ class GraphCampaign:
             except TimeoutError:
                 raise SmaError(f"{name} did not come back within {self.wait_s:g} s; the stored trials are kept: "
                                "run the same command again to resume") from None
-        self._wait_for_graph()
         self._push_settings()  # a restarted node starts from its own parameters
+        self._wait_for_graph()
 
     def _say(self, text):
         print(f"campaign: {text}", file=sys.stderr, flush=True)
@@ -399,9 +419,9 @@ class GraphCampaign:
         self.client.create_subscription(String, topics.RESULT_RECORDS, self._on_record, topics.RECORDS_QOS)
         self.graph.start()
         try:
-            self._wait_for_graph()
+            self._wait_for_heartbeats()
             self._push_settings()
-            self._bags = self.client.get_remote("identifier", alive=self._check_alive)["record_dir"]
+            self._wait_for_graph()
             self._wait_for_records()
             self._run_population("open_loop", None, "design", "design")
             gains = {}
