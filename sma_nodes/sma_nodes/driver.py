@@ -58,6 +58,8 @@ class _NodeDied(Exception):
 NODES = ("plant_simulator", "sma_controller", "identifier")
 #: An attached node whose heartbeat (1 Hz) is this much older is taken as lost.
 LOST_AFTER_S = 5.0
+#: Attached: how long the driver listens to the heartbeats for two nodes of one name before it starts.
+UNIQUE_AFTER_S = 3.5
 #: The identifier's own settings on its own host: an attaching driver never pushes them.
 IDENTIFIER_STORAGE = ("record_dir", "results_dir", "campaign")
 
@@ -154,9 +156,20 @@ class GraphCampaign:
 
     def _check_alive(self):
         self._check_interrupted()
+        if not self.start_nodes:
+            self._check_unique()
         dead = dead_report(self.processes.values())
         if dead is not None:
             raise SmaError(dead)
+        return True
+
+    def _check_unique(self):
+        """Two nodes of one name on the domain (two rigs with one ``rig_id``) stop the campaign."""
+        for name in NODES:
+            twins = self.client.duplicates(name)
+            if twins:
+                raise SmaError(f"two {name} nodes speak on ROS_DOMAIN_ID {self.domain_id} ({' and '.join(twins)}): "
+                               "stop one, or give each rig its own domain")
         return True
 
     def _lost_nodes(self) -> list:
@@ -202,6 +215,10 @@ class GraphCampaign:
             if self.start_nodes:
                 raise
             raise self._missing("", [name for name in NODES if name not in self.client.heard]) from None
+        if not self.start_nodes:
+            # a few heartbeats each, so that two nodes of one name show as two instances
+            listened = time.monotonic() + UNIQUE_AFTER_S
+            wait_until(lambda: self._check_alive() and time.monotonic() > listened, UNIQUE_AFTER_S + 5, "more heartbeats")
 
     def _missing(self, what: str, names) -> SmaError:
         return SmaError(
@@ -344,7 +361,7 @@ class GraphCampaign:
         dead = [name for name, p in self.processes.items() if not p.alive()]
         if dead:
             raise _NodeDied(f"{', '.join(dead)} died")
-        lost = [] if self.start_nodes else self._lost_nodes()
+        lost = [] if self.start_nodes else self._check_unique() and self._lost_nodes()
         if lost:
             raise _NodeDied(f"{', '.join(lost)} lost (no heartbeat for {LOST_AFTER_S:g} s)")
         return True

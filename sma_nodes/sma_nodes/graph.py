@@ -42,6 +42,7 @@ class RigClient(Node):
     def __init__(self, context, name="rig_client"):
         super().__init__(name, context=context)
         self.heard = {}
+        self._instances = {}  # node name -> {instance: (first heard, last heard)}
         self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
 
     def call(self, service, srv_type=Trigger, request=None, timeout=30.0, alive=None):
@@ -86,7 +87,21 @@ class RigClient(Node):
     def _on_diagnostics(self, msg):
         for status in msg.status:
             if status.name.startswith("rig/"):
-                self.heard[status.name[4:]] = (time.monotonic(), {kv.key: kv.value for kv in status.values})
+                now = time.monotonic()
+                self.heard[status.name[4:]] = (now, {kv.key: kv.value for kv in status.values})
+                first, _ = self._instances.setdefault(status.name[4:], {}).get(status.hardware_id, (now, now))
+                self._instances[status.name[4:]][status.hardware_id] = (first, now)
+
+    def duplicates(self, node_name, overlap=2.5) -> list:
+        """Instances (``host:pid``) of ``node_name`` that have been speaking at the same time for ``overlap`` s.
+
+        A restarted node is no duplicate: the dead instance fell silent before the new one spoke.
+        """
+        spans = sorted(self._instances.get(node_name, {}).items(), key=lambda item: item[1])
+        for (a, (_, last_a)), (b, (first_b, _)) in zip(spans, spans[1:]):
+            if last_a - first_b >= overlap:
+                return [a, b]
+        return []
 
     def connected(self, node_name, since=0.0, **readers) -> bool:
         """Whether ``node_name``'s last heartbeat (newer than ``since``) has every input matched

@@ -118,3 +118,18 @@ def test_attached_driver_waits_for_a_lost_node_stops_after_its_wait_and_resumes(
     for population in ("healthy", "damaged"):
         assert document["cases"]["open_loop"][population]["K_diag"] == offline["cases"]["open_loop"][population]["K_diag"]
     fault_tally["faults survived"] += 2
+
+
+def test_attach_refuses_two_nodes_of_one_name(tmp_path):
+    domain = fresh_domain()
+    env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    station = write_params_file(tmp_path / "station.yaml", per_node={"identifier": {"results_dir": str(tmp_path / "station")}})
+    processes = []
+    try:
+        for name in NODES + ("plant_simulator",):
+            processes.append(start_node(name, (PARAMS, station), env=env, log=open(tmp_path / f"{name}_{len(processes)}.log", "w")))
+        line = _one_error_line(_attach(tmp_path, domain))
+    finally:
+        for process in processes:
+            process.stop()
+    assert "two plant_simulator nodes speak on ROS_DOMAIN_ID" in line, line

@@ -2,6 +2,7 @@
 
 import os
 import signal
+import socket
 import sys
 import threading
 
@@ -57,6 +58,8 @@ class Diagnostics:
         self._inputs = list(inputs)
         self._outputs = dict(outputs)  # name -> publisher
         self._publisher = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        # which process speaks: two nodes of one name on a domain show as two instances
+        self._instance = f"{socket.gethostname()}:{os.getpid()}"
         steady_timer(node, 1.0, self.publish)
 
     def publish(self) -> None:
@@ -69,6 +72,7 @@ class Diagnostics:
         readers = {f"readers_{name}": p.get_subscription_count() for name, p in self._outputs.items()}
         state = {k: int(v) for k, v in self._state().items()}
         status.values = [KeyValue(key=k, value=str(v)) for k, v in sorted({**values, **readers, **state}.items())]
+        status.hardware_id = self._instance
         self._publisher.publish(DiagnosticArray(status=[status]))
 
 
