@@ -22,20 +22,14 @@ import time  # noqa: E402
 import control  # noqa: E402
 import numpy as np  # noqa: E402
 
-from sma_nodes.core.campaign import (  # noqa: E402
-    default_jobs,
-    identification_settings,
-    make_controller,
-    make_plant,
-    noise_levels,
-    run_campaign,
-)
+from sma_nodes.core.campaign import default_jobs, run_campaign  # noqa: E402
 from sma_nodes.core.cbsi import cbsi  # noqa: E402
 from sma_nodes.core.config import CampaignConfig  # noqa: E402
 from sma_nodes.core.design import effective_structure  # noqa: E402
 from sma_nodes.core.identify import identify  # noqa: E402
 from sma_nodes.core.simulate import run_trial  # noqa: E402
 from sma_nodes.core.statespace import DiscreteModel, modal_form  # noqa: E402
+from sma_nodes.core.trial import identification_settings, make_controller, make_plant, noise_levels  # noqa: E402
 
 
 def _median_time(function, repeats):

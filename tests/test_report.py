@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 from scipy.linalg import eigh
 
-from sma_nodes.core.campaign import identification_settings, make_controller, make_plant, noise_levels, run_campaign
+from sma_nodes.core.campaign import run_campaign
+from sma_nodes.core.trial import identification_settings, make_controller, make_plant, noise_levels
 from sma_nodes.core.config import CampaignConfig
 from sma_nodes.core.simulate import run_trial
 from sma_nodes.core.structure import chain_structure

@@ -29,9 +29,9 @@ import numpy as np
 
 from sma_msgs_py import topics
 
-from .core.campaign import campaign_damage, compare_populations, noise_levels, population_summary
+from .core.results import build_document, case_entry
+from .core.trial import campaign_damage, noise_levels
 from .core.config import CampaignConfig
-from .core.controller import feedback_outputs
 from .core.errors import SmaError
 from .graph import InProcessGraph, RigClient, wait_until
 from .processes import dead_report, start_node, write_params_file
@@ -302,30 +302,14 @@ class GraphCampaign:
         """The campaign's results, in the offline campaign's schema."""
         stored = self.store.load_trials()
 
-        def summary(label):
-            return population_summary([r for _, r in sorted(stored.get(label, []), key=lambda e: e[0].index)])
+        def results(label):
+            return [r for _, r in stored.get(label, [])]
 
-        design_trials = [r for _, r in stored.get("design", []) if r.ok]
         designs = {mode: self.store.load_design(mode) for mode in gains if mode != "open_loop"}
-        document = {
-            "config": self.config.to_dict(),
-            "design": {
-                **{name: np.mean([getattr(r, name) for r in design_trials], axis=0).tolist() for name in ("M", "D", "K")},
-                "population": summary("design"),
-                "gains": {mode: d["gain"] for mode, d in designs.items()},
-                "achieved": {mode: {**d["achieved"], "stiffness_error": d["stiffness_error"], "spectral_radius": d["spectral_radius"]} for mode, d in designs.items()},
-            },
-            "cases": {},
-            "graph": {"bags": str(self.out / "bags"), "domain_id": self.domain_id},
+        cases = {
+            mode: case_entry(self.config, mode, gain, results(f"{mode}/healthy"), results(f"{mode}/damaged"))
+            for mode, gain in gains.items()
         }
-        dofs = self.config.structure.dofs
-        for mode, gain in gains.items():
-            populations = {pop: summary(f"{mode}/{pop}") for pop in ("healthy", "damaged")}
-            noise = noise_levels(self.config, mode, gain)
-            document["cases"][mode] = {
-                **populations,
-                **compare_populations(populations["healthy"], populations["damaged"]),
-                "noise": {"measurement_std": noise[0].tolist(), "process_std": noise[1].tolist()},
-                "fed_back_channels": int(feedback_outputs(mode, dofs).shape[0]),
-            }
+        document = build_document(self.config, results("design"), designs, cases)
+        document["graph"] = {"bags": str(self.out / "bags"), "domain_id": self.domain_id}
         return document

@@ -1,21 +1,30 @@
 """``sma-rig identify``: re-identify recorded bags with no DDS at all.
 
 The messages are decoded and fed to the same :class:`sma_nodes.trials.TrialBook`
-and :func:`sma_nodes.core.campaign.evaluate_trial` as the live identifier,
+and :func:`sma_nodes.core.results.evaluate_trial` as the live identifier,
 so a bag gives the live result, and the document has the campaign's
 ``results.json`` schema.
 """
 
 from pathlib import Path
 
-import numpy as np
-
 from sma_msgs_py import topics
 
 from .bag import open_bag
 from .bag.errors import BagError
-from .core.campaign import compare_populations, evaluate_trial, population_summary
 from .core.config import CampaignConfig
+from .core.controller import FEEDBACK_MODES
+from .core.design import design_gain
+from .core.errors import SmaError
+from .core.results import (
+    average_model,
+    build_document,
+    comparable,
+    compare_populations,
+    design_record,
+    evaluate_trial,
+    population_summary,
+)
 from .trials import TrialBook
 
 __all__ = ["find_bags", "identify_bag", "identify_bags"]
@@ -77,23 +86,41 @@ def identify_bag(path, config: CampaignConfig, rejected=None):
 def identify_bags(paths, config: CampaignConfig = CampaignConfig()) -> dict:
     """The results document of the populations recorded in ``paths``.
 
-    Labels ``<case>/<population>`` fill ``cases``; ``design`` fills ``design``.
+    Labels ``<case>/<population>`` fill ``cases``; ``design`` fills
+    ``design``, with the gain of every closed-loop case recorded, designed
+    from the re-identified design model as the live identifier designs it
+    (a refused design has no gain).
     """
+    bags = find_bags(paths)
     populations = {}
-    for path in find_bags(paths):
+    for path in bags:
         label, results = identify_bag(path, config)
         populations.setdefault(label, []).extend(results)
-    document = {"config": config.to_dict(), "bags": [str(p) for p in find_bags(paths)], "cases": {}}
+    cases = {}
     for label, entries in populations.items():
-        summary = population_summary([r for _, r in sorted(entries, key=lambda e: e[0].trial)])
-        if label == "design":
-            good = [r for _, r in entries if r.ok]
-            document["design"] = {name: np.mean([getattr(r, name) for r in good], axis=0).tolist() for name in ("M", "D", "K")} if good else {}
-            document["design"]["population"] = summary
-            continue
-        case, _, population = label.partition("/")
-        document["cases"].setdefault(case, {})[population or "healthy"] = summary
-    for case, result in document["cases"].items():
-        if "healthy" in result and "damaged" in result and min(len(result[p]["K_diag"]) for p in ("healthy", "damaged")) >= 2:
+        if label != "design":
+            case, _, population = label.partition("/")
+            cases.setdefault(case, {})[population or "healthy"] = population_summary([r for _, r in entries])
+    for result in cases.values():
+        if "healthy" in result and "damaged" in result and comparable(result["healthy"], result["damaged"]):
             result.update(compare_populations(result["healthy"], result["damaged"]))
+    design = populations.get("design")
+    designs = _designs(design, [case for case in cases if case in FEEDBACK_MODES and case != "open_loop"], config)
+    document = build_document(config, None if design is None else [r for _, r in design], designs, cases)
+    document["bags"] = [str(p) for p in bags]
     return document
+
+
+def _designs(design, modes, config: CampaignConfig) -> dict:
+    """``mode -> design_record`` of the gains designed from the design population ``[(TrialInfo, TrialResult)]``."""
+    model = None if design is None else average_model([r for _, r in design])
+    if model is None:
+        return {}
+    rate_hz = min(design, key=lambda entry: entry[0].index)[0].rate_hz
+    designs = {}
+    for mode in modes:
+        try:
+            designs[mode] = design_record(design_gain(model, 1.0 / rate_hz, mode, config.control.target_stiffness_fraction))
+        except SmaError:
+            continue
+    return designs

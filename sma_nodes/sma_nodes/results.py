@@ -15,7 +15,7 @@ import numpy as np
 
 from sma_msgs_py.convert import TrialInfo
 
-from .core.campaign import TrialResult
+from .core.results import TrialResult, design_record
 
 __all__ = ["ResultStore"]
 
@@ -68,19 +68,7 @@ class ResultStore:
         return json.loads(path.read_text())["reason"] if path.is_file() else None
 
     def save_design(self, mode: str, design, trials: int) -> None:
-        _write(
-            self.directory / f"design_{mode}.json",
-            {
-                "mode": mode,
-                "trials": trials,
-                "gain": design.gain.tolist(),
-                "target_K": design.target_K.tolist(),
-                "target_D": None if design.target_D is None else design.target_D.tolist(),
-                "achieved": {"M": design.achieved.M.tolist(), "D": design.achieved.D.tolist(), "K": design.achieved.K.tolist()},
-                "stiffness_error": design.stiffness_error(),
-                "spectral_radius": design.spectral_radius,
-            },
-        )
+        _write(self.directory / f"design_{mode}.json", {"mode": mode, "trials": trials, **design_record(design)})
 
     def load_design(self, mode: str):
         path = self.directory / f"design_{mode}.json"

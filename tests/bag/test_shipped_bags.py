@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from sma_msgs_py import topics
+from sma_msgs_py.convert import read_matrices, read_trial
 from sma_nodes.bag import open_bag
 from sma_nodes.offline import find_bags, identify_bags
 
@@ -38,9 +39,14 @@ def test_rosbags_and_mcap_ros2_agree_on_every_shipped_bag(bag):
     assert positions == independent
 
 
-def test_shipped_bags_re_identify_to_the_stored_result():
+@pytest.fixture(scope="module")
+def reidentified():
+    return identify_bags([BAGS])
+
+
+def test_shipped_bags_re_identify_to_the_stored_result(reidentified):
     expected = json.loads((BAGS / "expected_results.json").read_text())
-    document = identify_bags([BAGS])
+    document = reidentified
     for population in ("healthy", "damaged"):
         got, want = document["cases"]["full_state"][population], expected["cases"]["full_state"][population]
         np.testing.assert_allclose(got["K_diag"], want["K_diag"], rtol=1e-9)
@@ -48,3 +54,48 @@ def test_shipped_bags_re_identify_to_the_stored_result():
         assert got["fallbacks"] == want["fallbacks"]
     np.testing.assert_allclose(document["cases"]["full_state"]["T"], expected["cases"]["full_state"]["T"], rtol=1e-7)
     np.testing.assert_allclose(document["design"]["K"], expected["design"]["K"], rtol=1e-9)
+
+
+def _live_outputs(bag_path):
+    """What the live identifier published while recording: ``({index: {M, D, K}}, [designed gains])``."""
+    bag = open_bag(bag_path)
+    index_of, identified, designed = {}, {}, []
+    for message in bag.messages(topics=[topics.TRIAL, topics.IDENTIFIED, topics.DESIGNED_GAIN]):
+        msg = bag.decode(message)
+        if message.topic == topics.TRIAL:
+            info = read_trial(msg)
+            index_of[info.trial] = info.index
+            continue
+        label, matrices = read_matrices(msg)
+        if message.topic == topics.DESIGNED_GAIN:
+            designed.append((label, matrices["F"]))
+        else:
+            identified[int(label.split("/")[2])] = matrices
+    return {index_of[trial]: m for trial, m in identified.items()}, designed
+
+
+def test_offline_re_identification_gives_the_live_design_model_and_gains_bit_for_bit(reidentified):
+    """The bags hold what the live campaign published: every trial's identified M, D, K and the
+    designed gain. Offline, the same trials give the same matrices, the same averaged design model
+    and the same gain, to the last bit."""
+    live = {path.name: _live_outputs(path) for path in SHIPPED}
+    design_live, _ = live["samples__design"]
+    design = reidentified["design"]
+    offline_trials = {t["trial"]: t for t in design["population"]["trials"]}
+    assert sorted(offline_trials) == sorted(design_live) == [0, 1, 2]
+    for index, matrices in design_live.items():
+        for name in ("M", "D", "K"):
+            assert np.array_equal(np.array(offline_trials[index][name]), matrices[name])
+    for name in ("M", "D", "K"):
+        live_mean = np.mean([design_live[i][name] for i in sorted(design_live)], axis=0)
+        assert np.array_equal(np.array(design[name]), live_mean)
+    for population in ("healthy", "damaged"):
+        identified, designed = live[f"samples__full_state_{population}"]
+        offline = {t["trial"]: t for t in reidentified["cases"]["full_state"][population]["trials"]}
+        assert sorted(offline) == sorted(identified) == [0, 1, 2]
+        for index, matrices in identified.items():
+            assert all(np.array_equal(np.array(offline[index][n]), matrices[n]) for n in ("M", "D", "K"))
+        assert len(designed) == 3
+        for label, gain in designed:
+            assert label == "gain/full_state"
+            assert np.array_equal(np.array(design["gains"]["full_state"]), gain)

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from sma_nodes.core.campaign import make_controller, make_plant, noise_levels
+from sma_nodes.core.trial import make_controller, make_plant, noise_levels
 from sma_nodes.core.config import CampaignConfig
 from sma_nodes.core.controller import ControllerStepper, ExcitationGenerator
 from sma_nodes.core.design import closed_loop, design_gain

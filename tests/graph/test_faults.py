@@ -16,7 +16,8 @@ from sensor_msgs.msg import JointState
 from sma_msgs_py import topics
 from sma_msgs_py.convert import SampleKey, force_message, read_force, read_sensor, sensor_message
 from sma_nodes.bag import open_bag
-from sma_nodes.core.campaign import noise_levels, run_campaign, run_population_trial
+from sma_nodes.core.campaign import run_campaign, run_population_trial
+from sma_nodes.core.trial import noise_levels
 from sma_nodes.core.config import CampaignConfig
 from sma_nodes.driver import GraphCampaign
 from sma_nodes.nodes.identifier import Identifier

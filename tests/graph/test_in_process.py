@@ -6,7 +6,9 @@ from diagnostic_msgs.msg import DiagnosticArray
 
 from sma_msgs_py import topics
 from sma_msgs_py.convert import read_damage_report, read_force, read_sensor
-from sma_nodes.core.campaign import noise_levels, population_summary, run_population_trial
+from sma_nodes.core.campaign import run_population_trial
+from sma_nodes.core.results import population_summary
+from sma_nodes.core.trial import noise_levels
 from sma_nodes.core.config import CampaignConfig
 from sma_nodes.core.design import design_gain
 from sma_nodes.core.structure import Structure

@@ -11,7 +11,8 @@ from std_msgs.msg import Float64MultiArray
 
 from sma_msgs_py import topics
 from sma_msgs_py.convert import read_damage_report, read_force, read_matrices, read_sensor
-from sma_nodes.core.campaign import noise_levels, run_population_trial
+from sma_nodes.core.campaign import run_population_trial
+from sma_nodes.core.trial import noise_levels
 from sma_nodes.core.config import CampaignConfig
 from sma_nodes.processes import dead_report, start_node, write_params_file
 

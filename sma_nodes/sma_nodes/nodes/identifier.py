@@ -1,7 +1,7 @@
 """``identifier``: assembles trials, identifies them, reports damage, designs gains.
 
 Samples are filed by their sample key, never by arrival order. A trial is
-identified (OKID, robust ERA, CBSI, in :func:`sma_nodes.core.campaign.evaluate_trial`)
+identified (OKID, robust ERA, CBSI, in :func:`sma_nodes.core.results.evaluate_trial`)
 once the plant has announced it complete and every sample is in, on a
 worker thread so the 5 Hz data keeps flowing. Each result joins the
 population its announcement names; when the reference and the present
@@ -31,10 +31,9 @@ from std_srvs.srv import Trigger
 from sma_msgs_py import topics
 from sma_msgs_py.convert import ElementReport, damage_report_message, matrices_message
 
-from ..core.campaign import compare_populations, evaluate_trial, population_summary
+from ..core.results import average_model, comparable, compare_populations, evaluate_trial, population_summary
 from ..core.design import design_gain
 from ..core.errors import SmaError
-from ..core.structure import Structure
 from ..recorder import TrialRecorder
 from ..results import ResultStore
 from ..trials import TrialBook, key_of_cdr
@@ -190,13 +189,13 @@ class Identifier(Node):
     def summary(self, label) -> dict:
         """The population's ``results.json`` summary (identified and true K diagonals, fallbacks)."""
         with self._lock:
-            results = [r for _, r in sorted(self.populations.get(label, []), key=lambda item: item[0].index)]
+            results = [r for _, r in self.populations.get(label, [])]
         return population_summary(results)
 
     def _publish_report(self):
         reference, present = self.get_parameter("reference_population").value, self.get_parameter("present_population").value
         healthy, damaged = self.summary(reference), self.summary(present)
-        if len(healthy["K_diag"]) < 2 or len(damaged["K_diag"]) < 2:
+        if not comparable(healthy, damaged):
             return
         stats = compare_populations(healthy, damaged)
         alpha = self.get_parameter("significance").value
@@ -226,21 +225,15 @@ class Identifier(Node):
     def _on_design_gain(self, request, response):
         label, mode = self.get_parameter("design_population").value, self.get_parameter("design_mode").value
         with self._lock:
-            # in trial-index order, as the offline campaign averages them
-            entries = sorted(((i, r) for i, r in self.populations.get(label, []) if r.ok), key=lambda e: e[0].index)
-        if not entries:
+            entries = [(i, r) for i, r in self.populations.get(label, []) if r.ok]
+        model = average_model([r for _, r in entries])
+        if model is None:
             response.success, response.message = False, f"population {label!r} has no identified trial to design from"
             return response
-        dofs = entries[0][1].K.shape[0]
-        model = Structure(
-            M=np.mean([r.M for _, r in entries], axis=0),
-            D=np.mean([r.D for _, r in entries], axis=0),
-            K=np.mean([r.K for _, r in entries], axis=0),
-            B=np.eye(dofs),
-        )
+        first = min(entries, key=lambda e: e[0].index)[0]
         fraction = self.settings.config.control.target_stiffness_fraction
         try:
-            design = design_gain(model, 1.0 / entries[0][0].rate_hz, mode, fraction)
+            design = design_gain(model, 1.0 / first.rate_hz, mode, fraction)
         except SmaError as exc:
             response.success, response.message = False, f"design refused: {exc}"
             return response

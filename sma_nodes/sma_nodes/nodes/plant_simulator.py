@@ -37,7 +37,7 @@ from sma_msgs_py.convert import (
     trial_message,
 )
 
-from ..core.campaign import POPULATIONS, make_plant, noise_levels
+from ..core.trial import POPULATIONS, make_plant, noise_levels
 from ..core.errors import SmaError
 from .common import Diagnostics, Rejections, run_node, steady_timer
 from .parameters import ConfigParameters

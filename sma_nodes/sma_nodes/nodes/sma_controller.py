@@ -20,7 +20,7 @@ from std_msgs.msg import Float64MultiArray
 from sma_msgs_py import topics
 from sma_msgs_py.convert import MessageError, force_message, matrices_message, read_matrices, read_sensor, read_trial
 
-from ..core.campaign import make_controller
+from ..core.trial import make_controller
 from ..core.controller import FEEDBACK_MODES, feedback_outputs
 from ..core.errors import SmaError
 from .common import Diagnostics, Rejections, run_node

@@ -366,7 +366,7 @@ def era_example_from_config(config, population: str = "healthy", trial: int = 0,
     """
     from scipy.linalg import eigh
 
-    from ..core.campaign import campaign_damage, identification_settings, make_controller, make_plant, noise_levels
+    from ..core.trial import campaign_damage, identification_settings, make_controller, make_plant, noise_levels
     from ..core.simulate import run_trial
 
     noise = noise_levels(config, "open_loop", None)

@@ -1,0 +1,182 @@
+"""Trial results, population summaries, the design model and the ``results.json`` document.
+
+The one home of these for every caller: the offline campaign
+(:mod:`sma_nodes.core.campaign`), the identifier node, the graph campaign
+driver and the offline re-identification of bags. Trials are always taken in
+trial-index order (:attr:`TrialResult.trial`), whatever order they were
+identified, stored or recorded in, so the same trials give the same numbers
+bit for bit everywhere.
+"""
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config import CampaignConfig
+from .controller import feedback_outputs
+from .design import effective_structure
+from .errors import SmaError
+from .identify import identify
+from .statespace import sampled_structure
+from .stats import pooled_t
+from .structure import Structure
+from .trial import identification_settings, noise_levels
+
+__all__ = [
+    "TrialResult",
+    "evaluate_trial",
+    "by_index",
+    "population_summary",
+    "compare_populations",
+    "comparable",
+    "average_model",
+    "design_record",
+    "case_entry",
+    "build_document",
+]
+
+
+@dataclass(frozen=True)
+class TrialResult:
+    """Identified and true effective structure of one trial."""
+
+    trial: int
+    quality: str
+    note: str
+    M: np.ndarray
+    D: np.ndarray
+    K: np.ndarray
+    K_true: np.ndarray
+
+    @property
+    def ok(self) -> bool:
+        return self.quality != "failed"
+
+    def to_dict(self) -> dict:
+        def plain(a):
+            return None if a is None else np.asarray(a).tolist()
+
+        return {"trial": self.trial, "quality": self.quality, "note": self.note, "M": plain(self.M), "D": plain(self.D), "K": plain(self.K), "K_true": plain(self.K_true)}
+
+
+def evaluate_trial(config: CampaignConfig, trial: int, excitation, displacements, truth: Structure, mode: str, gain) -> TrialResult:
+    """Identify one recorded trial and compute its true effective stiffness.
+
+    An identification failure is recorded in the result (quality ``failed``),
+    not raised, so one bad trial does not lose a campaign.
+    """
+    K_true = effective_structure(sampled_structure(truth, config.dt), gain, mode).K
+    try:
+        ident = identify(excitation, displacements, config.dt, identification_settings(config))
+    except SmaError as exc:
+        return TrialResult(trial, "failed", str(exc), None, None, None, K_true)
+    m = ident.model
+    return TrialResult(trial, ident.quality, ident.era.note, m.M, m.D, m.K, K_true)
+
+
+def population_summary(results) -> dict:
+    """The ``results.json`` entry of a population of :class:`TrialResult`, in trial-index order."""
+    results = by_index(results)
+    good = [r for r in results if r.ok]
+    errors = [np.linalg.norm(r.K - r.K_true) / np.linalg.norm(r.K_true) for r in good]
+    return {
+        "K_diag": [np.diag(r.K).tolist() for r in good],
+        "K_diag_true": [np.diag(r.K_true).tolist() for r in good],
+        "fallbacks": sum(r.quality == "fallback" for r in results),
+        "failed": sum(not r.ok for r in results),
+        "K_error_mean": float(np.mean(errors)) if errors else None,
+        "trials": [r.to_dict() for r in results],
+    }
+
+
+def _finite_or_none(values):
+    return [float(v) if np.isfinite(v) else None for v in np.ravel(values)]
+
+
+def compare_populations(healthy: dict, present: dict) -> dict:
+    """T, p, T_true and p_true of the stiffness diagonal, from two population summaries."""
+    stats = pooled_t(healthy["K_diag"], present["K_diag"])
+    truth = pooled_t(healthy["K_diag_true"], present["K_diag_true"])
+    return {"T": _finite_or_none(stats.T), "p": _finite_or_none(stats.p), "T_true": _finite_or_none(truth.T), "p_true": _finite_or_none(truth.p)}
+
+
+def by_index(results) -> list:
+    """``results`` in trial-index order (stable: equal indices keep their order)."""
+    return sorted(results, key=lambda r: r.trial)
+
+
+def comparable(healthy: dict, present: dict) -> bool:
+    """Whether two population summaries hold the two identified trials each that a t test needs."""
+    return min(len(healthy["K_diag"]), len(present["K_diag"])) >= 2
+
+
+def average_model(results):
+    """The mean identified M, D, K of the identified trials of ``results``, or None if none was.
+
+    The mean is taken in trial-index order; ``B`` is the identity (collocated actuators).
+    """
+    good = [r for r in by_index(results) if r.ok]
+    if not good:
+        return None
+    return Structure(
+        M=np.mean([r.M for r in good], axis=0),
+        D=np.mean([r.D for r in good], axis=0),
+        K=np.mean([r.K for r in good], axis=0),
+        B=np.eye(good[0].K.shape[0]),
+    )
+
+
+def design_record(design) -> dict:
+    """A :class:`~sma_nodes.core.design.GainDesign` as plain lists (stored and reported)."""
+    return {
+        "gain": design.gain.tolist(),
+        "target_K": design.target_K.tolist(),
+        "target_D": None if design.target_D is None else design.target_D.tolist(),
+        "achieved": {"M": design.achieved.M.tolist(), "D": design.achieved.D.tolist(), "K": design.achieved.K.tolist()},
+        "stiffness_error": design.stiffness_error(),
+        "spectral_radius": design.spectral_radius,
+    }
+
+
+def case_entry(config: CampaignConfig, mode: str, gain, healthy, damaged) -> dict:
+    """The ``results.json`` entry of one case from its healthy and damaged :class:`TrialResult` lists."""
+    populations = {"healthy": population_summary(healthy), "damaged": population_summary(damaged)}
+    noise = noise_levels(config, mode, gain)
+    return {
+        **populations,
+        **compare_populations(populations["healthy"], populations["damaged"]),
+        "noise": {"measurement_std": noise[0].tolist(), "process_std": noise[1].tolist()},
+        "fed_back_channels": int(feedback_outputs(mode, config.structure.dofs).shape[0]),
+    }
+
+
+def build_document(config: CampaignConfig, design_trials, designs: dict, cases: dict) -> dict:
+    """The ``results.json`` document.
+
+    Parameters
+    ----------
+    config : CampaignConfig
+    design_trials : list of TrialResult, or None
+        The design population, whose :func:`average_model` is the design
+        model; None: no ``design`` entry.
+    designs : dict
+        ``mode -> design_record(...)`` of every designed gain.
+    cases : dict
+        ``mode -> entry`` (see :func:`case_entry`).
+    """
+    document = {"config": config.to_dict()}
+    if design_trials is not None:
+        model = average_model(design_trials)
+        design = {name: getattr(model, name).tolist() for name in ("M", "D", "K")} if model is not None else {}
+        achieved = {
+            mode: {**d["achieved"], "stiffness_error": d["stiffness_error"], "spectral_radius": d["spectral_radius"]}
+            for mode, d in designs.items()
+        }
+        document["design"] = {
+            **design,
+            "population": population_summary(design_trials),
+            "gains": {mode: d["gain"] for mode, d in designs.items()},
+            "achieved": achieved,
+        }
+    document["cases"] = cases
+    return document
