@@ -27,6 +27,9 @@ __all__ = [
     "CLOCK_QOS",
     "TOPIC_TYPES",
     "SAMPLE_TOPICS",
+    "SAMPLE_QOS",
+    "LATCHED_TOPICS",
+    "RECORDED_QOS",
 ]
 
 #: ``sensor_msgs/JointState``: noisy displacement (position) and velocity of every mass.
@@ -102,3 +105,23 @@ TOPIC_TYPES = {
 
 #: The topics whose messages carry a sample key ``<rig>/<trial>/<index>`` in ``header.frame_id``.
 SAMPLE_TOPICS = (SENSORS, EXCITATION, ACTUATOR)
+
+#: The sample subscriptions' QoS by reliability: ``best_effort`` on a lossy link.
+SAMPLE_QOS = {"reliable": STREAM_QOS, "best_effort": BEST_EFFORT_STREAM_QOS}
+
+#: Topics whose last message is state (the gains): a recorder writes it again at every file's start.
+LATCHED_TOPICS = (ACTIVE_GAIN, DESIGNED_GAIN)
+
+#: The QoS each rig topic is offered with, as recorded in a bag.
+RECORDED_QOS = {
+    SENSORS: STREAM_QOS,
+    EXCITATION: STREAM_QOS,
+    ACTUATOR: STREAM_QOS,
+    TRIAL: EVENT_QOS,
+    TRUTH: EVENT_QOS,
+    ACTIVE_GAIN: LATCHED_QOS,
+    DESIGNED_GAIN: LATCHED_QOS,
+    IDENTIFIED: REPORT_QOS,
+    DAMAGE_REPORT: REPORT_QOS,
+    CLOCK: CLOCK_QOS,
+}

@@ -21,24 +21,8 @@ from sma_msgs_py.convert import MessageError, read_trial
 
 from .bag import BagWriter, TopicInfo
 
-__all__ = ["RECORDED_QOS", "bag_name", "TrialRecorder"]
+__all__ = ["bag_name", "TrialRecorder"]
 
-#: The QoS each rig topic is offered with, as recorded in the bag.
-RECORDED_QOS = {
-    topics.SENSORS: topics.STREAM_QOS,
-    topics.EXCITATION: topics.STREAM_QOS,
-    topics.ACTUATOR: topics.STREAM_QOS,
-    topics.TRIAL: topics.EVENT_QOS,
-    topics.TRUTH: topics.EVENT_QOS,
-    topics.ACTIVE_GAIN: topics.LATCHED_QOS,
-    topics.DESIGNED_GAIN: topics.LATCHED_QOS,
-    topics.IDENTIFIED: topics.REPORT_QOS,
-    topics.DAMAGE_REPORT: topics.REPORT_QOS,
-    topics.CLOCK: topics.CLOCK_QOS,
-}
-
-
-_LATCHED = (topics.ACTIVE_GAIN, topics.DESIGNED_GAIN)
 _EARLY_LIMIT = 3000  # messages of an unannounced trial kept (the trial book keeps 1000 samples)
 
 
@@ -77,7 +61,7 @@ class TrialRecorder:
         self._lock = threading.Lock()  # the identification worker records its results too
         self.late = 0
         self.recorded = 0
-        self._topics = [TopicInfo(name, TOPIC_TYPE, RECORDED_QOS[name]) for name, TOPIC_TYPE in topics.TOPIC_TYPES.items()]
+        self._topics = [TopicInfo(name, TOPIC_TYPE, topics.RECORDED_QOS[name]) for name, TOPIC_TYPE in topics.TOPIC_TYPES.items()]
 
     def _writer(self, label):
         if label not in self._writers:
@@ -96,7 +80,7 @@ class TrialRecorder:
         taken = isinstance(msg, bytes)
         data = msg if taken else serialize_message(msg)
         with self._lock:
-            if topic in _LATCHED:
+            if topic in topics.LATCHED_TOPICS:
                 self._latched[topic] = (data, taken)
             if topic == topics.TRIAL:
                 self._announced_ns = log_ns

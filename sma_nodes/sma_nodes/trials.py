@@ -11,13 +11,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sma_msgs_py import labels
 from sma_msgs_py.convert import MessageError, TrialInfo, read_force, read_matrices, read_sensor, read_trial
 
 from .core.assembly import SampleOrderError, TrialAssembler
 from .core.errors import SmaError
 from .core.structure import Structure
 
-__all__ = ["ReadyTrial", "TrialBook", "key_of_cdr", "trial_of"]
+__all__ = ["ReadyTrial", "TrialBook"]
 
 _EARLY_LIMIT = 1000  # samples kept per trial whose announcement is late
 
@@ -99,7 +100,7 @@ class TrialBook:
     def on_truth(self, msg) -> list:
         try:
             label, m = read_matrices(msg)
-            trial = int(label.rsplit("/", 1)[1]) if label.startswith("emulator_truth/trial/") else None
+            trial = labels.truth_trial(label)
         except (MessageError, ValueError) as exc:
             self.rejected("truth", str(exc))
             return []
@@ -115,12 +116,12 @@ class TrialBook:
         except MessageError as exc:
             self.rejected("gain", str(exc))
             return
-        mode = label.split("/", 1)[-1]
+        mode = labels.gain_mode(label)
         self.gain = (mode, None if mode == "open_loop" else m["F"])
 
     def on_sample(self, stream: str, msg) -> list:
         """A sensor (``measured``) or ``excitation`` sample."""
-        trial_id = trial_of(msg)
+        trial_id = labels.trial_of(msg)
         trial = self._open.get(trial_id)
         dofs = trial.info.dofs if trial is not None else len(msg.name)
         try:
@@ -177,28 +178,3 @@ class TrialBook:
     def incomplete(self) -> list:
         """Announced trials still waiting, with their missing sample counts."""
         return [(t.info, t.assembler.missing()) for t in self._open.values()]
-
-
-def key_of_cdr(data: bytes):
-    """``(trial, index)`` of the sample key in a serialized (CDR) stamped message's frame_id, or None.
-
-    A ``std_msgs/Header`` leads the message: encapsulation (4 bytes), stamp
-    (8), then frame_id as a length-prefixed string; read without decoding the rest.
-    """
-    try:
-        order = "little" if data[1] == 1 else "big"
-        length = int.from_bytes(data[12:16], order)
-        _, trial, index = bytes(data[16 : 16 + length - 1]).decode("ascii").rsplit("/", 2)
-        return int(trial), int(index)
-    except (IndexError, ValueError, UnicodeDecodeError):
-        return None
-
-
-def trial_of(msg):
-    """The trial id in a sample message's key, or None (not a sample, or a malformed key)."""
-    if not hasattr(msg, "header"):
-        return None
-    try:
-        return int(msg.header.frame_id.rsplit("/", 2)[1])
-    except (ValueError, IndexError):
-        return None

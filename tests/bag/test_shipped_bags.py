@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from sma_msgs_py import topics
+from sma_msgs_py.labels import identified_trial
 from sma_msgs_py.convert import read_matrices, read_trial
 from sma_nodes.bag import open_bag
 from sma_nodes.offline import find_bags, identify_bags
@@ -70,7 +71,7 @@ def _live_outputs(bag_path):
         if message.topic == topics.DESIGNED_GAIN:
             designed.append((label, matrices["F"]))
         else:
-            identified[int(label.split("/")[2])] = matrices
+            identified[identified_trial(label)[0]] = matrices
     return {index_of[trial]: m for trial, m in identified.items()}, designed
 
 

@@ -28,7 +28,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from sma_msgs_py import topics
+from sma_msgs_py import labels, topics
 from sma_msgs_py.convert import ElementReport, damage_report_message, matrices_message
 
 from ..core.results import average_model, comparable, compare_populations, evaluate_trial, population_summary
@@ -36,13 +36,11 @@ from ..core.design import design_gain
 from ..core.errors import SmaError
 from ..recorder import TrialRecorder
 from ..results import ResultStore
-from ..trials import TrialBook, key_of_cdr
+from ..trials import TrialBook
 from .common import Diagnostics, Rejections, run_node, steady_timer
 from .parameters import ConfigParameters
 
 __all__ = ["Identifier", "main"]
-
-_SAMPLE_QOS = {"reliable": topics.STREAM_QOS, "best_effort": topics.BEST_EFFORT_STREAM_QOS}
 
 
 class Identifier(Node):
@@ -71,9 +69,9 @@ class Identifier(Node):
             self.declare_parameter(name, default, ParameterDescriptor(description=doc, read_only=name in ("rig_id", "sample_reliability")))
         self.rig_id = self.get_parameter("rig_id").value
         reliability = self.get_parameter("sample_reliability").value
-        if reliability not in _SAMPLE_QOS:
-            raise SmaError(f"sample_reliability must be one of {', '.join(_SAMPLE_QOS)}, got {reliability!r}")
-        sample_qos = _SAMPLE_QOS[reliability]
+        if reliability not in topics.SAMPLE_QOS:
+            raise SmaError(f"sample_reliability must be one of {', '.join(topics.SAMPLE_QOS)}, got {reliability!r}")
+        sample_qos = topics.SAMPLE_QOS[reliability]
 
         self._identified_pub = self.create_publisher(Float64MultiArray, topics.IDENTIFIED, topics.REPORT_QOS)
         self._report_pub = self.create_publisher(DiagnosticArray, topics.DAMAGE_REPORT, topics.REPORT_QOS)
@@ -117,7 +115,7 @@ class Identifier(Node):
         keyed = topic in topics.SAMPLE_TOPICS
 
         def receive(data):
-            self.recorder.record(topic, data, time.time_ns(), key_of_cdr(data) if keyed else None)
+            self.recorder.record(topic, data, time.time_ns(), labels.key_of_cdr(data) if keyed else None)
             if callback is not None:
                 callback(deserialize_message(data, msg_type))
 
@@ -172,7 +170,7 @@ class Identifier(Node):
             entries = self.populations.setdefault(info.label, [])
             entries[:] = [e for e in entries if e[0].index != info.index] + [(info, result)]
         if result.ok:
-            message = matrices_message(f"identified/trial/{info.trial}/{info.label}", {"M": result.M, "D": result.D, "K": result.K})
+            message = matrices_message(labels.identified_label(info.trial, info.label), {"M": result.M, "D": result.D, "K": result.K})
             self._publish(self._identified_pub, topics.IDENTIFIED, message)
         text = f"trial {info.trial} ({info.label}) identified: quality {result.quality}" + (f" ({result.note})" if result.note else "")
         # rclpy refuses two severities from one call site
@@ -240,7 +238,7 @@ class Identifier(Node):
         self.design = design
         if self.store is not None:
             self.store.save_design(mode, design, len(entries))
-        self._publish(self._designed_pub, topics.DESIGNED_GAIN, matrices_message(f"gain/{mode}", {"F": design.gain}))
+        self._publish(self._designed_pub, topics.DESIGNED_GAIN, matrices_message(labels.gain_label(mode), {"F": design.gain}))
         response.success = True
         response.message = f"{mode} gain from {len(entries)} trials: stiffness error {design.stiffness_error():.2e}, spectral radius {design.spectral_radius:.4f}"
         self.get_logger().info(response.message)

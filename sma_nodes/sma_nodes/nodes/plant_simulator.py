@@ -25,7 +25,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from sma_msgs_py import topics
+from sma_msgs_py import labels, topics
 from sma_msgs_py.convert import (
     MessageError,
     SampleKey,
@@ -154,7 +154,7 @@ class PlantSimulator(Node):
         )
         self._held = np.zeros(self.plant.inputs)
         self._trial_pub.publish(trial_message(self.info, self.now_ns))
-        self._truth_pub.publish(matrices_message(f"emulator_truth/trial/{self.trial_id}", {"M": truth.M, "D": truth.D, "K": truth.K}))
+        self._truth_pub.publish(matrices_message(labels.truth_label(self.trial_id), {"M": truth.M, "D": truth.D, "K": truth.K}))
         self.set_parameters([Parameter("trial_index", value=index + 1)])
         self.get_logger().info(
             f"trial {self.trial_id} ({population}/{index}, label {self.info.label}) started: "

@@ -17,7 +17,7 @@ from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from sma_msgs_py import topics
+from sma_msgs_py import labels, topics
 from sma_msgs_py.convert import MessageError, force_message, matrices_message, read_matrices, read_sensor, read_trial
 
 from ..core.trial import make_controller
@@ -114,13 +114,13 @@ class SmaController(Node):
         except MessageError as exc:
             self.get_logger().warning(f"ignoring a malformed designed gain: {exc}")
             return
-        self._designed = (label.split("/", 1)[-1], matrices["F"])
+        self._designed = (labels.gain_mode(label), matrices["F"])
         self.get_logger().info(f"received a designed {self._designed[0]} gain")
 
     def _publish_active_gain(self, mode=None):
         mode = mode or self.get_parameter("mode").value
         F = np.zeros((self.dofs, self.dofs)) if self.gain is None else self.gain
-        self._active_gain_pub.publish(matrices_message(f"gain/{mode}", {"F": F}))
+        self._active_gain_pub.publish(matrices_message(labels.gain_label(mode), {"F": F}))
 
     # --- loop ------------------------------------------------------------------
     def _on_trial(self, msg):
