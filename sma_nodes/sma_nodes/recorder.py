@@ -20,10 +20,10 @@ from sma_msgs_py import topics
 from sma_msgs_py.convert import MessageError, read_trial
 
 from .bag import BagWriter, TopicInfo
+from .lifecycle import TrialLifecycle
 
 __all__ = ["bag_name", "TrialRecorder"]
 
-_EARLY_LIMIT = 3000  # messages of an unannounced trial kept (the trial book keeps 1000 samples)
 
 
 def bag_name(campaign: str, label: str) -> str:
@@ -49,15 +49,13 @@ class TrialRecorder:
         self._logger = logger
         self._writers = {}  # label -> BagWriter
         self._current = None  # (trial id, label)
-        self._closed = set()
-        self._state = {}
+        self.lifecycle = TrialLifecycle(rig_id)
         self._latched = {}
         self._announced_ns = 0
         self._samples = 0
         self._received = {}  # sample topic -> which indices of the trial in progress were recorded
         self._distinct = {}  # sample topic -> how many
         self._finish_when_commands = False
-        self._early = {}  # trial id -> messages that came before its start announcement
         self._lock = threading.Lock()  # the identification worker records its results too
         self.late = 0
         self.recorded = 0
@@ -86,13 +84,9 @@ class TrialRecorder:
                 self._announced_ns = log_ns
                 self._on_announcement(deserialize_message(msg, DiagnosticArray) if taken else msg)
             if self._current is None or (key is not None and key[0] != self._current[0]):
-                if key is not None and key[0] in self._closed:
+                # a sample whose trial's start announcement is still on its way waits for it
+                if key is not None and self.lifecycle.hold(key[0], topic, (topic, data, log_ns, taken, key)) == "closed":
                     self.late += 1
-                elif key is not None:
-                    # a sample whose trial's start announcement is still on its way, as the trial book keeps it
-                    early = self._early.setdefault(key[0], [])
-                    if len(early) < _EARLY_LIMIT:
-                        early.append((topic, data, log_ns, taken, key))
                 return
             self._write(topic, data, log_ns, taken, key)
 
@@ -112,10 +106,8 @@ class TrialRecorder:
             info = read_trial(msg)
         except MessageError:
             return
-        if info.rig != self.rig_id or info.trial in self._closed:
-            return
-        self._state[info.trial] = info.state
-        if info.state == "running" and (self._current is None or self._current[0] != info.trial):
+        change = self.lifecycle.announce(info)
+        if change is not None and change.started:
             if self._current is not None:
                 self._end(self._current[0])
             writer = self._writer(info.label)
@@ -127,21 +119,21 @@ class TrialRecorder:
             self._samples, self._finish_when_commands = info.samples, False
             self._received = {topic: np.zeros(info.samples, dtype=bool) for topic in topics.SAMPLE_TOPICS}
             self._distinct = dict.fromkeys(topics.SAMPLE_TOPICS, 0)
-            # one trial runs at a time: early samples of any other trial belong to none that will start
-            early, self._early = self._early.pop(info.trial, []), {}
-            for message in early:
+            for _, message in change.early:
                 self._write(*message)
 
     def _end(self, trial_id, status=None, **info):
         label = self._current[1]
-        state = self._state.pop(trial_id, "aborted")
+        # a trial it cut off was closed by the one that started: it never completed
+        announced = self.lifecycle.open.get(trial_id)
+        state = announced.state if announced is not None else "aborted"
         if status is None:
             missing = {topic: self._samples - n for topic, n in self._distinct.items() if n < self._samples}
             status = "aborted" if state != "complete" else "invalid" if missing else "ok"
             if status == "invalid":
                 info["reason"] = f"closed with samples missing {missing}"
         self._writers[label].end_trial(status, **info)
-        self._closed.add(trial_id)
+        self.lifecycle.close(trial_id)
         self._current = None
 
     def finish_trial(self, trial_id) -> None:
@@ -159,13 +151,14 @@ class TrialRecorder:
         aborted it, else ``invalid``; with the reason either way."""
         with self._lock:
             if self._current is not None and self._current[0] == trial_id:
-                self._end(trial_id, "aborted" if self._state.get(trial_id) == "aborted" else "invalid", reason=reason)
+                info = self.lifecycle.open.get(trial_id)
+                aborted = info is not None and info.state == "aborted"
+                self._end(trial_id, "aborted" if aborted else "invalid", reason=reason)
 
     def close(self) -> None:
         """Close every bag; a trial still open is ended as aborted."""
         with self._lock:
             if self._current is not None:
-                self._state.setdefault(self._current[0], "aborted")
                 self._end(self._current[0])
             for writer in self._writers.values():
                 writer.close()

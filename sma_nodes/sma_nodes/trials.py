@@ -17,11 +17,9 @@ from sma_msgs_py.convert import MessageError, TrialInfo, read_force, read_matric
 from .core.assembly import SampleOrderError, TrialAssembler
 from .core.errors import SmaError
 from .core.structure import Structure
+from .lifecycle import TrialLifecycle
 
 __all__ = ["ReadyTrial", "TrialBook"]
-
-_EARLY_LIMIT = 1000  # samples kept per trial whose announcement is late
-
 
 @dataclass
 class ReadyTrial:
@@ -37,7 +35,6 @@ class ReadyTrial:
 
 class _Open:
     def __init__(self, info, gain):
-        self.info = info
         self.assembler = TrialAssembler(info.samples, {"measured": 2 * info.dofs, "excitation": info.dofs})
         self.gain = gain
         self.completed_at = None
@@ -56,11 +53,16 @@ class TrialBook:
     def __init__(self, rig_id: str, rejected):
         self.rig_id = rig_id
         self.rejected = rejected
+        self.lifecycle = TrialLifecycle(rig_id)
         self._open = {}
-        self._early = {}
         self._truth = {}
         self.gain = ("open_loop", None)
         self.discarded = []  # (TrialInfo, reason) of trials that will never be identified
+
+    def _discard(self, info, reason):
+        self._open.pop(info.trial, None)
+        self.lifecycle.close(info.trial)
+        self.discarded.append((info, reason))
 
     def on_trial(self, msg) -> list:
         """A trial announcement; returns the trials that became ready."""
@@ -69,30 +71,27 @@ class TrialBook:
         except MessageError as exc:
             self.rejected(exc.kind, str(exc))
             return []
-        if info.rig != self.rig_id:
+        change = self.lifecycle.announce(info)
+        if change is None:
             return []
-        trial = self._open.get(info.trial)
+        for other in change.superseded:
+            self._discard(other, f"superseded by trial {info.trial} before it completed (plant restarted?)")
         if info.state == "aborted":
-            self._early.pop(info.trial, None)
-            if self._open.pop(info.trial, None) is not None:
-                self.discarded.append((info, f"aborted by the plant: {info.note}"))
+            if info.trial in self._open:
+                self._discard(info, f"aborted by the plant: {info.note}")
             return []
-        if trial is None:
-            if info.state != "running":
-                if self._early.pop(info.trial, None) is not None:
-                    # its samples came, its start announcement did not: it cannot be trusted
-                    self.discarded.append((info, "its start announcement was not received"))
-                    self.rejected("unannounced", f"trial {info.trial} ended but its start was never announced here")
-                return []
-            # a plant runs one trial at a time: one still running was cut off (a restarted plant)
-            for other_id, other in list(self._open.items()):
-                if other.info.state == "running":
-                    del self._open[other_id]
-                    self.discarded.append((other.info, f"superseded by trial {info.trial} before it completed (plant restarted?)"))
+        if change.unannounced:
+            # its samples came, its start announcement did not: it cannot be trusted
+            self._discard(info, "its start announcement was not received")
+            self.rejected("unannounced", f"trial {info.trial} ended but its start was never announced here")
+            return []
+        if change.started:
             trial = self._open[info.trial] = _Open(info, self.gain)
-            for stream, sample in self._early.pop(info.trial, []):
+            for stream, sample in change.early:
                 self._add(trial, stream, sample)
-        trial.info = info
+        trial = self._open.get(info.trial)
+        if trial is None:
+            return []
         if info.state == "complete":
             trial.completed_at = time.monotonic()
         return self._ready(info.trial)
@@ -123,7 +122,7 @@ class TrialBook:
         """A sensor (``measured``) or ``excitation`` sample."""
         trial_id = labels.trial_of(msg)
         trial = self._open.get(trial_id)
-        dofs = trial.info.dofs if trial is not None else len(msg.name)
+        dofs = self.lifecycle.open[trial_id].dofs if trial is not None else len(msg.name)
         try:
             sample = read_sensor(msg, dofs) if stream == "measured" else read_force(msg, dofs)
         except MessageError as exc:
@@ -133,10 +132,10 @@ class TrialBook:
             self.rejected("foreign", f"sample of rig {sample.key.rig!r}, this is {self.rig_id!r}")
             return []
         if trial is None:
-            early = self._early.setdefault(sample.key.trial, [])
-            if len(early) < _EARLY_LIMIT:
-                early.append((stream, sample))
-            else:
+            refused = self.lifecycle.hold(sample.key.trial, stream, sample)
+            if refused == "closed":
+                self.rejected("late", f"sample {sample.key.encode()} came after its trial was closed")
+            elif refused is not None:
                 self.rejected("unknown_trial", f"sample {sample.key.encode()} belongs to no announced trial")
             return []
         self._add(trial, stream, sample)
@@ -153,12 +152,14 @@ class TrialBook:
 
     def _ready(self, trial_id) -> list:
         trial = self._open.get(trial_id)
-        if trial is None or trial.info.state != "complete" or not trial.assembler.complete or trial_id not in self._truth:
+        info = self.lifecycle.open.get(trial_id)
+        if trial is None or info.state != "complete" or not trial.assembler.complete or trial_id not in self._truth:
             return []
         del self._open[trial_id]
+        self.lifecycle.close(trial_id)
         mode, gain = trial.gain
         measured = trial.assembler.array("measured")
-        return [ReadyTrial(trial.info, trial.assembler.array("excitation"), measured[:, : trial.info.dofs], self._truth.pop(trial_id), mode, gain)]
+        return [ReadyTrial(info, trial.assembler.array("excitation"), measured[:, : info.dofs], self._truth.pop(trial_id), mode, gain)]
 
     def expire(self, grace_s: float) -> list:
         """Drop trials announced complete ``grace_s`` ago that still miss samples (a gap).
@@ -169,12 +170,11 @@ class TrialBook:
         for trial_id, trial in list(self._open.items()):
             if trial.completed_at is not None and now - trial.completed_at > grace_s and not trial.assembler.complete:
                 missing = {k: v for k, v in trial.assembler.missing().items() if v}
-                del self._open[trial_id]
-                expired.append((trial.info, f"gap: samples missing {missing}"))
+                expired.append((self.lifecycle.open[trial_id], f"gap: samples missing {missing}"))
+                self._discard(*expired[-1])
                 self.rejected("gap", f"trial {trial_id} completed with samples missing {missing}")
-        self.discarded.extend(expired)
         return expired
 
     def incomplete(self) -> list:
         """Announced trials still waiting, with their missing sample counts."""
-        return [(t.info, t.assembler.missing()) for t in self._open.values()]
+        return [(self.lifecycle.open[i], t.assembler.missing()) for i, t in self._open.items()]
