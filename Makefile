@@ -79,7 +79,7 @@ test: venv
 
 # re-record the sample bags in bags/ and their expected_results.json
 bags: venv
-	$(RUN_ENV) $(VPY) -m sma_nodes.samples --out bags
+	$(RUN_ENV) $(VPY) -m sma_nodes.campaign.sample_bags --out bags
 
 clean:
 	rm -rf $(VENV) $(WS)/build $(WS)/install $(WS)/log out .pytest_cache

@@ -67,7 +67,7 @@ from std_srvs.srv import Trigger  # noqa: E402
 
 from sma_msgs_py import topics  # noqa: E402
 from sma_msgs_py.convert import MessageError, SampleKey, read_sensor, read_trial, sensor_message  # noqa: E402
-from sma_nodes.processes import dead_report, start_node, write_params_file  # noqa: E402
+from sma_nodes.campaign.launcher import dead_report, start_node, write_params_file  # noqa: E402
 
 PARAMS = _REPO / "sma_nodes" / "sma_nodes" / "config" / "paper_params.yaml"
 #: K of the paper's 3-DOF grounded chain (10 N/m springs); F = -0.5 K halves it, a stable position loop.

@@ -3,7 +3,7 @@
 import dataclasses
 
 from sma_msgs_py.convert import TrialInfo
-from sma_nodes.lifecycle import EARLY_LIMIT, TrialLifecycle
+from sma_nodes.identifier.lifecycle import EARLY_LIMIT, TrialLifecycle
 
 INFO = TrialInfo("rig", 7, "healthy", 0, 2004, 100, 5.0, "open_loop/healthy", "running", 3, 0)
 

@@ -63,7 +63,7 @@ def run_and_report(config, out: Path, graph: bool, jobs: int = 1, domain_id=None
     """Run a campaign (offline or through the graph), write results.json and the report, print the table."""
     start = time.monotonic()
     if graph:
-        from .driver import GraphCampaign
+        from .campaign.driver import GraphCampaign
 
         driver = GraphCampaign(config, out, progress=_progress_printer(sys.stderr), domain_id=domain_id, start_nodes=start_nodes)
         try:
@@ -92,7 +92,7 @@ def _write_report(document, config, out: Path) -> Path:
 
 
 def _identify(args) -> int:
-    from .offline import identify_bags
+    from .identifier.offline import identify_bags
 
     config = load_config(args.config) if args.config else CampaignConfig()
     document = identify_bags(args.bags, config)

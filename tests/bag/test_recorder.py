@@ -9,7 +9,7 @@ from rclpy.serialization import serialize_message
 from sma_msgs_py import topics
 from sma_msgs_py.convert import SampleKey, TrialInfo, force_message, sensor_message, trial_message
 from sma_nodes.bag import open_bag
-from sma_nodes.recorder import TrialRecorder, bag_name
+from sma_nodes.identifier.recorder import TrialRecorder, bag_name
 
 SAMPLES = 20
 PERIOD = 200_000_000

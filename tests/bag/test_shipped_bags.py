@@ -10,7 +10,7 @@ from sma_msgs_py import topics
 from sma_msgs_py.labels import identified_trial
 from sma_msgs_py.convert import read_matrices, read_trial
 from sma_nodes.bag import open_bag
-from sma_nodes.offline import find_bags, identify_bags
+from sma_nodes.identifier.offline import find_bags, identify_bags
 
 BAGS = Path(__file__).resolve().parents[2] / "bags"
 SHIPPED = find_bags([BAGS])

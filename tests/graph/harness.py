@@ -7,8 +7,8 @@ import time
 from sensor_msgs.msg import JointState
 
 from sma_msgs_py import topics
-from sma_nodes.graph import InProcessGraph as _Graph
-from sma_nodes.graph import RigClient, wait_until
+from sma_nodes.campaign.client import InProcessGraph as _Graph
+from sma_nodes.campaign.client import RigClient, wait_until
 
 __all__ = ["SAMPLE_STREAMS", "fresh_domain", "wait_until", "Probe", "InProcessGraph"]
 

@@ -14,7 +14,7 @@ from sma_msgs_py.convert import read_damage_report, read_force, read_matrices, r
 from sma_nodes.core.campaign import run_population_trial
 from sma_nodes.core.trial import noise_levels
 from sma_nodes.core.config import CampaignConfig
-from sma_nodes.processes import dead_report, start_node, write_params_file
+from sma_nodes.campaign.launcher import dead_report, start_node, write_params_file
 
 from .harness import SAMPLE_STREAMS, InProcessGraph, Probe, fresh_domain, wait_until
 

@@ -3,7 +3,7 @@
     ros2 run sma_nodes campaign --ros-args --params-file paper_params.yaml -p out:=DIR
 
 It reads the campaign keys from its own parameters (the sections of
-``paper_params.yaml``), then runs :class:`sma_nodes.driver.GraphCampaign`:
+``paper_params.yaml``), then runs :class:`sma_nodes.campaign.driver.GraphCampaign`:
 with ``start_nodes:=true`` (default) it starts the three nodes itself, with
 ``false`` it drives nodes already running on the same domain.
 """

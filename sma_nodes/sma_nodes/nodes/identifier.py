@@ -8,7 +8,7 @@ population its announcement names; when the reference and the present
 populations both hold two trials, a damage report is published.
 
 With ``record_dir`` set, every rig topic is recorded by a
-:class:`sma_nodes.recorder.TrialRecorder`: one bag per population, one file per trial.
+:class:`sma_nodes.identifier.recorder.TrialRecorder`: one bag per population, one file per trial.
 """
 
 import sys
@@ -34,9 +34,9 @@ from sma_msgs_py.convert import ElementReport, damage_report_message, matrices_m
 from ..core.results import average_model, comparable, compare_populations, evaluate_trial, population_summary
 from ..core.design import design_gain
 from ..core.errors import SmaError
-from ..recorder import TrialRecorder
-from ..results import ResultStore
-from ..trials import TrialBook
+from ..identifier.recorder import TrialRecorder
+from ..identifier.store import ResultStore
+from ..identifier.assembly import TrialBook
 from .common import Diagnostics, Rejections, run_node, steady_timer
 from .parameters import ConfigParameters
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from sma_msgs_py.convert import TrialInfo
 
-from .core.results import TrialResult, design_record
+from ..core.results import TrialResult, design_record
 
 __all__ = ["ResultStore"]
 

@@ -5,8 +5,8 @@ consumer closes it once it is done with it (identified, discarded, its file
 written). The plant runs one trial at a time, so the start of a trial cuts
 off every trial still running (a restarted plant). Messages that overtake
 their trial's start announcement (they travel on other topics) wait here for
-it. The trial book (:mod:`sma_nodes.trials`) and the recorder
-(:mod:`sma_nodes.recorder`) both follow their trials through this one class.
+it. The trial book (:mod:`sma_nodes.identifier.assembly`) and the recorder
+(:mod:`sma_nodes.identifier.recorder`) both follow their trials through this one class.
 """
 
 from collections import Counter

@@ -14,9 +14,9 @@ import numpy as np
 from sma_msgs_py import labels
 from sma_msgs_py.convert import MessageError, TrialInfo, read_force, read_matrices, read_sensor, read_trial
 
-from .core.assembly import SampleOrderError, TrialAssembler
-from .core.errors import SmaError
-from .core.structure import Structure
+from ..core.assembly import SampleOrderError, TrialAssembler
+from ..core.errors import SmaError
+from ..core.structure import Structure
 from .lifecycle import TrialLifecycle
 
 __all__ = ["ReadyTrial", "TrialBook"]

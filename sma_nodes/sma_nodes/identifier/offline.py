@@ -1,6 +1,6 @@
 """``sma-rig identify``: re-identify recorded bags with no DDS at all.
 
-The messages are decoded and fed to the same :class:`sma_nodes.trials.TrialBook`
+The messages are decoded and fed to the same :class:`sma_nodes.identifier.assembly.TrialBook`
 and :func:`sma_nodes.core.results.evaluate_trial` as the live identifier,
 so a bag gives the live result, and the document has the campaign's
 ``results.json`` schema.
@@ -10,13 +10,13 @@ from pathlib import Path
 
 from sma_msgs_py import topics
 
-from .bag import open_bag
-from .bag.errors import BagError
-from .core.config import CampaignConfig
-from .core.controller import FEEDBACK_MODES
-from .core.design import design_gain
-from .core.errors import SmaError
-from .core.results import (
+from ..bag import open_bag
+from ..bag.errors import BagError
+from ..core.config import CampaignConfig
+from ..core.controller import FEEDBACK_MODES
+from ..core.design import design_gain
+from ..core.errors import SmaError
+from ..core.results import (
     average_model,
     build_document,
     comparable,
@@ -25,7 +25,7 @@ from .core.results import (
     evaluate_trial,
     population_summary,
 )
-from .trials import TrialBook
+from .assembly import TrialBook
 
 __all__ = ["find_bags", "identify_bag", "identify_bags"]
 

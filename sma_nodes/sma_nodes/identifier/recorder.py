@@ -19,7 +19,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 from sma_msgs_py import topics
 from sma_msgs_py.convert import MessageError, read_trial
 
-from .bag import BagWriter, TopicInfo
+from ..bag import BagWriter, TopicInfo
 from .lifecycle import TrialLifecycle
 
 __all__ = ["bag_name", "TrialRecorder"]

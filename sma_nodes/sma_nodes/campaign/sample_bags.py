@@ -1,6 +1,6 @@
 """Record the sample bags shipped in ``bags/`` (``make bags``).
 
-    python -m sma_nodes.samples --out bags
+    python -m sma_nodes.campaign.sample_bags --out bags
 
 Runs the rig's three nodes in one process, recording with the identifier:
 the ``design`` population (healthy, open loop), then the full-state SMA gain
@@ -18,11 +18,11 @@ from pathlib import Path
 
 from sma_msgs_py import topics
 
-from .graph import InProcessGraph, RigClient, wait_until
-from .nodes.identifier import Identifier
-from .nodes.plant_simulator import PlantSimulator
-from .nodes.sma_controller import SmaController
-from .offline import identify_bags
+from .client import InProcessGraph, RigClient, wait_until
+from ..nodes.identifier import Identifier
+from ..nodes.plant_simulator import PlantSimulator
+from ..nodes.sma_controller import SmaController
+from ..identifier.offline import identify_bags
 
 __all__ = ["CAMPAIGN", "record_samples", "main"]
 

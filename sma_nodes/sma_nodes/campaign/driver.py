@@ -29,13 +29,13 @@ import numpy as np
 
 from sma_msgs_py import topics
 
-from .core.results import build_document, case_entry
-from .core.trial import campaign_damage, noise_levels
-from .core.config import CampaignConfig
-from .core.errors import SmaError
-from .graph import InProcessGraph, RigClient, wait_until
-from .processes import dead_report, start_node, write_params_file
-from .results import ResultStore
+from ..core.results import build_document, case_entry
+from ..core.trial import campaign_damage, noise_levels
+from ..core.config import CampaignConfig
+from ..core.errors import SmaError
+from .client import InProcessGraph, RigClient, wait_until
+from .launcher import dead_report, start_node, write_params_file
+from ..identifier.store import ResultStore
 
 __all__ = ["GraphCampaign", "node_parameters"]
 
