@@ -6,44 +6,15 @@ bag whose recording was killed.
 """
 
 import argparse
-import json
-import os
 import sys
-import time
 from pathlib import Path
 
-from .core.campaign import default_jobs, run_campaign
+from .campaign.run import guarded, run_and_report, write_json
+from .core.campaign import default_jobs
 from .core.config import CampaignConfig, load_config
-from .core.errors import SmaError
 from .report.table import results_table
 
 __all__ = ["main"]
-
-
-def _progress_printer(stream):
-    interactive = stream.isatty()
-    last = {"line": 0.0}
-
-    def show(case, population, trial, trials, rate, eta, done, total):
-        filled = round(20 * done / total)
-        text = (f"[{'#' * filled}{'.' * (20 - filled)}] {done:>3}/{total} | {case:>10} {population:<8} "
-                f"trial {trial:>3}/{trials:<3} | {rate:6.0f} samples/s | ETA {eta // 60:3.0f} min {eta % 60:02.0f} s")
-        if interactive:
-            stream.write("\r" + text)
-            if trial == trials:
-                stream.write("\n")
-        elif trial == trials or time.monotonic() - last["line"] > 10:
-            stream.write(text + "\n")
-            last["line"] = time.monotonic()
-        stream.flush()
-
-    return show
-
-
-def _write_json(path: Path, document: dict) -> None:
-    partial = path.with_suffix(".json.partial")
-    partial.write_text(json.dumps(document, indent=1, allow_nan=False))
-    os.replace(partial, path)  # never leave a half-written results.json
 
 
 def _campaign(args) -> int:
@@ -59,38 +30,6 @@ def _campaign(args) -> int:
     return run_and_report(config, out, graph=args.graph, jobs=args.jobs, domain_id=args.domain_id)
 
 
-def run_and_report(config, out: Path, graph: bool, jobs: int = 1, domain_id=None, start_nodes: bool = True) -> int:
-    """Run a campaign (offline or through the graph), write results.json and the report, print the table."""
-    start = time.monotonic()
-    if graph:
-        from .campaign.driver import GraphCampaign
-
-        driver = GraphCampaign(config, out, progress=_progress_printer(sys.stderr), domain_id=domain_id, start_nodes=start_nodes)
-        try:
-            document = driver.run()
-        finally:
-            codes = driver.stop()
-        if any(codes.values()):
-            print(f"sma-rig: warning: node exit codes {codes}", file=sys.stderr)
-    else:
-        document = run_campaign(config, progress=_progress_printer(sys.stderr), jobs=jobs)
-    document["wall_time_s"] = time.monotonic() - start
-    path = out / "results.json"
-    _write_json(path, document)
-    report = _write_report(document, config, out)
-    print(results_table(document))
-    print(f"\nwall time {document['wall_time_s']:.1f} s; results in {path}; report in {report}")
-    return 0
-
-
-def _write_report(document, config, out: Path) -> Path:
-    from .report.figures import era_example_from_config
-    from .report.markdown import write_report
-
-    files = write_report(document, out / "report", era_example_from_config(config))
-    return files["report"]
-
-
 def _identify(args) -> int:
     from .identifier.offline import identify_bags
 
@@ -98,7 +37,7 @@ def _identify(args) -> int:
     document = identify_bags(args.bags, config)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    _write_json(out / "results.json", document)
+    write_json(out / "results.json", document)
     if any("T" in case for case in document["cases"].values()):
         print(results_table({"cases": {k: v for k, v in document["cases"].items() if "T" in v}}))
     for case, result in document["cases"].items():
@@ -140,18 +79,6 @@ def build_parser() -> argparse.ArgumentParser:
     repair.add_argument("directory")
     repair.set_defaults(run=_bag_repair)
     return parser
-
-
-def guarded(run, prog: str = "sma-rig") -> int:
-    """``run()``'s exit code; a user mistake is one line and exit 2, Ctrl-C exit 130."""
-    try:
-        return run()
-    except SmaError as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"{prog}: interrupted; run the same command again to resume", file=sys.stderr)
-        return 130
 
 
 def main(argv=None) -> int:

@@ -35,7 +35,7 @@ class CampaignParameters(Node):
 
 
 def main(args=None) -> int:
-    from ..cli import guarded, run_and_report
+    from ..campaign.run import guarded, run_and_report
 
     rclpy.init(args=args)
     try:

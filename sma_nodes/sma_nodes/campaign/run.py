@@ -1,0 +1,88 @@
+"""Running a campaign to its results: the one path of ``sma-rig campaign`` and the ``campaign`` node.
+
+:func:`run_and_report` runs the campaign (offline, or through the node
+graph), writes ``results.json`` and the report and prints the table;
+:func:`guarded` turns a user mistake into one line and exit code 2.
+"""
+
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+from ..core.campaign import run_campaign
+from ..core.errors import SmaError
+from ..report.table import results_table
+
+__all__ = ["run_and_report", "guarded", "write_json"]
+
+
+def _progress_printer(stream):
+    interactive = stream.isatty()
+    last = {"line": 0.0}
+
+    def show(case, population, trial, trials, rate, eta, done, total):
+        filled = round(20 * done / total)
+        text = (f"[{'#' * filled}{'.' * (20 - filled)}] {done:>3}/{total} | {case:>10} {population:<8} "
+                f"trial {trial:>3}/{trials:<3} | {rate:6.0f} samples/s | ETA {eta // 60:3.0f} min {eta % 60:02.0f} s")
+        if interactive:
+            stream.write("\r" + text)
+            if trial == trials:
+                stream.write("\n")
+        elif trial == trials or time.monotonic() - last["line"] > 10:
+            stream.write(text + "\n")
+            last["line"] = time.monotonic()
+        stream.flush()
+
+    return show
+
+
+def write_json(path: Path, document: dict) -> None:
+    partial = path.with_suffix(".json.partial")
+    partial.write_text(json.dumps(document, indent=1, allow_nan=False))
+    os.replace(partial, path)  # never leave a half-written results.json
+
+
+def run_and_report(config, out: Path, graph: bool, jobs: int = 1, domain_id=None, start_nodes: bool = True) -> int:
+    """Run a campaign (offline or through the graph), write results.json and the report, print the table."""
+    start = time.monotonic()
+    if graph:
+        from .driver import GraphCampaign
+
+        driver = GraphCampaign(config, out, progress=_progress_printer(sys.stderr), domain_id=domain_id, start_nodes=start_nodes)
+        try:
+            document = driver.run()
+        finally:
+            codes = driver.stop()
+        if any(codes.values()):
+            print(f"sma-rig: warning: node exit codes {codes}", file=sys.stderr)
+    else:
+        document = run_campaign(config, progress=_progress_printer(sys.stderr), jobs=jobs)
+    document["wall_time_s"] = time.monotonic() - start
+    path = out / "results.json"
+    write_json(path, document)
+    report = _write_report(document, config, out)
+    print(results_table(document))
+    print(f"\nwall time {document['wall_time_s']:.1f} s; results in {path}; report in {report}")
+    return 0
+
+
+def _write_report(document, config, out: Path) -> Path:
+    from ..report.figures import era_example_from_config
+    from ..report.markdown import write_report
+
+    files = write_report(document, out / "report", era_example_from_config(config))
+    return files["report"]
+
+
+def guarded(run, prog: str = "sma-rig") -> int:
+    """``run()``'s exit code; a user mistake is one line and exit 2, Ctrl-C exit 130."""
+    try:
+        return run()
+    except SmaError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted; run the same command again to resume", file=sys.stderr)
+        return 130
