@@ -16,12 +16,12 @@ Nothing here imports rclpy except :func:`decode`.
 
 from .errors import BagError, CorruptBagError, NotARigBagError, TruncatedBagError
 from .reader import Bag, BagMessage, FileSummary, TopicSummary, decode, open_bag
-from .records import TrialInfo
+from .records import TrialRecord
 from .repair import FileRepair, RepairReport, repair_bag
 from .writer import BagWriter, TopicInfo
 
 __all__ = [
     "Bag", "BagError", "BagMessage", "BagWriter", "CorruptBagError", "FileRepair", "FileSummary",
-    "NotARigBagError", "RepairReport", "TopicInfo", "TopicSummary", "TrialInfo", "TruncatedBagError",
+    "NotARigBagError", "RepairReport", "TopicInfo", "TopicSummary", "TrialRecord", "TruncatedBagError",
     "decode", "open_bag", "repair_bag",
 ]

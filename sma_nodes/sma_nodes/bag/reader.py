@@ -32,7 +32,7 @@ from . import yamlfmt
 from .errors import BagError, CorruptBagError, NotARigBagError
 from .mcapio import PARSE_ERRORS, FileCheck, check_file, verify_chunks
 from .metadata import METADATA_FILE, BagMetadata, read_metadata
-from .records import RIG_TRIAL, TrialInfo, trial_from_records
+from .records import RIG_TRIAL, TrialRecord, trial_from_records
 from .schema import split_type
 
 __all__ = ["Bag", "BagMessage", "FileSummary", "TopicSummary", "decode", "message_class",
@@ -68,7 +68,7 @@ class FileSummary:
     message_count: int
     starting_time_ns: int
     duration_ns: int
-    trial: Optional[TrialInfo]
+    trial: Optional[TrialRecord]
     topic_counts: dict  # topic -> messages in this file
     chunk_indexes: tuple = field(default=(), repr=False)
     channels: dict = field(default_factory=dict, repr=False)  # channel id -> (topic, type)
@@ -78,7 +78,7 @@ def is_rig_bag(metadata: BagMetadata) -> bool:
     return bool(metadata.custom_data.get("rig_bag"))
 
 
-def _file_trial(check: FileCheck, index: int) -> Optional[TrialInfo]:
+def _file_trial(check: FileCheck, index: int) -> Optional[TrialRecord]:
     return trial_from_records(check.records(RIG_TRIAL), check.path.name, index,
                               check.statistics.message_count)
 

@@ -35,7 +35,7 @@ finish.
 from dataclasses import dataclass, field
 from typing import Optional
 
-__all__ = ["RIG_BAG", "RIG_TRIAL", "ROSBAG2", "TrialInfo", "trial_from_records"]
+__all__ = ["RIG_BAG", "RIG_TRIAL", "ROSBAG2", "TrialRecord", "trial_from_records"]
 
 ROSBAG2 = "rosbag2"
 RIG_BAG = "rig_bag"
@@ -49,7 +49,7 @@ RESERVED_TRIAL_KEYS = frozenset({
 
 
 @dataclass
-class TrialInfo:
+class TrialRecord:
     """One trial of a bag, from the ``rig_trial`` records of its file."""
 
     trial_id: str
@@ -87,7 +87,7 @@ def stringify(values: dict, where: str) -> dict:
 
 
 def trial_from_records(records: list, file: str, file_index: int,
-                       message_count: int) -> Optional[TrialInfo]:
+                       message_count: int) -> Optional[TrialRecord]:
     """The trial of one file from its ``rig_trial`` records (dicts, in file order); None if none."""
     starts = [r for r in records if r.get("event") == "start"]
     ends = [r for r in records if r.get("event") == "end"]
@@ -98,7 +98,7 @@ def trial_from_records(records: list, file: str, file_index: int,
     both = {**start, **end}
     info = {k: v for k, v in start.items() if k not in RESERVED_TRIAL_KEYS}
     info.update({k: v for k, v in end.items() if k not in RESERVED_TRIAL_KEYS})
-    return TrialInfo(
+    return TrialRecord(
         trial_id=both.get("trial_id", ""),
         population=both.get("population", ""),
         status=end.get("status", "recording") if end else "recording",

@@ -47,7 +47,7 @@ from .mcapio import CHUNK_SIZE, LIBRARY, PROFILE, make_writer
 from .metadata import METADATA_FILE, ROS_DISTRO, BagMetadata, DirectoryLock, FileEntry, TopicEntry, write_metadata
 from .qos import QosLike, qos_list
 from .records import (RESERVED_TRIAL_KEYS, RIG_BAG, RIG_BAG_FORMAT, RIG_TRIAL, ROSBAG2,
-                      TrialInfo, stringify)
+                      TrialRecord, stringify)
 from .schema import check_type_hash, message_type, split_type
 
 __all__ = ["BagWriter", "TopicInfo"]
@@ -260,7 +260,7 @@ class BagWriter:
 
     @property
     def trials(self) -> list:
-        """TrialInfo of every ended trial, in order."""
+        """TrialRecord of every ended trial, in order."""
         return list(self._trials)
 
     @property
@@ -372,7 +372,7 @@ class BagWriter:
             os.fsync(trial.stream.fileno())
         trial.last_flush = time.monotonic_ns()
 
-    def end_trial(self, status: str = "ok", **info) -> TrialInfo:
+    def end_trial(self, status: str = "ok", **info) -> TrialRecord:
         """Close the trial's file (summary, statistics, indexes, fsync), then relist it in metadata.yaml."""
         trial = self._trial
         if trial is None:
@@ -404,10 +404,10 @@ class BagWriter:
             self._trial = None
         self._files.append(entry)
         write_metadata(self._dir, self._metadata())
-        done = TrialInfo(trial_id=trial.trial_id, population=trial.population, status=status,
-                         file=trial.path.name, file_index=trial.index, message_count=trial.count,
-                         first_log_time_ns=trial.first, last_log_time_ns=trial.last,
-                         info={**trial.start_info, **extra})
+        done = TrialRecord(trial_id=trial.trial_id, population=trial.population, status=status,
+                           file=trial.path.name, file_index=trial.index, message_count=trial.count,
+                           first_log_time_ns=trial.first, last_log_time_ns=trial.last,
+                           info={**trial.start_info, **extra})
         self._trials.append(done)
         return done
 
