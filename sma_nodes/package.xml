@@ -12,10 +12,15 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>sma_msgs_py</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <!-- mcap (the bag layer) has no rosdep key: `pip install -r requirements.txt` installs it,
+       and python-control (benchmarks only), rosbags and mcap-ros2-support (tests only). -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -25,6 +25,8 @@ from sma_nodes.identifier.recorder import bag_name
 
 from ..graph.harness import SAMPLE_STREAMS, InProcessGraph, Probe, fresh_domain, wait_until
 
+pytestmark = pytest.mark.slow  # multi-node ROS graph
+
 SAMPLES = 1500
 INPUTS = [topics.TRIAL, topics.TRUTH, topics.ACTIVE_GAIN, topics.SENSORS, topics.EXCITATION, topics.CLOCK]
 PUBLISHED = SAMPLE_STREAMS + [

@@ -10,6 +10,8 @@ import pytest
 from sma_nodes.core.campaign import default_jobs, run_campaign
 from sma_nodes.core.config import CampaignConfig
 
+pytestmark = pytest.mark.slow  # full paper campaigns
+
 DIAGONAL = ("K11", "K22", "K33")
 
 

@@ -7,11 +7,14 @@ import subprocess
 import sys
 
 import numpy as np
+import pytest
 
 from sma_nodes.core.campaign import run_campaign
 from sma_nodes.core.config import load_config
 
 from .harness import fresh_domain, wait_until
+
+pytestmark = pytest.mark.slow  # multi-node ROS graph
 
 SMALL = "trial: {samples: 1500, trials: 3, seed: 9}\ncontrol: {cases: [open_loop, position]}\n"
 

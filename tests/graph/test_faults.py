@@ -11,6 +11,7 @@ import signal
 import threading
 
 import numpy as np
+import pytest
 from sensor_msgs.msg import JointState
 
 from sma_msgs_py import topics
@@ -25,6 +26,8 @@ from sma_nodes.nodes.plant_simulator import PlantSimulator
 from sma_nodes.nodes.sma_controller import SmaController
 
 from .harness import InProcessGraph, Probe, fresh_domain, wait_until
+
+pytestmark = pytest.mark.slow  # multi-node ROS graph
 
 SAMPLES = 1500
 CONFIG = CampaignConfig().replace(trial={"samples": SAMPLES, "seed": 21})

@@ -18,6 +18,8 @@ from sma_nodes.nodes.sma_controller import SmaController
 
 from .harness import SAMPLE_STREAMS, InProcessGraph, Probe, wait_until
 
+pytestmark = pytest.mark.slow  # multi-node ROS graph
+
 SAMPLES, SEED = 1500, 11
 CONFIG = CampaignConfig().replace(trial={"samples": SAMPLES, "seed": SEED})
 COMMON = {"trial.samples": SAMPLES, "trial.seed": SEED}

@@ -18,6 +18,8 @@ from sma_nodes.campaign.launcher import dead_report, start_node, write_params_fi
 
 from .harness import SAMPLE_STREAMS, InProcessGraph, Probe, fresh_domain, wait_until
 
+pytestmark = pytest.mark.slow  # multi-node ROS graph
+
 PARAMS = Path(__file__).resolve().parents[2] / "sma_nodes" / "sma_nodes" / "config" / "paper_params.yaml"
 NODES = ("plant_simulator", "sma_controller", "identifier")
 
