@@ -4,13 +4,15 @@ rosbag2 writes ``metadata.yaml``, the MCAP ``serialized_metadata`` and the
 channel ``offered_qos_profiles`` with yaml-cpp's emitter: block mappings and
 sequences, two-space indentation, a sequence indented under its key
 (``key:\\n  - item``), ``""`` for an empty string and ``~`` for null. :func:`dump`
-writes the same layout, keys in the order given. A string that a YAML 1.1 or
-1.2 reader would take for something else (``"1"``, ``"true"``, a date) is
-double-quoted, so the text reads back to the same values with PyYAML, ruamel
-(rosbags) and yaml-cpp (``as<std::string>()`` accepts quoted and plain alike).
+is PyYAML's emitter with that layout, keys in the order given.
+
+Kept by hand, because PyYAML has no such switch: which strings stay plain. A
+string that a YAML 1.1 or 1.2 reader would take for something else (``"1"``,
+``"true"``, ``0o17``, a date) is double-quoted, as yaml-cpp quotes it; PyYAML
+alone quotes only for YAML 1.1 and with single quotes. So the text reads back
+to the same values with PyYAML, ruamel (rosbags) and yaml-cpp.
 """
 
-import json
 import re
 from typing import Any
 
@@ -39,54 +41,25 @@ def _plain_ok(text: str) -> bool:
         return False
 
 
-def _scalar(value: Any) -> str:
-    if value is None:
-        return "~"
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, int):
-        return str(value)
-    if isinstance(value, float):
-        return repr(value)
-    if isinstance(value, str):
-        if value == "":
-            return '""'
-        return value if _plain_ok(value) else json.dumps(value)
-    raise TypeError(f"cannot write {type(value).__name__} to YAML")
+class _Dumper(yaml.SafeDumper):
+    """yaml-cpp's block layout: sequences indented under their key."""
+
+    def increase_indent(self, flow=False, indentless=False):
+        return super().increase_indent(flow, False)
 
 
-def _inline(value: Any) -> str:
-    if isinstance(value, dict):
-        return "{}"
-    if isinstance(value, (list, tuple)):
-        return "[]"
-    return _scalar(value)
+def _str(dumper, value):
+    style = None if value and _plain_ok(value) else '"'
+    return dumper.represent_scalar("tag:yaml.org,2002:str", value, style=style)
 
 
-def _block(value: Any, indent: int, lines: list) -> None:
-    pad = " " * indent
-    if isinstance(value, dict):
-        for key, item in value.items():
-            if isinstance(item, (dict, list, tuple)) and item:
-                lines.append(f"{pad}{_scalar(key)}:")
-                _block(item, indent + 2, lines)
-            else:
-                lines.append(f"{pad}{_scalar(key)}: {_inline(item)}")
-        return
-    for item in value:
-        if isinstance(item, (dict, list, tuple)) and item:
-            sub: list = []
-            _block(item, indent + 2, sub)
-            sub[0] = f"{pad}- {sub[0][indent + 2:]}"
-            lines.extend(sub)
-        else:
-            lines.append(f"{pad}- {_inline(item)}")
+_Dumper.add_representer(str, _str)
+_Dumper.add_representer(type(None), lambda d, _: d.represent_scalar("tag:yaml.org,2002:null", "~"))
+_Dumper.add_representer(tuple, _Dumper.represent_list)
 
 
 def dump(value: Any) -> str:
     """Write ``value`` (dicts, lists, str, int, bool, None) as block YAML, no final newline."""
-    if not isinstance(value, (dict, list, tuple)) or not value:
-        return _inline(value)
-    lines: list = []
-    _block(value, 0, lines)
-    return "\n".join(lines)
+    text = yaml.dump(value, Dumper=_Dumper, default_flow_style=False, sort_keys=False, indent=2,
+                     width=2**31 - 1, allow_unicode=False)
+    return text[:-len("\n...\n")] if text.endswith("\n...\n") else text.rstrip("\n")
