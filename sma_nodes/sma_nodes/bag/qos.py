@@ -24,10 +24,19 @@ version 8; durations as ``{sec, nsec}`` or integer nanoseconds; missing keys
 take the values of ``rclcpp::QoS(10)``, which is also the profile of
 ``None``), as an ``rclpy.qos.QoSProfile``, or as a list of those (one per
 publisher). Durations are kept as given: ``0`` is rmw's "unspecified".
+
+The policy names and the version-9 form are rosbags' (``rosbags.interfaces``
+enums, ``rosbags.rosbag2.metadata.dump_qos_v9``), so what the rig writes is
+what rosbags reads. The checks stay here: rosbags' ``parse_qos`` takes an
+unknown policy for ``unknown`` and a missing key for a ``KeyError``, where a
+profile given to the writer must be refused with a reason naming the topic.
 """
 
 from collections.abc import Mapping
 from typing import Any
+
+from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from rosbags.rosbag2.metadata import dump_qos_v9
 
 from .errors import BagError
 
@@ -35,16 +44,12 @@ __all__ = ["QosLike", "normalize_qos", "qos_list"]
 
 QosLike = Any  # Mapping[str, Any] | rclpy.qos.QoSProfile | list of those | None
 
-# rmw_qos_*_policy_t values (version 8 integers) -> rmw_qos_*_policy_to_str names.
-_POLICIES = {
-    "history": {0: "system_default", 1: "keep_last", 2: "keep_all", 3: "unknown"},
-    "reliability": {0: "system_default", 1: "reliable", 2: "best_effort", 3: "unknown",
-                    4: "best_available"},
-    "durability": {0: "system_default", 1: "transient_local", 2: "volatile", 3: "unknown",
-                   4: "best_available"},
-    "liveliness": {0: "system_default", 1: "automatic", 3: "manual_by_topic", 4: "unknown",
-                   5: "best_available"},
-}
+# rmw_qos_*_policy_t values (version 8 integers) -> rmw_qos_*_policy_to_str names; Jazzy's rmw
+# has no name for the deprecated manual_by_node liveliness.
+_ENUMS = {"history": QosHistory, "reliability": QosReliability, "durability": QosDurability,
+          "liveliness": QosLiveliness}
+_POLICIES = {kind: {m.value: m.name.lower() for m in enum if m.name != "MANUAL_BY_NODE"}
+             for kind, enum in _ENUMS.items()}
 _DURATIONS = ("deadline", "lifespan", "liveliness_lease_duration")
 _KEYS = ("history", "depth", "reliability", "durability", "deadline", "lifespan",
          "liveliness", "liveliness_lease_duration", "avoid_ros_namespace_conventions")
@@ -104,22 +109,22 @@ def normalize_qos(profile: Any, where: str = "topic") -> dict:
     else:
         raise BagError(f"{where}: QoS {profile!r} is neither a mapping nor a QoSProfile")
     merged = {**_DEFAULT, **source}
-    out: dict = {}
+    fields: dict = {}
     for key in _KEYS:
         value = merged[key]
         if key in _POLICIES:
-            out[key] = _policy(key, value, where)
+            fields[key] = _ENUMS[key][_policy(key, value, where).upper()]
         elif key in _DURATIONS:
-            out[key] = _duration(key, value, where)
+            fields[key] = QosTime(**_duration(key, value, where))
         elif key == "depth":
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
                 raise BagError(f"{where}: QoS depth {value!r} is not a non-negative integer")
-            out[key] = int(value)
+            fields[key] = int(value)
         else:
             if not isinstance(value, bool):
                 raise BagError(f"{where}: QoS {key} {value!r} is not a boolean")
-            out[key] = value
-    return out
+            fields[key] = value
+    return dict(dump_qos_v9([Qos(**fields)])[0])
 
 
 def qos_list(qos: QosLike, where: str = "topic") -> list:
