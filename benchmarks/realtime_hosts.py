@@ -30,7 +30,7 @@ os.environ["AMENT_PREFIX_PATH"] = os.pathsep.join(_prefixes)
 
 import numpy as np  # noqa: E402
 
-from sma_nodes.processes import installed_executable, write_params_file  # noqa: E402
+from sma_nodes.campaign.launcher import installed_executable, write_params_file  # noqa: E402
 from tests.graph.hosts import TestHosts, discovery_env  # noqa: E402
 
 PARAMS = _REPO / "sma_nodes" / "sma_nodes" / "config" / "paper_params.yaml"
@@ -41,7 +41,7 @@ def probe_main(samples: int) -> None:
     from sensor_msgs.msg import JointState
 
     from sma_msgs_py import topics
-    from sma_nodes.graph import InProcessGraph, RigClient, wait_until
+    from sma_nodes.campaign.client import InProcessGraph, RigClient, wait_until
 
     graph = InProcessGraph(int(os.environ["ROS_DOMAIN_ID"]))
     client = graph.add(RigClient, name="jitter_probe")

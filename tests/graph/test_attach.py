@@ -10,7 +10,7 @@ import pytest
 
 from sma_nodes.core.campaign import run_campaign
 from sma_nodes.core.config import load_config
-from sma_nodes.processes import start_node, write_params_file
+from sma_nodes.campaign.launcher import start_node, write_params_file
 
 from .harness import fresh_domain, wait_until
 

@@ -11,19 +11,23 @@ import signal
 import threading
 
 import numpy as np
+import pytest
 from sensor_msgs.msg import JointState
 
 from sma_msgs_py import topics
 from sma_msgs_py.convert import SampleKey, force_message, read_force, read_sensor, sensor_message
 from sma_nodes.bag import open_bag
-from sma_nodes.core.campaign import noise_levels, run_campaign, run_population_trial
+from sma_nodes.core.campaign import run_campaign, run_population_trial
+from sma_nodes.core.trial import noise_levels
 from sma_nodes.core.config import CampaignConfig
-from sma_nodes.driver import GraphCampaign
+from sma_nodes.campaign.driver import GraphCampaign
 from sma_nodes.nodes.identifier import Identifier
 from sma_nodes.nodes.plant_simulator import PlantSimulator
 from sma_nodes.nodes.sma_controller import SmaController
 
 from .harness import InProcessGraph, Probe, fresh_domain, wait_until
+
+pytestmark = pytest.mark.slow  # multi-node ROS graph
 
 SAMPLES = 1500
 CONFIG = CampaignConfig().replace(trial={"samples": SAMPLES, "seed": 21})

@@ -16,7 +16,7 @@ from sma_msgs_py import topics
 from sma_nodes.bag import open_bag
 from sma_nodes.core.campaign import run_campaign
 from sma_nodes.core.config import load_config
-from sma_nodes.processes import installed_executable, write_params_file
+from sma_nodes.campaign.launcher import installed_executable, write_params_file
 
 from .harness import fresh_domain, wait_until
 from .hosts import HostsUnavailable, TestHosts, discovery_env

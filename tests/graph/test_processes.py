@@ -11,11 +11,14 @@ from std_msgs.msg import Float64MultiArray
 
 from sma_msgs_py import topics
 from sma_msgs_py.convert import read_damage_report, read_force, read_matrices, read_sensor
-from sma_nodes.core.campaign import noise_levels, run_population_trial
+from sma_nodes.core.campaign import run_population_trial
+from sma_nodes.core.trial import noise_levels
 from sma_nodes.core.config import CampaignConfig
-from sma_nodes.processes import dead_report, start_node, write_params_file
+from sma_nodes.campaign.launcher import dead_report, start_node, write_params_file
 
 from .harness import SAMPLE_STREAMS, InProcessGraph, Probe, fresh_domain, wait_until
+
+pytestmark = pytest.mark.slow  # multi-node ROS graph
 
 PARAMS = Path(__file__).resolve().parents[2] / "sma_nodes" / "sma_nodes" / "config" / "paper_params.yaml"
 NODES = ("plant_simulator", "sma_controller", "identifier")

@@ -10,7 +10,7 @@ import subprocess
 
 import pytest
 
-from sma_nodes.processes import installed_executable
+from sma_nodes.campaign.launcher import installed_executable
 
 from .harness import fresh_domain
 

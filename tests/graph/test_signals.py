@@ -15,7 +15,7 @@ from rosbags.highlevel import AnyReader
 
 from sma_msgs_py import topics
 from sma_nodes.bag import open_bag
-from sma_nodes.processes import installed_executable, start_node, write_params_file
+from sma_nodes.campaign.launcher import installed_executable, start_node, write_params_file
 
 from .harness import SAMPLE_STREAMS, InProcessGraph, Probe, fresh_domain, wait_until
 from .test_processes import NODES, PARAMS, Rig

@@ -1,14 +1,14 @@
 """``identifier``: assembles trials, identifies them, reports damage, designs gains.
 
 Samples are filed by their sample key, never by arrival order. A trial is
-identified (OKID, robust ERA, CBSI, in :func:`sma_nodes.core.campaign.evaluate_trial`)
+identified (OKID, robust ERA, CBSI, in :func:`sma_nodes.core.results.evaluate_trial`)
 once the plant has announced it complete and every sample is in, on a
 worker thread so the 5 Hz data keeps flowing. Each result joins the
 population its announcement names; when the reference and the present
 populations both hold two trials, a damage report is published.
 
 With ``record_dir`` set, every rig topic is recorded by a
-:class:`sma_nodes.recorder.TrialRecorder`: one bag per population, one file per trial.
+:class:`sma_nodes.identifier.recorder.TrialRecorder`: one bag per population, one file per trial.
 """
 
 import sys
@@ -28,22 +28,19 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
-from sma_msgs_py import topics
+from sma_msgs_py import labels, topics
 from sma_msgs_py.convert import ElementReport, damage_report_message, matrices_message, record_message
 
-from ..core.campaign import compare_populations, evaluate_trial, population_summary
+from ..core.results import average_model, comparable, compare_populations, evaluate_trial, population_summary
 from ..core.design import design_gain
 from ..core.errors import SmaError
-from ..core.structure import Structure
-from ..recorder import TrialRecorder
-from ..results import ResultStore
-from ..trials import TrialBook, key_of_cdr
+from ..identifier.recorder import TrialRecorder
+from ..identifier.store import ResultStore
+from ..identifier.assembly import TrialBook
 from .common import Diagnostics, Rejections, run_node, steady_timer
 from .parameters import ConfigParameters
 
 __all__ = ["Identifier", "main"]
-
-_SAMPLE_QOS = {"reliable": topics.STREAM_QOS, "best_effort": topics.BEST_EFFORT_STREAM_QOS}
 
 
 class Identifier(Node):
@@ -72,9 +69,9 @@ class Identifier(Node):
             self.declare_parameter(name, default, ParameterDescriptor(description=doc, read_only=name in ("rig_id", "sample_reliability")))
         self.rig_id = self.get_parameter("rig_id").value
         reliability = self.get_parameter("sample_reliability").value
-        if reliability not in _SAMPLE_QOS:
-            raise SmaError(f"sample_reliability must be one of {', '.join(_SAMPLE_QOS)}, got {reliability!r}")
-        sample_qos = _SAMPLE_QOS[reliability]
+        if reliability not in topics.SAMPLE_QOS:
+            raise SmaError(f"sample_reliability must be one of {', '.join(topics.SAMPLE_QOS)}, got {reliability!r}")
+        sample_qos = topics.SAMPLE_QOS[reliability]
 
         self._identified_pub = self.create_publisher(Float64MultiArray, topics.IDENTIFIED, topics.REPORT_QOS)
         self._report_pub = self.create_publisher(DiagnosticArray, topics.DAMAGE_REPORT, topics.REPORT_QOS)
@@ -129,7 +126,7 @@ class Identifier(Node):
         keyed = topic in topics.SAMPLE_TOPICS
 
         def receive(data):
-            self.recorder.record(topic, data, time.time_ns(), key_of_cdr(data) if keyed else None)
+            self.recorder.record(topic, data, time.time_ns(), labels.key_of_cdr(data) if keyed else None)
             if callback is not None:
                 callback(deserialize_message(data, msg_type))
 
@@ -184,7 +181,7 @@ class Identifier(Node):
             entries = self.populations.setdefault(info.label, [])
             entries[:] = [e for e in entries if e[0].index != info.index] + [(info, result)]
         if result.ok:
-            message = matrices_message(f"identified/trial/{info.trial}/{info.label}", {"M": result.M, "D": result.D, "K": result.K})
+            message = matrices_message(labels.identified_label(info.trial, info.label), {"M": result.M, "D": result.D, "K": result.K})
             self._publish(self._identified_pub, topics.IDENTIFIED, message)
         text = f"trial {info.trial} ({info.label}) identified: quality {result.quality}" + (f" ({result.note})" if result.note else "")
         # rclpy refuses two severities from one call site
@@ -201,13 +198,13 @@ class Identifier(Node):
     def summary(self, label) -> dict:
         """The population's ``results.json`` summary (identified and true K diagonals, fallbacks)."""
         with self._lock:
-            results = [r for _, r in sorted(self.populations.get(label, []), key=lambda item: item[0].index)]
+            results = [r for _, r in self.populations.get(label, [])]
         return population_summary(results)
 
     def _publish_report(self):
         reference, present = self.get_parameter("reference_population").value, self.get_parameter("present_population").value
         healthy, damaged = self.summary(reference), self.summary(present)
-        if len(healthy["K_diag"]) < 2 or len(damaged["K_diag"]) < 2:
+        if not comparable(healthy, damaged):
             return
         stats = compare_populations(healthy, damaged)
         alpha = self.get_parameter("significance").value
@@ -237,28 +234,22 @@ class Identifier(Node):
     def _on_design_gain(self, request, response):
         label, mode = self.get_parameter("design_population").value, self.get_parameter("design_mode").value
         with self._lock:
-            # in trial-index order, as the offline campaign averages them
-            entries = sorted(((i, r) for i, r in self.populations.get(label, []) if r.ok), key=lambda e: e[0].index)
-        if not entries:
+            entries = [(i, r) for i, r in self.populations.get(label, []) if r.ok]
+        model = average_model([r for _, r in entries])
+        if model is None:
             response.success, response.message = False, f"population {label!r} has no identified trial to design from"
             return response
-        dofs = entries[0][1].K.shape[0]
-        model = Structure(
-            M=np.mean([r.M for _, r in entries], axis=0),
-            D=np.mean([r.D for _, r in entries], axis=0),
-            K=np.mean([r.K for _, r in entries], axis=0),
-            B=np.eye(dofs),
-        )
+        first = min(entries, key=lambda e: e[0].index)[0]
         fraction = self.settings.config.control.target_stiffness_fraction
         try:
-            design = design_gain(model, 1.0 / entries[0][0].rate_hz, mode, fraction)
+            design = design_gain(model, 1.0 / first.rate_hz, mode, fraction)
         except SmaError as exc:
             response.success, response.message = False, f"design refused: {exc}"
             return response
         self.design = design
         if self.store is not None:
             self.store.save_design(mode, design, len(entries))
-        self._publish(self._designed_pub, topics.DESIGNED_GAIN, matrices_message(f"gain/{mode}", {"F": design.gain}))
+        self._publish(self._designed_pub, topics.DESIGNED_GAIN, matrices_message(labels.gain_label(mode), {"F": design.gain}))
         response.success = True
         response.message = f"{mode} gain from {len(entries)} trials: stiffness error {design.stiffness_error():.2e}, spectral radius {design.spectral_radius:.4f}"
         self.get_logger().info(response.message)

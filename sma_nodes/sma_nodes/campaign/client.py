@@ -18,7 +18,7 @@ from rclpy.parameter import Parameter, parameter_value_to_python
 from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters, SetParametersAtomically
 from std_srvs.srv import Trigger
 
-from .nodes.common import init_rclpy
+from ..nodes.common import init_rclpy
 
 __all__ = ["wait_until", "RigClient", "InProcessGraph"]
 
