@@ -2,13 +2,17 @@
 
     .venv/bin/python benchmarks/identification.py [--repeats N] [--skip-campaign]
 
+0. The simulation of one 10,000-sample trial of the paper's setup in each
+   loop: the per-sample steppers against the block path (median wall time,
+   and the largest difference relative to each channel's RMS).
 1. OKID + robust ERA + CBSI on one 10,000-sample, 3-input open-loop trial of
    the paper's setup, single-threaded: median wall time and stiffness error.
 2. On the same data, a baseline from python-control 0.10:
    ``control.markov(Y, U, m)`` + ``control.eigensys_realization`` + the same
    second-order extraction (ZOH-exact continuous modes, then CBSI).
 3. The whole offline paper campaign (design, open loop, full-state and
-   position feedback) with the default worker count.
+   position feedback) with the default worker count, through the steppers
+   and through the block path.
 """
 
 import os
@@ -22,6 +26,7 @@ import time  # noqa: E402
 import control  # noqa: E402
 import numpy as np  # noqa: E402
 
+from sma_nodes.core.block import run_trial_block  # noqa: E402
 from sma_nodes.core.campaign import (  # noqa: E402
     default_jobs,
     identification_settings,
@@ -32,10 +37,11 @@ from sma_nodes.core.campaign import (  # noqa: E402
 )
 from sma_nodes.core.cbsi import cbsi  # noqa: E402
 from sma_nodes.core.config import CampaignConfig  # noqa: E402
-from sma_nodes.core.design import effective_structure  # noqa: E402
+from sma_nodes.core.design import design_gain, effective_structure  # noqa: E402
 from sma_nodes.core.identify import identify  # noqa: E402
 from sma_nodes.core.simulate import run_trial  # noqa: E402
 from sma_nodes.core.statespace import DiscreteModel, modal_form  # noqa: E402
+from sma_nodes.core.structure import chain_structure  # noqa: E402
 
 
 def _median_time(function, repeats):
@@ -56,6 +62,37 @@ def _baseline(u, y, dt, markov_count, rows, cols):
     return cbsi(modal_form(model))
 
 
+def _simulations(config, repeats):
+    """Stepper vs block on trial 0 of the healthy population, in every loop of the paper."""
+    s = config.structure
+    nominal = chain_structure(s.mass, s.stiffness, s.damping_alpha, s.damping_beta, dofs=s.dofs)
+    for mode in ("open_loop", "full_state", "position"):
+        gain = None if mode == "open_loop" else design_gain(nominal, config.dt, mode, 0.05).gain
+        noise = noise_levels(config, mode, gain)
+
+        def simulate(runner):
+            _, plant = make_plant(config, "healthy", 0, *noise)
+            return runner(plant, make_controller(config, mode, gain, "healthy", 0), config.trial.samples)
+
+        stepper_time, stepper = _median_time(lambda: simulate(run_trial), max(3, repeats // 5))
+        block_time, (block, path) = _median_time(lambda: simulate(run_trial_block), repeats)
+        error = max(
+            np.max(np.abs(getattr(block, name) - getattr(stepper, name)) / np.sqrt(np.mean(getattr(stepper, name) ** 2, axis=0)))
+            for name in ("measured", "command", "excitation")
+        )
+        print(f"simulation {mode:10s}: stepper {stepper_time * 1e3:6.1f} ms, block ({path}) {block_time * 1e3:5.2f} ms, "
+              f"{stepper_time / block_time:5.1f}x faster; largest |block - stepper| / RMS {error:.1e}")
+
+
+def _campaign(config, jobs, simulation):
+    start = time.perf_counter()
+    document = run_campaign(config, jobs=jobs, simulation=simulation)
+    elapsed = time.perf_counter() - start
+    trials = sum(len(c[p]["trials"]) for c in document["cases"].values() for p in ("healthy", "damaged"))
+    trials += len(document["design"]["population"]["trials"])
+    return elapsed, trials, document
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeats", type=int, default=15)
@@ -63,6 +100,7 @@ def main(argv=None):
     args = parser.parse_args(argv)
 
     config = CampaignConfig()
+    _simulations(config, args.repeats)
     _, plant = make_plant(config, "healthy", 0, *noise_levels(config, "open_loop", None))
     start = time.perf_counter()
     record = run_trial(plant, make_controller(config, "open_loop", None, "healthy", 0), config.trial.samples)
@@ -89,13 +127,13 @@ def main(argv=None):
 
     if not args.skip_campaign:
         jobs = default_jobs()
-        start = time.perf_counter()
-        document = run_campaign(config, jobs=jobs)
-        elapsed = time.perf_counter() - start
-        trials = sum(len(c[p]["trials"]) for c in document["cases"].values() for p in ("healthy", "damaged"))
-        trials += len(document["design"]["population"]["trials"])
-        print(f"offline paper campaign (cases {', '.join(document['cases'])}): {elapsed:.1f} s for {trials} trials "
-              f"of {config.trial.samples} samples with {jobs} worker(s)")
+        times = {}
+        for simulation in ("stepper", "block"):
+            times[simulation], trials, document = _campaign(config, jobs, simulation)
+            print(f"offline paper campaign, {simulation} simulation (cases {', '.join(document['cases'])}): "
+                  f"{times[simulation]:.1f} s for {trials} trials of {config.trial.samples} samples with {jobs} worker(s), "
+                  f"{document['simulation']['stepper_fallbacks']} stepper fallback(s)")
+        print(f"offline paper campaign: block is {times['stepper'] / times['block']:.1f}x faster than stepper")
 
 
 if __name__ == "__main__":

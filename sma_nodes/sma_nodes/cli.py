@@ -73,7 +73,7 @@ def run_and_report(config, out: Path, graph: bool, jobs: int = 1, domain_id=None
         if any(codes.values()):
             print(f"sma-rig: warning: node exit codes {codes}", file=sys.stderr)
     else:
-        document = run_campaign(config, progress=_progress_printer(sys.stderr), jobs=jobs)
+        document = run_campaign(config, progress=_progress_printer(sys.stderr), jobs=jobs, simulation="block")
     document["wall_time_s"] = time.monotonic() - start
     path = out / "results.json"
     _write_json(path, document)

@@ -15,12 +15,12 @@ DIAGONAL = ("K11", "K22", "K33")
 
 @pytest.fixture(scope="module")
 def paper():
-    return run_campaign(CampaignConfig(), jobs=default_jobs())
+    return run_campaign(CampaignConfig(), jobs=default_jobs(), simulation="block")
 
 
 @pytest.fixture(scope="module")
 def fixed_structure():
-    return run_campaign(CampaignConfig().replace(structure={"scatter": "fixed"}), jobs=default_jobs())
+    return run_campaign(CampaignConfig().replace(structure={"scatter": "fixed"}), jobs=default_jobs(), simulation="block")
 
 
 def _healthy_open_loop_trials(document):
@@ -70,6 +70,7 @@ def test_fixed_structure_closed_loop_enhances_t(fixed_structure):
 
 def test_results_document_has_the_schema(paper):
     assert set(paper) >= {"config", "design", "cases"}
+    assert paper["simulation"] == {"method": "block", "stepper_fallbacks": 0}
     assert set(paper["design"]) >= {"M", "D", "K", "gains"}
     assert np.shape(paper["design"]["gains"]["full_state"]) == (3, 6)
     assert np.shape(paper["design"]["gains"]["position"]) == (3, 3)

@@ -11,6 +11,7 @@ draws (common random numbers), so their T values differ only through the
 loop. Healthy and damaged populations are independent draws.
 """
 
+import dataclasses
 import math
 import os
 import time
@@ -19,6 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .block import simulate_trial
 from .config import CampaignConfig
 from .controller import ControllerStepper, ExcitationGenerator, feedback_outputs
 from .design import check_loop, closed_loop, design_gain, effective_structure
@@ -26,7 +28,6 @@ from .era import EraSettings
 from .errors import SmaError
 from .identify import IdentificationSettings, identify
 from .plant import PlantStepper, stationary_rms
-from .simulate import run_trial
 from .statespace import sampled_structure
 from .stats import pooled_t
 from .structure import Structure, chain_structure, damage_springs, scatter_springs
@@ -147,6 +148,7 @@ class TrialResult:
     D: np.ndarray
     K: np.ndarray
     K_true: np.ndarray
+    simulation: str = "stepper"  # how the trial was simulated: block or stepper
 
     @property
     def ok(self) -> bool:
@@ -174,11 +176,18 @@ def evaluate_trial(config: CampaignConfig, trial: int, excitation, displacements
     return TrialResult(trial, ident.quality, ident.era.note, m.M, m.D, m.K, K_true)
 
 
-def run_population_trial(config: CampaignConfig, mode: str, gain, population: str, trial: int, noise) -> TrialResult:
-    """Simulate one trial through the steppers and identify it."""
+def run_population_trial(config: CampaignConfig, mode: str, gain, population: str, trial: int, noise, simulation: str = "stepper") -> TrialResult:
+    """Simulate one trial (:func:`~sma_nodes.core.block.simulate_trial`) and identify it.
+
+    The result's ``simulation`` says which path ran: ``stepper`` (default) is
+    what the node graph runs; ``block`` falls back to it when the force limit
+    clips.
+    """
     truth, plant = make_plant(config, population, trial, *noise, damage=campaign_damage(config, population))
-    record = run_trial(plant, make_controller(config, mode, gain, population, trial), config.trial.samples)
-    return evaluate_trial(config, trial, record.excitation, record.displacements, truth, mode, gain)
+    controller = make_controller(config, mode, gain, population, trial)
+    record, simulation = simulate_trial(plant, controller, config.trial.samples, simulation)
+    result = evaluate_trial(config, trial, record.excitation, record.displacements, truth, mode, gain)
+    return dataclasses.replace(result, simulation=simulation)
 
 
 def population_summary(results) -> dict:
@@ -223,9 +232,9 @@ class _Progress:
         self.callback(case, population, index, size, rate, eta, self.done, self.total)
 
 
-def _run_population(pool, config, mode, gain, population, noise, progress, case):
+def _run_population(pool, config, mode, gain, population, noise, progress, case, simulation):
     n = config.trial.trials
-    args = [(config, mode, gain, population, trial, noise) for trial in range(n)]
+    args = [(config, mode, gain, population, trial, noise, simulation) for trial in range(n)]
     futures = [pool.submit(run_population_trial, *a) for a in args] if pool else None
     results = []
     for trial in range(n):
@@ -234,7 +243,7 @@ def _run_population(pool, config, mode, gain, population, noise, progress, case)
     return results
 
 
-def run_campaign(config: CampaignConfig, progress=None, jobs: int = 1) -> dict:
+def run_campaign(config: CampaignConfig, progress=None, jobs: int = 1, simulation: str = "stepper") -> dict:
     """Run the whole experiment and return the ``results.json`` document.
 
     Parameters
@@ -245,6 +254,12 @@ def run_campaign(config: CampaignConfig, progress=None, jobs: int = 1) -> dict:
         after every trial (``done`` of ``total`` trials of the whole campaign).
     jobs : int
         Worker processes for the trials (results do not depend on it).
+    simulation : str
+        ``stepper`` (default) or ``block`` (15x faster or more), as in
+        :func:`run_population_trial`. The node graph runs the steppers: its
+        results equal a ``stepper`` campaign's to rounding, a ``block`` one's
+        to about 1e-11 in K (the identification amplifies the two paths'
+        1e-14 rounding differences in the samples).
 
     Raises
     ------
@@ -257,7 +272,7 @@ def run_campaign(config: CampaignConfig, progress=None, jobs: int = 1) -> dict:
     pool = ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else None
     try:
         open_noise = noise_levels(config, "open_loop", None)
-        design_trials = _run_population(pool, config, "open_loop", None, "design", open_noise, tracker, "design")
+        design_trials = _run_population(pool, config, "open_loop", None, "design", open_noise, tracker, "design", simulation)
         good = [r for r in design_trials if r.ok]
         if not good:
             raise SmaError("no design trial could be identified: " + design_trials[0].note)
@@ -285,18 +300,23 @@ def run_campaign(config: CampaignConfig, progress=None, jobs: int = 1) -> dict:
             },
             "cases": {},
         }
+        trial_results = list(design_trials)
         for mode in cases:
             gain = designs[mode].gain if mode in designs else None
             nominal = sampled_structure(trial_structure(config, np.broadcast_to(config.structure.stiffness, (dofs,))), config.dt)
             check_loop(nominal, gain, mode)
             noise = noise_levels(config, mode, gain)
-            populations = {pop: population_summary(_run_population(pool, config, mode, gain, pop, noise, tracker, mode)) for pop in ("healthy", "damaged")}
+            results = {pop: _run_population(pool, config, mode, gain, pop, noise, tracker, mode, simulation) for pop in ("healthy", "damaged")}
+            trial_results += results["healthy"] + results["damaged"]
+            populations = {pop: population_summary(r) for pop, r in results.items()}
             document["cases"][mode] = {
                 **populations,
                 **compare_populations(populations["healthy"], populations["damaged"]),
                 "noise": {"measurement_std": noise[0].tolist(), "process_std": noise[1].tolist()},
                 "fed_back_channels": int(feedback_outputs(mode, dofs).shape[0]),
             }
+        fallbacks = sum(r.simulation == "stepper" for r in trial_results) if simulation == "block" else 0
+        document["simulation"] = {"method": simulation, "stepper_fallbacks": fallbacks}
         return document
     finally:
         if pool:

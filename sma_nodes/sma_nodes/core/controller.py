@@ -37,6 +37,10 @@ class ExcitationGenerator:
     def next(self) -> np.ndarray:
         return self.std * self._rng.standard_normal(self.inputs)
 
+    def draw(self, samples: int) -> np.ndarray:
+        """The next ``samples`` excitations, shape (L, r): what ``L`` calls of :meth:`next` return."""
+        return self.std * self._rng.standard_normal((samples, self.inputs))
+
 
 class ControllerStepper:
     """Computes one command per sensor sample.

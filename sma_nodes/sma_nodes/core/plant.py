@@ -69,6 +69,17 @@ class PlantStepper:
         noise = self.measurement_noise_std * self._measurement_rng.standard_normal(self.measurement_noise_std.size)
         return self.model.C @ self.state + noise
 
+    def draw_noise(self, samples: int):
+        """The noise of the next ``samples`` samples, one draw per stream.
+
+        Returns ``(measurement (L, q), process (L, r))``: the numbers ``L``
+        calls of :meth:`measure` and :meth:`step` would draw.
+        """
+        q = self.measurement_noise_std.size
+        measurement = self.measurement_noise_std * self._measurement_rng.standard_normal((samples, q))
+        process = self.process_noise_std * self._process_rng.standard_normal((samples, self.inputs))
+        return measurement, process
+
     def true_output(self) -> np.ndarray:
         """Noise-free sensor sample at the current sample."""
         return self.model.C @ self.state
