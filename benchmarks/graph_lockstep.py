@@ -18,15 +18,22 @@
    probe node in this process; then the same with the ``identifier`` process
    running as a third (it subscribes to the sensor and excitation streams).
    Each is also given as a fraction of the ping-pong limit.
-3. Realtime mode (``mode:=realtime``, 5 Hz): ``--realtime-samples`` samples
+   For each, every node process's CPU time per sample (user + system, from
+   ``/proc``) over the timed trial.
+3. A recorded graph campaign (``sma-rig campaign --graph``'s driver, the
+   identifier recording bags): the paper's setup with ``--campaign-trials``
+   trials of ``--campaign-samples`` samples per population, all 7
+   populations. Samples/s over the whole run and between the first and the
+   last trial's completion, and each node's CPU time per sample.
+4. Realtime mode (``mode:=realtime``, 5 Hz): ``--realtime-samples`` samples
    with all three processes; the median and p99 of ``|period - 200 ms|`` of
    the sensor messages' arrival wall times at the probe, and the spacing of
    the plant's sim-time stamps.
 
 Every phase waits on matched publishers/subscribers (and a short warm-up
 trial that proves the loop is connected), never on fixed sleeps. The graph
-runs on a ROS domain of its own (ping-pong 201..229 from the pid, the graph
-the next; ``--domain`` to choose), discovery limited to this host.
+runs on a ROS domain of its own (ping-pong 201..228 from the pid, the graph
+the next two; ``--domain`` to choose), discovery limited to this host.
 """
 
 import os
@@ -67,9 +74,14 @@ from std_srvs.srv import Trigger  # noqa: E402
 
 from sma_msgs_py import topics  # noqa: E402
 from sma_msgs_py.convert import MessageError, SampleKey, read_sensor, read_trial, sensor_message  # noqa: E402
+from sma_nodes.core.config import load_config  # noqa: E402
+from sma_nodes.driver import GraphCampaign  # noqa: E402
 from sma_nodes.processes import dead_report, start_node, write_params_file  # noqa: E402
 
+from recording_overhead import cpu_seconds  # noqa: E402  (this script's directory)
+
 PARAMS = _REPO / "sma_nodes" / "sma_nodes" / "config" / "paper_params.yaml"
+PAPER = _REPO / "sma_nodes" / "sma_nodes" / "config" / "paper.yaml"
 #: K of the paper's 3-DOF grounded chain (10 N/m springs); F = -0.5 K halves it, a stable position loop.
 K_CHAIN = np.array([[20.0, -10.0, 0.0], [-10.0, 20.0, -10.0], [0.0, -10.0, 10.0]])
 GAIN = (-0.5 * K_CHAIN).ravel().tolist()
@@ -434,6 +446,10 @@ class Graph:
                 missed = max(missed, int(text.split()[0]))
         return received, missed
 
+    def cpu(self):
+        """CPU seconds used so far by each node process."""
+        return {name: cpu_seconds(p.pid) for name, p in self.processes.items()}
+
     def close(self):
         codes = {}
         for name, process in self.processes.items():
@@ -442,6 +458,29 @@ class Graph:
         for log in self.logs.values():
             log.close()
         return codes
+
+
+def _cpu_line(before, after, samples):
+    return ", ".join(f"{name} {1e6 * (after[name] - before[name]) / samples:.0f}" for name in after)
+
+
+def recorded_campaign(domain, workdir, trials, samples):
+    """The graph campaign driver on the paper's setup, recording: (overall, steady samples/s, CPU us/sample)."""
+    config = load_config(PAPER).replace(trial={"trials": trials, "samples": samples})
+    ticks = []  # (monotonic, trials done, CPU seconds per node) after every trial
+
+    def progress(*args):
+        ticks.append((time.monotonic(), args[6], {name: cpu_seconds(p.pid) for name, p in driver.processes.items()}))
+
+    driver = GraphCampaign(config, workdir / "campaign", progress=progress, domain_id=domain, campaign="bench")
+    start = time.monotonic()
+    try:
+        driver.run()
+    finally:
+        codes = driver.stop()
+    (t0, n0, cpu0), (t1, n1, cpu1) = ticks[0], ticks[-1]
+    total = n1 * samples
+    return total / (t1 - start), (n1 - n0) * samples / (t1 - t0), _cpu_line(cpu0, cpu1, (n1 - n0) * samples), total, codes
 
 
 def _leftovers(marker):
@@ -499,6 +538,9 @@ def main(argv=None):
     parser.add_argument("--realtime-samples", type=int, default=150, help="samples of the 5 Hz realtime trial (default 150)")
     parser.add_argument("--pingpong-rounds", type=int, default=5000, help="timed ping-pong round trips (default 5000)")
     parser.add_argument("--skip-realtime", action="store_true")
+    parser.add_argument("--campaign-trials", type=int, default=2, help="trials per population of the recorded campaign (default 2)")
+    parser.add_argument("--campaign-samples", type=int, default=10000, help="samples per trial of the recorded campaign (default 10000)")
+    parser.add_argument("--skip-campaign", action="store_true")
     parser.add_argument("--domain", type=int, default=None, help="ROS domain of the ping-pong (the graph uses the next); default 201..229 from the pid")
     parser.add_argument("--pong", choices=sorted(EXECUTORS), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
@@ -506,7 +548,7 @@ def main(argv=None):
         return pong_main(args.pong)
 
     wall = time.perf_counter()
-    domain = args.domain if args.domain is not None else 201 + 2 * (os.getpid() % 15)
+    domain = args.domain if args.domain is not None else 201 + 3 * (os.getpid() % 10)
     workdir = Path(tempfile.mkdtemp(prefix="sma-graph-bench-"))
     ticks = _cpu_ticks()
     print(f"ROS domains {domain} (ping-pong) and {domain + 1} (graph), logs in {workdir}; {os.cpu_count()} cores, "
@@ -524,20 +566,24 @@ def main(argv=None):
         graph.start("sma_controller")
         graph.wait_graph(sensor_readers=1, excitation_readers=0)
         graph.trial(WARMUP_SAMPLES, 60)  # proves the loop is connected; not timed
+        cpu = graph.cpu()
         _, first, complete = graph.trial(args.samples, timeout)
         rate = args.samples / (complete - first)
         ratios.append(("2 processes", rate))
         print(f"lockstep, plant_simulator + sma_controller (2 processes), position F = -0.5 K: {args.samples} samples in "
-              f"{complete - first:.2f} s = {rate:.0f} samples/s ({1e6 / rate:.0f} us each)", flush=True)
+              f"{complete - first:.2f} s = {rate:.0f} samples/s ({1e6 / rate:.0f} us each); "
+              f"CPU per sample (us): {_cpu_line(cpu, graph.cpu(), args.samples)}", flush=True)
 
         graph.start("identifier")
         graph.wait_graph(sensor_readers=2, excitation_readers=1)
         graph.warm_up_identifier()
+        cpu = graph.cpu()
         trial, first, complete = graph.trial(args.samples, timeout)
         rate = args.samples / (complete - first)
         ratios.append(("3 processes, with the identifier", rate))
         print(f"lockstep, plant_simulator + sma_controller + identifier (3 processes): {args.samples} samples in "
-              f"{complete - first:.2f} s = {rate:.0f} samples/s ({1e6 / rate:.0f} us each)", flush=True)
+              f"{complete - first:.2f} s = {rate:.0f} samples/s ({1e6 / rate:.0f} us each); "
+              f"CPU per sample (us): {_cpu_line(cpu, graph.cpu(), args.samples)}", flush=True)
         identified, text = graph.probe.log_line("identifier", f"trial {trial} ", 120, after=first)
         print(f"identifier: trial of {args.samples} samples identified {identified - complete:.2f} s after 'complete' "
               f"({text.split(': ', 1)[-1]})", flush=True)
@@ -562,13 +608,19 @@ def main(argv=None):
                       f"max {spacing.max() / 1e6:.3f} ms); sample indices {order}", flush=True)
     finally:
         codes = graph.close()
+    if not args.skip_campaign:
+        overall, steady, cpu, total, campaign_codes = recorded_campaign(domain + 2, workdir, args.campaign_trials, args.campaign_samples)
+        print(f"recorded graph campaign (paper setup, 7 populations x {args.campaign_trials} trials x {args.campaign_samples} samples, "
+              f"bags recorded): {overall:.0f} samples/s over the run ({total} samples, start-up included), {steady:.0f} samples/s "
+              f"from the first trial's end to the last's (target >= 2500); CPU per sample (us): {cpu}; node exit codes {campaign_codes}",
+              flush=True)
     # once more after the graph: the machine is shared, so the limit is the best of the runs
     for executor, rate in run_pingpong(domain, args.pingpong_rounds, workdir, "after the graph").items():
         pingpong_rates[executor] = max(rate, pingpong_rates[executor])
     best = max(pingpong_rates, key=pingpong_rates.get)
     limit = pingpong_rates[best]
     for name, rate in ratios:
-        print(f"ratio lockstep / ping-pong limit ({name}): {rate:.0f} / {limit:.0f} = {100 * rate / limit:.1f} % (target >= 50 %; "
+        print(f"ratio lockstep / ping-pong limit ({name}): {rate:.0f} / {limit:.0f} = {100 * rate / limit:.1f} % (target >= 55 % with the identifier; "
               f"limit: best ping-pong, {EXECUTORS[best].__name__}; against the best {SingleThreadedExecutor.__name__} "
               f"ping-pong {100 * rate / pingpong_rates['single']:.1f} %)")
     leftovers = _leftovers(str(workdir))
