@@ -8,14 +8,24 @@ Sample messages (``sensor_msgs/JointState``) name the DOF ``m1..mN``; their
 ``header.frame_id`` carries the sample key ``<rig>/<trial>/<index>``, so that
 trials are assembled by sample index, never by arrival order, and the plant
 can tell its own controller's commands from a stranger's.
+
+The per-sample loop skips message objects: :class:`SampleCodec` writes the
+CDR bytes of a sample message (``Publisher.publish`` takes them) and reads
+the bytes a raw subscription takes. Those are the bytes of the very same
+standard ``JointState``; a message that is not laid out as the codec writes
+it is decoded by rclpy and checked as any other, so every reader validates
+alike whichever path a message takes.
 """
 
+import functools
 import math
+import struct
 from dataclasses import dataclass, field
 
 import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 
@@ -30,6 +40,8 @@ __all__ = [
     "read_sensor",
     "force_message",
     "read_force",
+    "SampleCodec",
+    "joint_count",
     "matrices_message",
     "read_matrices",
     "TrialInfo",
@@ -137,14 +149,147 @@ def _check_joint_state(msg: JointState, dofs: int, fields) -> Sample:
     return Sample(key, to_ns(msg.header.stamp), values)
 
 
-def read_sensor(msg: JointState, dofs: int) -> Sample:
-    """Validated sensor sample; ``values = [z; z']``."""
-    return _check_joint_state(msg, dofs, ("position", "velocity"))
+_SENSOR_FIELDS = ("position", "velocity")
+_FORCE_FIELDS = ("effort",)
 
 
-def read_force(msg: JointState, dofs: int) -> Sample:
-    """Validated force sample from ``effort``."""
-    return _check_joint_state(msg, dofs, ("effort",))
+def read_sensor(msg, dofs: int) -> Sample:
+    """Validated sensor sample; ``values = [z; z']``. ``msg``: a JointState or its CDR bytes."""
+    if isinstance(msg, bytes):
+        return _codec(dofs, "sensor").decode(msg)
+    return _check_joint_state(msg, dofs, _SENSOR_FIELDS)
+
+
+def read_force(msg, dofs: int) -> Sample:
+    """Validated force sample from ``effort``. ``msg``: a JointState or its CDR bytes."""
+    if isinstance(msg, bytes):
+        return _codec(dofs, "force").decode(msg)
+    return _check_joint_state(msg, dofs, _FORCE_FIELDS)
+
+
+def joint_count(msg) -> int:
+    """How many joints a JointState (or its CDR bytes) names; 0 if the bytes say nothing readable."""
+    if not isinstance(msg, bytes):
+        return len(msg.name)
+    try:
+        end = 16 + struct.unpack_from("<I", msg, 12)[0]
+        return struct.unpack_from("<I", msg, end + _pad(end, 4))[0]
+    except struct.error:
+        return 0
+
+
+_CDR_LE = b"\x00\x01\x00\x00"  # encapsulation: plain CDR, little endian
+_ZEROS = bytes(8)
+
+
+def _pad(offset: int, alignment: int) -> int:
+    """Padding before an item aligned to ``alignment`` at ``offset`` (CDR aligns from the body, after 4 bytes)."""
+    return -(offset - 4) % alignment
+
+
+@functools.lru_cache(maxsize=None)
+def _codec(dofs: int, kind: str) -> "SampleCodec":
+    return SampleCodec(dofs, kind)
+
+
+class SampleCodec:
+    """CDR bytes of the sensor or force ``JointState`` of an N-DOF rig, without message objects.
+
+    Parameters
+    ----------
+    dofs : int
+    kind : str
+        ``sensor`` (``position`` and ``velocity``) or ``force`` (``effort``).
+    """
+
+    def __init__(self, dofs: int, kind: str):
+        self.dofs = dofs
+        self.fields = {"sensor": _SENSOR_FIELDS, "force": _FORCE_FIELDS}[kind]
+        self._counts = [dofs if f in self.fields else 0 for f in ("position", "velocity", "effort")]
+        # what follows frame_id, for either 8-byte phase of its start: one struct, read in one call
+        self._tails = {phase: self._tail(phase) for phase in (0, 4)}
+
+    def _tail(self, phase):
+        """``(layout, fixed item indices, their values, value indices)`` of the names and arrays."""
+        fmt, fixed, expected, doubles = ["<"], [], [], []
+        offset = phase
+
+        def add(code, size, value=None, align=1):
+            nonlocal offset
+            pad = -offset % align
+            fmt.append("x" * pad + code)
+            offset += pad + size
+            index = len(fixed) + len(doubles)
+            if value is None:
+                doubles.append(index)
+            else:
+                fixed.append(index)
+                expected.append(value)
+
+        add("I", 4, self.dofs, 4)
+        for name in dof_names(self.dofs):
+            text = name.encode() + b"\x00"
+            add("I", 4, len(text), 4)
+            add(f"{len(text)}s", len(text), text)
+        for count in self._counts:
+            add("I", 4, count, 4)
+            for _ in range(count):
+                add("d", 8, None, 8)
+        return struct.Struct("".join(fmt)), fixed, tuple(expected), doubles
+
+    def encode(self, key: SampleKey, stamp_ns: int, values) -> bytes:
+        """The serialized message :func:`sensor_message` or :func:`force_message` would build."""
+        frame = key.encode().encode() + b"\x00"
+        head = _CDR_LE + struct.pack("<iII", stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000, len(frame)) + frame
+        pad = _pad(len(head), 4)
+        layout, fixed, expected, doubles = self._tails[(len(head) + pad - 4) % 8]
+        items = [None] * (len(fixed) + len(doubles))
+        for index, value in zip(fixed, expected):
+            items[index] = value
+        for index, value in zip(doubles, np.asarray(values, dtype=float).ravel().tolist()):
+            items[index] = value
+        return head + _ZEROS[:pad] + layout.pack(*items)
+
+    def decode(self, data) -> Sample:
+        """The validated sample in ``data``, as :func:`read_sensor` / :func:`read_force` give it.
+
+        Raises
+        ------
+        MessageError
+            As the readers do; ``cdr`` if the bytes are no JointState at all.
+        """
+        sample = self._decode_fast(bytes(data))
+        if sample is not None:
+            return sample
+        try:
+            msg = deserialize_message(data, JointState)
+        except Exception as exc:  # rclpy raises its RMWError for bytes that are no JointState
+            raise MessageError("cdr", f"not a serialized JointState: {exc}") from None
+        return _check_joint_state(msg, self.dofs, self.fields)
+
+    def _decode_fast(self, data: bytes):
+        """The sample if ``data`` is a little-endian JointState of this layout, valid; else None."""
+        if data[:4] != _CDR_LE or len(data) < 16:
+            return None
+        sec, nanosec, length = struct.unpack_from("<iII", data, 4)
+        end = 16 + length
+        if length < 1 or data[end - 1 : end] != b"\x00":
+            return None
+        try:
+            key = SampleKey.parse(data[16 : end - 1].decode("ascii"))
+        except (MessageError, UnicodeDecodeError):
+            return None
+        offset = end + _pad(end, 4)
+        layout, fixed, expected, doubles = self._tails[(offset - 4) % 8]
+        if len(data) < offset + layout.size:
+            return None
+        items = layout.unpack_from(data, offset)
+        if [items[i] for i in fixed] != list(expected):
+            return None
+        values = np.array([items[i] for i in doubles])
+        if not np.isfinite(values).all():
+            return None
+        return Sample(key, sec * 1_000_000_000 + nanosec, values)
 
 
 def matrices_message(label: str, matrices: dict) -> Float64MultiArray:

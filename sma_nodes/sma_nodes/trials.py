@@ -11,7 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sma_msgs_py.convert import MessageError, TrialInfo, read_force, read_matrices, read_sensor, read_trial
+from sma_msgs_py.convert import MessageError, TrialInfo, joint_count, read_force, read_matrices, read_sensor, read_trial
 
 from .core.assembly import SampleOrderError, TrialAssembler
 from .core.errors import SmaError
@@ -119,10 +119,10 @@ class TrialBook:
         self.gain = (mode, None if mode == "open_loop" else m["F"])
 
     def on_sample(self, stream: str, msg) -> list:
-        """A sensor (``measured``) or ``excitation`` sample."""
+        """A sensor (``measured``) or ``excitation`` sample: a JointState or its CDR bytes."""
         trial_id = trial_of(msg)
         trial = self._open.get(trial_id)
-        dofs = trial.info.dofs if trial is not None else len(msg.name)
+        dofs = trial.info.dofs if trial is not None else joint_count(msg)
         try:
             sample = read_sensor(msg, dofs) if stream == "measured" else read_force(msg, dofs)
         except MessageError as exc:
@@ -195,7 +195,10 @@ def key_of_cdr(data: bytes):
 
 
 def trial_of(msg):
-    """The trial id in a sample message's key, or None (not a sample, or a malformed key)."""
+    """The trial id in a sample message's (or its CDR bytes') key, or None (not a sample, or a malformed key)."""
+    if isinstance(msg, bytes):
+        key = key_of_cdr(msg)
+        return None if key is None else key[0]
     if not hasattr(msg, "header"):
         return None
     try:

@@ -77,8 +77,9 @@ def test_rosbags_reads_what_was_published(recorded):
         types = {c.topic: c.msgtype for c in reader.connections}
         positions = [reader.deserialize(raw, conn.msgtype).position.tolist() for conn, _, raw in reader.messages([c for c in reader.connections if c.topic == topics.SENSORS])]
     assert types[topics.SENSORS] == "sensor_msgs/msg/JointState" and types[topics.CLOCK] == "rosgraph_msgs/msg/Clock"
-    for topic in (topics.SENSORS, topics.EXCITATION, topics.ACTUATOR, topics.CLOCK):
+    for topic in (topics.SENSORS, topics.EXCITATION, topics.ACTUATOR):
         assert counts[topic] == 2 * SAMPLES, topic
+    assert counts[topics.CLOCK] == 2 * SAMPLES // 50  # sim time advances every 50th sample (clock_every)
     assert counts[topics.IDENTIFIED] == 2
     healthy_trials = _trial_ids(received)[:2]
     published = [list(m.position) for _, m in received[topics.SENSORS] if m.header.frame_id.split("/")[1] in healthy_trials]

@@ -89,7 +89,8 @@ class Identifier(Node):
         record_dir = self.get_parameter("record_dir").value
         self.recorder = TrialRecorder(record_dir, self.get_parameter("campaign").value, self.rig_id, self.get_logger()) if record_dir else None
         if self.recorder is None:
-            inputs = [self.create_subscription(msg_type, topic, callback, qos) for msg_type, topic, callback, qos in subscriptions]
+            # samples taken serialized: the trial book reads their bytes, no message objects per sample
+            inputs = [self.create_subscription(msg_type, topic, callback, qos, raw=topic in topics.SAMPLE_TOPICS) for msg_type, topic, callback, qos in subscriptions]
         else:
             # taken serialized: recorded as DDS delivered them, decoded once for the trial book
             inputs = [self.create_subscription(msg_type, topic, self._recording(msg_type, topic, callback), qos, raw=True) for msg_type, topic, callback, qos in subscriptions]
@@ -120,7 +121,7 @@ class Identifier(Node):
         def receive(data):
             self.recorder.record(topic, data, time.time_ns(), key_of_cdr(data) if keyed else None)
             if callback is not None:
-                callback(deserialize_message(data, msg_type))
+                callback(data if keyed else deserialize_message(data, msg_type))  # the trial book reads sample bytes
 
         return receive
 

@@ -8,6 +8,10 @@ so a lockstep run reproduces the offline samples exactly.
   sample k arrives, as fast as DDS allows.
 - ``realtime`` mode: a wall-clock 5 Hz rig; a command that misses its period
   is counted and the last one held.
+
+Sim time on ``/clock`` advances with the first sample of a trial and every
+``clock_every`` samples after it; every sample message carries its own exact
+stamp, so a coarser clock only spares the loop a message per sample.
 """
 
 import dataclasses
@@ -28,11 +32,10 @@ from std_srvs.srv import Trigger
 from sma_msgs_py import topics
 from sma_msgs_py.convert import (
     MessageError,
+    SampleCodec,
     SampleKey,
     TrialInfo,
     matrices_message,
-    read_force,
-    sensor_message,
     to_time,
     trial_message,
 )
@@ -72,6 +75,7 @@ class PlantSimulator(Node):
             "max_displacement": (100.0, "interlock: largest |z| in m before the trial is stopped"),
             "max_force": (1000.0, "interlock: largest commanded |u| in N before the trial is stopped"),
             "command_timeout_s": (5.0, "wall time without commands (lockstep) or of missed deadlines in a row (realtime) before the trial is aborted"),
+            "clock_every": (50, "samples between /clock messages (1: every sample); sample stamps are exact regardless"),
         }
         for name, (default, doc) in own.items():
             self.declare_parameter(name, default, ParameterDescriptor(description=doc, read_only=name == "rig_id"))
@@ -82,7 +86,8 @@ class PlantSimulator(Node):
         self._clock_pub = self.create_publisher(Clock, topics.CLOCK, topics.CLOCK_QOS)
         self._trial_pub = self.create_publisher(DiagnosticArray, topics.TRIAL, topics.EVENT_QOS)
         self._truth_pub = self.create_publisher(Float64MultiArray, topics.TRUTH, topics.EVENT_QOS)
-        commands = self.create_subscription(JointState, topics.ACTUATOR, self._on_command, topics.STREAM_QOS)
+        # taken serialized and read by the sample codec: no message object per command
+        commands = self.create_subscription(JointState, topics.ACTUATOR, self._on_command, topics.STREAM_QOS, raw=True)
         self.create_service(Trigger, topics.NEW_TRIAL, self._on_new_trial)
 
         self.now_ns = 0  # sim time, continuous across trials
@@ -110,6 +115,8 @@ class PlantSimulator(Node):
                 return SetParametersResult(successful=False, reason=f"population must be one of {', '.join(POPULATIONS)}, got {p.value!r}")
             if p.name == "trial_index" and not (isinstance(p.value, int) and p.value >= 0):
                 return SetParametersResult(successful=False, reason=f"trial_index must be an integer >= 0, got {p.value!r}")
+            if p.name == "clock_every" and not (isinstance(p.value, int) and p.value >= 1):
+                return SetParametersResult(successful=False, reason=f"clock_every must be an integer >= 1, got {p.value!r}")
             if p.name in ("max_displacement", "max_force", "command_timeout_s") and not p.value > 0:
                 return SetParametersResult(successful=False, reason=f"{p.name} must be positive, got {p.value!r}")
         return SetParametersResult(successful=True)
@@ -153,6 +160,8 @@ class PlantSimulator(Node):
             start_ns=self.now_ns,
         )
         self._held = np.zeros(self.plant.inputs)
+        self._sensor_codec, self._force_codec = SampleCodec(self.info.dofs, "sensor"), SampleCodec(self.info.dofs, "force")
+        self._clock_every = self.get_parameter("clock_every").value
         self._trial_pub.publish(trial_message(self.info, self.now_ns))
         self._truth_pub.publish(matrices_message(f"emulator_truth/trial/{self.trial_id}", {"M": truth.M, "D": truth.D, "K": truth.K}))
         self.set_parameters([Parameter("trial_index", value=index + 1)])
@@ -167,11 +176,10 @@ class PlantSimulator(Node):
         return response
 
     def _publish_sample(self):
-        clock = Clock()
-        clock.clock = to_time(self.now_ns)
-        self._clock_pub.publish(clock)
+        if self.plant.sample % self._clock_every == 0:
+            self._clock_pub.publish(Clock(clock=to_time(self.now_ns)))
         key = SampleKey(self.rig_id, self.trial_id, self.plant.sample)
-        self._sensor_pub.publish(sensor_message(key, self.now_ns, self.plant.measure()))
+        self._sensor_pub.publish(self._sensor_codec.encode(key, self.now_ns, self.plant.measure()))
         self._last_sample_wall = time.monotonic()
 
     def _advance(self, force):
@@ -216,11 +224,11 @@ class PlantSimulator(Node):
             self.get_logger().warning(text)
 
     # --- commands -------------------------------------------------------------
-    def _on_command(self, msg):
+    def _on_command(self, data):
         if self.info is None or self.info.state != "running":
             return self.rejected("no_trial", "no trial is running")
         try:
-            sample = read_force(msg, self.info.dofs)
+            sample = self._force_codec.decode(data)
         except MessageError as exc:
             return self.rejected(exc.kind, str(exc))
         key = sample.key

@@ -18,7 +18,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from sma_msgs_py import topics
-from sma_msgs_py.convert import MessageError, force_message, matrices_message, read_matrices, read_sensor, read_trial
+from sma_msgs_py.convert import MessageError, SampleCodec, matrices_message, read_matrices, read_trial
 
 from ..core.campaign import make_controller
 from ..core.controller import FEEDBACK_MODES, feedback_outputs
@@ -51,6 +51,7 @@ class SmaController(Node):
             self.declare_parameter(name, default, ParameterDescriptor(description=doc, read_only=name == "rig_id"))
         self.rig_id = self.get_parameter("rig_id").value
         self.dofs = self.settings.config.structure.dofs
+        self._sensor_codec, self._force_codec = SampleCodec(self.dofs, "sensor"), SampleCodec(self.dofs, "force")
         self._designed = None
         self.gain = self._checked_gain(self.get_parameter("mode").value, self.get_parameter("gain").value)
         self.add_on_set_parameters_callback(self._validate_own)
@@ -60,7 +61,8 @@ class SmaController(Node):
         self._active_gain_pub = self.create_publisher(Float64MultiArray, topics.ACTIVE_GAIN, topics.LATCHED_QOS)
         inputs = [
             self.create_subscription(DiagnosticArray, topics.TRIAL, self._on_trial, topics.EVENT_QOS),
-            self.create_subscription(JointState, topics.SENSORS, self._on_sensor, topics.STREAM_QOS),
+            # taken serialized and read by the sample codec: no message objects per sample
+            self.create_subscription(JointState, topics.SENSORS, self._on_sensor, topics.STREAM_QOS, raw=True),
         ]
         self.create_subscription(Float64MultiArray, topics.DESIGNED_GAIN, self._on_designed_gain, topics.LATCHED_QOS)
 
@@ -141,9 +143,9 @@ class SmaController(Node):
         for sample in early:
             self._respond(sample)
 
-    def _on_sensor(self, msg):
+    def _on_sensor(self, data):
         try:
-            sample = read_sensor(msg, self.dofs)
+            sample = self._sensor_codec.decode(data)
         except MessageError as exc:
             return self.rejected(exc.kind, str(exc))
         if sample.key.rig != self.rig_id:
@@ -164,8 +166,8 @@ class SmaController(Node):
                 return self.rejected("out_of_order", f"sample {sample.key.encode()} (stamp {sample.stamp_ns} ns) after sample {index} (stamp {stamp} ns)")
         self._answered = (sample.key.index, sample.stamp_ns)
         u_c, u = self.stepper.command(sample.values)
-        self._excitation_pub.publish(force_message(sample.key, sample.stamp_ns, u_c))
-        self._command_pub.publish(force_message(sample.key, sample.stamp_ns, u))
+        self._excitation_pub.publish(self._force_codec.encode(sample.key, sample.stamp_ns, u_c))
+        self._command_pub.publish(self._force_codec.encode(sample.key, sample.stamp_ns, u))
 
 
 def main(args=None):
