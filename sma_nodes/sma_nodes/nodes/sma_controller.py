@@ -166,8 +166,9 @@ class SmaController(Node):
                 return self.rejected("out_of_order", f"sample {sample.key.encode()} (stamp {sample.stamp_ns} ns) after sample {index} (stamp {stamp} ns)")
         self._answered = (sample.key.index, sample.stamp_ns)
         u_c, u = self.stepper.command(sample.values)
-        self._excitation_pub.publish(self._force_codec.encode(sample.key, sample.stamp_ns, u_c))
+        # the command first: the plant waits for it, only the identifier for the excitation
         self._command_pub.publish(self._force_codec.encode(sample.key, sample.stamp_ns, u))
+        self._excitation_pub.publish(self._force_codec.encode(sample.key, sample.stamp_ns, u_c))
 
 
 def main(args=None):
