@@ -40,6 +40,12 @@ class Probe(RigClient):
     def __init__(self, context, subscriptions=()):
         super().__init__(context, "test_probe")
         self.received = {}
+        self.subscriptions_by_topic = {}
         for msg_type, topic, qos in subscriptions:
             self.received[topic] = []
-            self.create_subscription(msg_type, topic, lambda msg, t=topic: self.received[t].append((time.monotonic(), msg)), qos)
+            callback = lambda msg, t=topic: self.received[t].append((time.monotonic(), msg))  # noqa: E731
+            self.subscriptions_by_topic[topic] = self.create_subscription(msg_type, topic, callback, qos)
+
+    def matched(self, topic_names) -> bool:
+        """Whether each of the probe's subscriptions to ``topic_names`` has matched a writer (reader side)."""
+        return all(self.subscriptions_by_topic[t].get_publisher_count() >= 1 for t in topic_names)

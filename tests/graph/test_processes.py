@@ -52,6 +52,8 @@ class Rig:
         # connected as the nodes' own writers see it (the probe counts as a reader), not after a fixed time
         wanted = {"plant_simulator": {"sensors": 3}, "sma_controller": {"excitation": 2, "commands": 2}, "identifier": {}}
         self.probe.wait_connected(wanted, 30, self._all_alive)
+        # and as the probe's readers see it: a writer can match a reader before the reader matches it
+        wait_until(lambda: self.probe.matched(topics.SAMPLE_TOPICS), 30, "the probe's sample readers to match")
         wait_until(lambda: self.probe.count_publishers(topics.DAMAGE_REPORT) >= 1, 30, "the identifier's report writer")
 
     def run(self, count, **plant):
