@@ -39,7 +39,7 @@ RUN_ENV := OMP_NUM_THREADS=1 \
 
 DEMO_CONFIG ?= sma_nodes/sma_nodes/config/paper.yaml
 DEMO_OUT ?= out/paper
-DEMO_SAMPLES ?= 4000
+DEMO_SAMPLES ?= 10000
 PYTEST_ARGS ?=
 
 .PHONY: venv demo test bags clean
@@ -67,8 +67,8 @@ $(COLCON_STAMP): $(PIP_STAMP) $(PKG_SETUP) $(PKG_META)
 	touch $@
 
 # The paper's campaign through the node graph (3 processes over DDS, sim time,
-# bags recorded). DEMO_SAMPLES per trial keeps it near 10 minutes on 2 cores;
-# `make demo DEMO_SAMPLES=10000` is the full-length paper run.
+# bags recorded), at the paper's full 10,000 samples per trial; DEMO_SAMPLES
+# overrides it (`make demo DEMO_SAMPLES=4000` for a shorter run).
 demo: venv
 	$(RUN_ENV) ROS_AUTOMATIC_DISCOVERY_RANGE=$${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST} \
 		$(VENV)/bin/sma-rig campaign --graph --config $(DEMO_CONFIG) --samples $(DEMO_SAMPLES) --out $(DEMO_OUT)

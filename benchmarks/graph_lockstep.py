@@ -470,7 +470,8 @@ def recorded_campaign(domain, workdir, trials, samples):
     ticks = []  # (monotonic, trials done, CPU seconds per node) after every trial
 
     def progress(*args):
-        ticks.append((time.monotonic(), args[6], {name: cpu_seconds(p.pid) for name, p in driver.processes.items()}))
+        cpu = {name: cpu_seconds(p.pid) for name, p in driver.processes.items()}
+        ticks.append((time.monotonic(), args[6], {**cpu, "driver (this process)": time.process_time()}))
 
     driver = GraphCampaign(config, workdir / "campaign", progress=progress, domain_id=domain, campaign="bench")
     start = time.monotonic()
