@@ -84,7 +84,10 @@ def key_of_cdr(data: bytes):
 
 
 def trial_of(msg):
-    """The trial id in a sample message's key, or None (not a sample, or a malformed key)."""
+    """The trial id in a sample message's (or its CDR bytes') key, or None (not a sample, or a malformed key)."""
+    if isinstance(msg, bytes):
+        key = key_of_cdr(msg)
+        return None if key is None else key[0]
     if not hasattr(msg, "header"):
         return None
     try:

@@ -10,28 +10,37 @@ the cases of one population share their draws, so their T values differ
 only through the loop) and summarised by :mod:`sma_nodes.core.results`.
 """
 
+import dataclasses
 import os
 import time
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+from .block import simulate_trial
 from .config import CampaignConfig
 from .design import check_loop, design_gain
 from .errors import SmaError
 from .results import TrialResult, average_model, build_document, case_entry, design_record, evaluate_trial
-from .simulate import run_trial
 from .statespace import sampled_structure
 from .trial import campaign_damage, make_controller, make_plant, noise_levels, trial_structure
 
 __all__ = ["run_population_trial", "run_campaign", "default_jobs"]
 
 
-def run_population_trial(config: CampaignConfig, mode: str, gain, population: str, trial: int, noise) -> TrialResult:
-    """Simulate one trial through the steppers and identify it."""
+def run_population_trial(config: CampaignConfig, mode: str, gain, population: str, trial: int, noise,
+                         simulation: str = "stepper") -> TrialResult:
+    """Simulate one trial (:func:`~sma_nodes.core.block.simulate_trial`) and identify it.
+
+    The result's ``simulation`` says which path ran: ``stepper`` (default) is
+    what the node graph runs; ``block`` falls back to it when the force limit
+    clips.
+    """
     truth, plant = make_plant(config, population, trial, *noise, damage=campaign_damage(config, population))
-    record = run_trial(plant, make_controller(config, mode, gain, population, trial), config.trial.samples)
-    return evaluate_trial(config, trial, record.excitation, record.displacements, truth, mode, gain)
+    controller = make_controller(config, mode, gain, population, trial)
+    record, simulation = simulate_trial(plant, controller, config.trial.samples, simulation)
+    result = evaluate_trial(config, trial, record.excitation, record.displacements, truth, mode, gain)
+    return dataclasses.replace(result, simulation=simulation)
 
 
 class _Progress:
@@ -51,9 +60,9 @@ class _Progress:
         self.callback(case, population, index, size, rate, eta, self.done, self.total)
 
 
-def _run_population(pool, config, mode, gain, population, noise, progress, case):
+def _run_population(pool, config, mode, gain, population, noise, progress, case, simulation):
     n = config.trial.trials
-    args = [(config, mode, gain, population, trial, noise) for trial in range(n)]
+    args = [(config, mode, gain, population, trial, noise, simulation) for trial in range(n)]
     futures = [pool.submit(run_population_trial, *a) for a in args] if pool else None
     results = []
     for trial in range(n):
@@ -62,7 +71,7 @@ def _run_population(pool, config, mode, gain, population, noise, progress, case)
     return results
 
 
-def run_campaign(config: CampaignConfig, progress=None, jobs: int = 1) -> dict:
+def run_campaign(config: CampaignConfig, progress=None, jobs: int = 1, simulation: str = "stepper") -> dict:
     """Run the whole experiment and return the ``results.json`` document.
 
     Parameters
@@ -73,6 +82,12 @@ def run_campaign(config: CampaignConfig, progress=None, jobs: int = 1) -> dict:
         after every trial (``done`` of ``total`` trials of the whole campaign).
     jobs : int
         Worker processes for the trials (results do not depend on it).
+    simulation : str
+        ``stepper`` (default) or ``block`` (15x faster or more), as in
+        :func:`run_population_trial`. The node graph runs the steppers: its
+        results equal a ``stepper`` campaign's to rounding, a ``block`` one's
+        to about 1e-11 in K (the identification amplifies the two paths'
+        1e-14 rounding differences in the samples).
 
     Raises
     ------
@@ -85,7 +100,7 @@ def run_campaign(config: CampaignConfig, progress=None, jobs: int = 1) -> dict:
     pool = ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else None
     try:
         open_noise = noise_levels(config, "open_loop", None)
-        design_trials = _run_population(pool, config, "open_loop", None, "design", open_noise, tracker, "design")
+        design_trials = _run_population(pool, config, "open_loop", None, "design", open_noise, tracker, "design", simulation)
         model = average_model(design_trials)
         if model is None:
             raise SmaError("no design trial could be identified: " + design_trials[0].note)
@@ -95,6 +110,7 @@ def run_campaign(config: CampaignConfig, progress=None, jobs: int = 1) -> dict:
             if mode != "open_loop"
         }
         entries = {}
+        trial_results = list(design_trials)
         for mode in cases:
             gain = designs[mode].gain if mode in designs else None
             nominal_springs = np.broadcast_to(config.structure.stiffness, (config.structure.dofs,))
@@ -102,10 +118,14 @@ def run_campaign(config: CampaignConfig, progress=None, jobs: int = 1) -> dict:
             check_loop(nominal, gain, mode)
             noise = noise_levels(config, mode, gain)
             healthy, damaged = (
-                _run_population(pool, config, mode, gain, pop, noise, tracker, mode) for pop in ("healthy", "damaged")
+                _run_population(pool, config, mode, gain, pop, noise, tracker, mode, simulation) for pop in ("healthy", "damaged")
             )
+            trial_results += healthy + damaged
             entries[mode] = case_entry(config, mode, gain, healthy, damaged)
-        return build_document(config, design_trials, {mode: design_record(d) for mode, d in designs.items()}, entries)
+        document = build_document(config, design_trials, {mode: design_record(d) for mode, d in designs.items()}, entries)
+        fallbacks = sum(r.simulation == "stepper" for r in trial_results) if simulation == "block" else 0
+        document["simulation"] = {"method": simulation, "stepper_fallbacks": fallbacks}
+        return document
     finally:
         if pool:
             pool.shutdown(cancel_futures=True)

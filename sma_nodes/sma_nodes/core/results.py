@@ -47,6 +47,7 @@ class TrialResult:
     D: np.ndarray
     K: np.ndarray
     K_true: np.ndarray
+    simulation: str = "stepper"  # how the trial was simulated: block or stepper
 
     @property
     def ok(self) -> bool:
