@@ -35,3 +35,4 @@ identification:
   eigenvalue_tolerance: 0.05
   mac_threshold: 0.9
   residue_tolerance: 0.2
+  cbsi: general               # general (any damping) | normal_mode (classical, proportional damping)

@@ -36,6 +36,7 @@
       eigenvalue_tolerance: 0.05
       mac_threshold: 0.9
       residue_tolerance: 0.2
+      cbsi: general
 plant_simulator:
   ros__parameters:
     mode: lockstep

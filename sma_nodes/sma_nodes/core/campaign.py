@@ -23,8 +23,9 @@ from .config import CampaignConfig
 from .controller import ControllerStepper, ExcitationGenerator, feedback_outputs
 from .design import check_loop, closed_loop, design_gain, effective_structure
 from .era import EraSettings
+from .cbsi import CBSI_VARIANTS
 from .errors import SmaError
-from .identify import IdentificationSettings, identify
+from .identify import IdentificationSettings, identify, stiffness_by_cbsi
 from .plant import PlantStepper, stationary_rms
 from .simulate import run_trial
 from .statespace import sampled_structure
@@ -95,7 +96,7 @@ def identification_settings(config: CampaignConfig) -> IdentificationSettings:
         mac_threshold=i.mac_threshold,
         residue_tolerance=i.residue_tolerance,
     )
-    return IdentificationSettings(observer_order=i.observer_order, era=era)
+    return IdentificationSettings(observer_order=i.observer_order, era=era, cbsi=i.cbsi)
 
 
 def noise_levels(config: CampaignConfig, mode: str, gain):
@@ -147,6 +148,8 @@ class TrialResult:
     D: np.ndarray
     K: np.ndarray
     K_true: np.ndarray
+    #: identified K diagonal under each CBSI variant (None: that variant failed)
+    K_diag_by_cbsi: dict = None
 
     @property
     def ok(self) -> bool:
@@ -156,7 +159,7 @@ class TrialResult:
         def plain(a):
             return None if a is None else np.asarray(a).tolist()
 
-        return {"trial": self.trial, "quality": self.quality, "note": self.note, "M": plain(self.M), "D": plain(self.D), "K": plain(self.K), "K_true": plain(self.K_true)}
+        return {"trial": self.trial, "quality": self.quality, "note": self.note, "M": plain(self.M), "D": plain(self.D), "K": plain(self.K), "K_true": plain(self.K_true), "K_diag_by_cbsi": self.K_diag_by_cbsi}
 
 
 def evaluate_trial(config: CampaignConfig, trial: int, excitation, displacements, truth: Structure, mode: str, gain) -> TrialResult:
@@ -171,7 +174,7 @@ def evaluate_trial(config: CampaignConfig, trial: int, excitation, displacements
     except SmaError as exc:
         return TrialResult(trial, "failed", str(exc), None, None, None, K_true)
     m = ident.model
-    return TrialResult(trial, ident.quality, ident.era.note, m.M, m.D, m.K, K_true)
+    return TrialResult(trial, ident.quality, ident.era.note, m.M, m.D, m.K, K_true, stiffness_by_cbsi(ident))
 
 
 def run_population_trial(config: CampaignConfig, mode: str, gain, population: str, trial: int, noise) -> TrialResult:
@@ -191,6 +194,10 @@ def population_summary(results) -> dict:
         "fallbacks": sum(r.quality == "fallback" for r in results),
         "failed": sum(not r.ok for r in results),
         "K_error_mean": float(np.mean(errors)) if errors else None,
+        "K_diag_by_cbsi": {
+            name: [r.K_diag_by_cbsi[name] for r in good if r.K_diag_by_cbsi and r.K_diag_by_cbsi[name] is not None]
+            for name in CBSI_VARIANTS
+        },
         "trials": [r.to_dict() for r in results],
     }
 
@@ -203,7 +210,14 @@ def compare_populations(healthy: dict, present: dict) -> dict:
     """T, p, T_true and p_true of the stiffness diagonal, from two population summaries."""
     stats = pooled_t(healthy["K_diag"], present["K_diag"])
     truth = pooled_t(healthy["K_diag_true"], present["K_diag_true"])
-    return {"T": _finite_or_none(stats.T), "p": _finite_or_none(stats.p), "T_true": _finite_or_none(truth.T), "p_true": _finite_or_none(truth.p)}
+    variants = {}
+    for name, rows in healthy.get("K_diag_by_cbsi", {}).items():
+        other = present.get("K_diag_by_cbsi", {}).get(name, [])
+        if min(len(rows), len(other)) >= 2:
+            variant = pooled_t(rows, other)
+            variants[name] = {"T": _finite_or_none(variant.T), "p": _finite_or_none(variant.p), "trials": [len(rows), len(other)]}
+    return {"T": _finite_or_none(stats.T), "p": _finite_or_none(stats.p), "T_true": _finite_or_none(truth.T), "p_true": _finite_or_none(truth.p),
+            "cbsi_variants": variants}
 
 
 class _Progress:

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import yaml
 
+from .cbsi import CBSI_VARIANTS
 from .controller import FEEDBACK_MODES
 from .era import ERA_METHODS
 from .errors import ConfigError
@@ -24,6 +25,7 @@ __all__ = [
     "IdentificationConfig",
     "CampaignConfig",
     "load_config",
+    "read_yaml",
     "config_from_dict",
     "NOISE_REFERENCES",
 ]
@@ -145,6 +147,7 @@ class IdentificationConfig:
     eigenvalue_tolerance: float = _key(0.05, _number(0, low_open=True), "mode matching: relative eigenvalue distance")
     mac_threshold: float = _key(0.9, _number(0, 1), "mode matching: smallest input/output MAC")
     residue_tolerance: float = _key(0.2, _number(0, low_open=True), "mode matching: relative residue size")
+    cbsi: str = _key("general", _choice(tuple(CBSI_VARIANTS)), "general (any damping) or normal_mode (proportional damping)")
 
 
 @dataclass(frozen=True)
@@ -236,13 +239,17 @@ def load_config(path) -> CampaignConfig:
     ConfigError
         If the file is missing, is not YAML, or fails validation.
     """
+    return config_from_dict(read_yaml(path), source=str(path))
+
+
+def read_yaml(path):
+    """The parsed content of a YAML file; :class:`ConfigError` if unreadable or not YAML."""
     path = Path(path)
     try:
         text = path.read_text()
     except OSError as exc:
         raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
     try:
-        data = yaml.safe_load(text)
+        return yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise ConfigError(f"{path}: not valid YAML: {exc}") from None
-    return config_from_dict(data, source=str(path))

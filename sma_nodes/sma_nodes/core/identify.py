@@ -2,12 +2,12 @@
 
 from dataclasses import dataclass, field
 
-from .cbsi import SecondOrderModel, cbsi
+from .cbsi import CBSI_VARIANTS, SecondOrderModel
 from .era import EraResult, EraSettings, robust_era
 from .errors import IdentificationError
 from .okid import check_io, okid
 
-__all__ = ["IdentificationSettings", "TrialIdentification", "identify"]
+__all__ = ["IdentificationSettings", "TrialIdentification", "identify", "stiffness_by_cbsi"]
 
 
 @dataclass(frozen=True)
@@ -19,10 +19,13 @@ class IdentificationSettings:
     observer_order : int
         OKID observer order ``p``.
     era : EraSettings
+    cbsi : str
+        The CBSI variant, a key of :data:`~sma_nodes.core.cbsi.CBSI_VARIANTS`.
     """
 
     observer_order: int = 10
     era: EraSettings = field(default_factory=EraSettings)
+    cbsi: str = "general"
 
 
 @dataclass(frozen=True)
@@ -72,4 +75,15 @@ def identify(u, y, dt: float, settings: IdentificationSettings = IdentificationS
         )
     markov = okid(u, y, settings.observer_order, era_settings.rows + era_settings.cols)
     result = robust_era(markov, 2 * dofs, dt, era_settings)
-    return TrialIdentification(model=cbsi(result.modal, input_matrix=input_matrix), era=result)
+    return TrialIdentification(model=CBSI_VARIANTS[settings.cbsi](result.modal, input_matrix=input_matrix), era=result)
+
+
+def stiffness_by_cbsi(identification: TrialIdentification, input_matrix=None) -> dict:
+    """Identified ``K`` diagonal under every CBSI variant (None where one fails), same ERA model."""
+    out = {}
+    for name, extract in CBSI_VARIANTS.items():
+        try:
+            out[name] = extract(identification.era.modal, input_matrix=input_matrix).K.diagonal().tolist()
+        except IdentificationError:
+            out[name] = None
+    return out

@@ -1,0 +1,70 @@
+"""The classical normal-mode CBSI against analytic truth."""
+
+import numpy as np
+import pytest
+
+from sma_nodes.core.cbsi import cbsi, normal_mode_cbsi
+from sma_nodes.core.era import era
+from sma_nodes.core.errors import IdentificationError
+from sma_nodes.core.statespace import DiscreteModel, modal_form, sampled_structure
+from sma_nodes.core.structure import Structure, chain_structure
+
+from .known_systems import random_chain
+
+
+def _modal(structure, dt=0.1):
+    """Exact Markov parameters of the displacement outputs -> ERA at the minimal order."""
+    sampled = sampled_structure(structure, dt)
+    n = structure.dofs
+    model = DiscreteModel(sampled.A, sampled.B, sampled.C[:n], sampled.D[:n], dt)
+    order = 2 * n
+    models, _ = era(model.markov(81), (order,), rows=40, cols=40, dt=dt)
+    return modal_form(models[order])
+
+
+def _relative(a, b):
+    return np.linalg.norm(a - b) / np.linalg.norm(b)
+
+
+@pytest.mark.parametrize("dofs", [2, 3, 4, 5])
+def test_normal_mode_cbsi_is_exact_on_proportional_damping(dofs):
+    rng = np.random.default_rng(200 + dofs)
+    structure = random_chain(rng, dofs)  # D = alpha M + beta K
+    identified = normal_mode_cbsi(_modal(structure))
+    for name in ("M", "D", "K"):
+        assert _relative(getattr(identified, name), getattr(structure, name)) < 1e-6, name
+    assert identified.velocity_feedthrough < 1e-6
+
+
+def test_normal_mode_cbsi_honours_input_and_sensor_matrices(paper_structure):
+    B_in = np.diag([2.0, 1.0, 0.5])
+    structure = Structure(paper_structure.M, paper_structure.D, paper_structure.K, B_in)
+    identified = normal_mode_cbsi(_modal(structure), input_matrix=B_in)
+    assert _relative(identified.K, structure.K) < 1e-6
+    assert _relative(identified.M, structure.M) < 1e-6
+
+
+def test_normal_mode_cbsi_misreads_non_proportional_damping():
+    base = chain_structure([1.0, 1.5, 0.8], [10.0, 8.0, 12.0])
+    D = np.array([[0.8, -0.1, 0.0], [-0.1, 0.05, 0.0], [0.0, 0.0, 0.3]])
+    structure = Structure(base.M, D, base.K, base.B)
+    modal = _modal(structure)
+    assert _relative(cbsi(modal).K, structure.K) < 1e-6
+    assert _relative(normal_mode_cbsi(modal).K, structure.K) > 1e-3
+
+
+def test_normal_mode_cbsi_is_exact_on_overdamped_proportional_modes():
+    structure = chain_structure([1.0, 1.0, 1.0], [10.0, 10.0, 10.0], damping_alpha=3.0, damping_beta=1.5)
+    modal = _modal(structure)
+    assert np.sum(np.abs(modal.eigenvalues.imag) < 1e-12) >= 4, "the test structure must have overdamped modes"
+    identified = normal_mode_cbsi(modal)
+    for name in ("M", "D", "K"):
+        assert _relative(getattr(identified, name), getattr(structure, name)) < 1e-6, name
+
+
+def test_normal_mode_cbsi_rejects_poles_that_form_no_modes(paper_structure):
+    modal = _modal(paper_structure)
+    upper = np.flatnonzero(modal.eigenvalues.imag > 0)
+    unpaired = modal.select(upper[:2])  # two complex poles of different modes, no conjugates
+    with pytest.raises(IdentificationError, match="do not form them"):
+        normal_mode_cbsi(unpaired)
