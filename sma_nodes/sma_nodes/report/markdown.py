@@ -469,6 +469,37 @@ def _quality_section(document: dict) -> list:
     return lines + [""]
 
 
+def _cbsi_variants_section(document: dict) -> list:
+    """What K11 does in each closed-loop case under each CBSI variant (same ERA models)."""
+    used = document.get("config", {}).get("identification", {}).get("cbsi", "general")
+    lines = []
+    for case, result in document["cases"].items():
+        variants = result.get("cbsi_variants")
+        if case == "open_loop" or not variants:
+            continue
+        parts = []
+        truth = np.asarray(result["healthy"]["K_diag_true"], float)[:, 0].mean()
+        for name, stats in variants.items():
+            healthy = np.asarray(result["healthy"]["K_diag_by_cbsi"][name], float)[:, 0]
+            damaged = np.asarray(result["damaged"]["K_diag_by_cbsi"][name], float)[:, 0]
+            T, p = stats["T"][0], stats["p"][0]
+            signed = math.inf if T is None else T
+            does = "changes significantly" if p < ALPHA else "is unchanged"
+            parts.append(f"{name}{' (used)' if name == used else ''}: K11 {does} (T = {_t(signed)}, p = {_p(p)}, healthy mean "
+                         f"{healthy.mean():.4f} N/m against a true {truth:.4f}, damaged mean change "
+                         f"{_pct((damaged.mean() - healthy.mean()) / healthy.mean())})")
+        missing = [name for name in result["healthy"].get("K_diag_by_cbsi", {}) if name not in variants]
+        if missing:
+            parts.append(f"{_join(missing)}: fewer than two trials per population could be extracted")
+        lines.append(f"- **{case_label(case)}**: " + "; ".join(parts) + ".")
+    if not lines:
+        return []
+    return ["## K11 under each CBSI variant", "",
+            "The same ERA model of every trial, turned into M, D, K by the general CBSI (any damping) and by the "
+            "classical normal-mode CBSI (proportional damping assumed). The damage does not act on K11, so a "
+            "significant K11 change is the variant's misreading of the loop's damping.", ""] + lines + [""]
+
+
 def _setup_paragraph(document: dict) -> str:
     c = document.get("config")
     if not c:
@@ -516,6 +547,7 @@ def report_markdown(document: dict, figures: dict, era_example=None) -> str:
     if setup:
         lines += [setup, ""]
     lines += [verdict_markdown(document), ""]
+    lines += _cbsi_variants_section(document)
     lines += ["## Results", "", "Identified stiffness diagonal, healthy and damaged populations; T > 0 means a lower damaged mean. "
               "T_true is the same statistic on the true effective stiffness (perfect identification); inf: no spread.", ""]
     lines += [results_table_markdown(document), ""]
