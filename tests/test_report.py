@@ -237,3 +237,20 @@ def test_era_example_structural_modes_are_stable_columns(era_example):
     assert unstable > 0  # and scattered noise modes around them
     order6 = era_example["orders"]["6"]
     assert len(order6) == 3 and all(era_example["matched"]["6"])
+
+
+def test_report_says_what_k11_does_under_each_cbsi_variant(scatter_document, scatter_report):
+    from sma_nodes.report.figures import case_label
+
+    text = scatter_report["report"].read_text()
+    start = text.index("## K11 under each CBSI variant")
+    section = text[start:text.index("\n## ", start + 1)]
+    assert "Open loop" not in section
+    for case in ("full_state", "position"):
+        result = scatter_document["cases"][case]
+        assert set(result["cbsi_variants"]) == {"general", "normal_mode"}
+        assert result["cbsi_variants"]["general"]["T"] == result["T"]  # the campaign's own variant
+        line = next(row for row in section.splitlines() if row.startswith(f"- **{case_label(case)}**"))
+        for name, stats in result["cbsi_variants"].items():
+            does = "changes significantly" if stats["p"][0] < 0.01 else "is unchanged"
+            assert f"{name}{' (used)' if name == 'general' else ''}: K11 {does} (T = {stats['T'][0]:.2f}," in line

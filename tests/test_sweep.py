@@ -85,7 +85,9 @@ def test_an_interrupted_sweep_resumes_without_redoing_a_campaign(tmp_path, pool_
 def test_dask_local_cluster_gives_the_process_pool_numbers(tmp_path, pool_run):
     from distributed import LocalCluster
 
-    with LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None) as cluster:
+    with LocalCluster(
+        n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None
+    ) as cluster:
         document = run_sweep(sweep_from_dict(SMALL), tmp_path, scheduler=cluster.scheduler_address)
     assert document["run"]["computed"] == CAMPAIGNS
     assert json.loads((tmp_path / "sweep.json").read_text()) == pool_run[1]
@@ -104,11 +106,23 @@ def test_the_report_has_curves_heat_map_and_a_verdict(tmp_path, pool_run):
 @pytest.mark.parametrize(
     "text, message",
     [
-        ("sweep: {grid: {damage.fraction: [0.0, 2.0]}}\n", "damage.fraction = 2.0: damage.fraction: must be < 1, got 2.0"),
-        ("sweep: {grid: {damage.fractoin: [0.01]}}\n", "damage.fractoin = 0.01: damage.fractoin: unknown key"),
+        (
+            "sweep: {grid: {damage.fraction: [0.0, 2.0]}}\n",
+            "damage.fraction = 2.0: damage.fraction: must be < 1, got 2.0",
+        ),
+        (
+            "sweep: {grid: {damage.fractoin: [0.01]}}\n",
+            "damage.fractoin = 0.01: damage.fractoin: unknown key",
+        ),
         ("sweep: {grid: {}}\n", "sweep.grid: expected a non-empty mapping"),
-        ("sweep: {grid: {damage.fraction: [0.01]}, repeats: 0}\n", "sweep.repeats: must be >= 1, got 0"),
-        ("sweep: {grid: {trial.seed: [" + ", ".join(map(str, range(1300))) + "]}}\n", "pass --force"),
+        (
+            "sweep: {grid: {damage.fraction: [0.01]}, repeats: 0}\n",
+            "sweep.repeats: must be >= 1, got 0",
+        ),
+        (
+            "sweep: {grid: {trial.seed: [" + ", ".join(map(str, range(1300))) + "]}}\n",
+            "pass --force",
+        ),
         ("trial: {samples: 800}\n", "a sweep file needs a sweep: section"),
     ],
 )
@@ -118,5 +132,7 @@ def test_bad_sweep_files_exit_2_with_one_line_before_any_work(tmp_path, capsys, 
     out = tmp_path / "out"
     assert main(["sweep", "--config", str(path), "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith(f"sma-rig: error: {path}: ") and message in err[0], err
+    assert (
+        len(err) == 1 and err[0].startswith(f"sma-rig: error: {path}: ") and message in err[0]
+    ), err
     assert not out.exists()

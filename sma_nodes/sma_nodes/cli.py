@@ -119,16 +119,19 @@ def _sweep(args) -> int:
     sweep = load_sweep(args.config, force=args.force)
     if args.jobs < 1:
         raise SmaError(f"--jobs: must be >= 1, got {args.jobs}")
-    engine = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{args.jobs} local worker(s)"
-    print(f"sweep: {len(sweep.points)} points x {sweep.settings.repeats} repeats = {sweep.campaigns} campaigns "
-          f"on {engine}", file=sys.stderr)
+    out = Path(args.out)
+    engine = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{args.jobs} worker(s)"
+    print(f"sweep: {len(sweep.points)} points x {sweep.settings.repeats} repeats = "
+          f"{sweep.campaigns} campaigns on {engine}", file=sys.stderr)
     start = time.monotonic()
-    document = run_sweep(sweep, args.out, jobs=args.jobs, scheduler=args.scheduler, progress=SweepProgress(sys.stderr))
+    document = run_sweep(sweep, out, jobs=args.jobs, scheduler=args.scheduler,
+                         progress=SweepProgress(sys.stderr))
     run = document.pop("run")
-    report = write_sweep_report(document, Path(args.out) / "report")["report"]
+    report = write_sweep_report(document, out / "report")["report"]
     print(sweep_table(document))
-    print(f"\n{run['computed']} campaign(s) run, {run['loaded']} resumed from {Path(args.out) / 'campaigns'}; "
-          f"wall time {time.monotonic() - start:.1f} s; results in {Path(args.out) / 'sweep.json'}; report in {report}")
+    print(f"\n{run['computed']} campaign(s) run, {run['loaded']} resumed from {out / 'campaigns'}; "
+          f"wall time {time.monotonic() - start:.1f} s; results in {out / 'sweep.json'}; "
+          f"report in {report}")
     return 0
 
 
@@ -157,12 +160,16 @@ def build_parser() -> argparse.ArgumentParser:
     identify.add_argument("--out", required=True, help="output directory for results.json")
     identify.add_argument("--config", help="campaign YAML whose identification keys to use (default: the paper's)")
     identify.set_defaults(run=_identify)
-    sweep = commands.add_parser("sweep", help="detection-power sweep: repeated campaigns over a grid of campaign keys")
-    sweep.add_argument("--config", required=True, help="sweep YAML: a campaign config plus a sweep: section "
-                       "(see sma_nodes/config/sweep_example.yaml)")
-    sweep.add_argument("--out", required=True, help="sweep directory (sweep.json, campaigns/, report/); rerun to resume")
-    sweep.add_argument("--jobs", type=int, default=default_jobs(), help="local worker processes (default: %(default)s)")
-    sweep.add_argument("--scheduler", help="run the campaigns on the Dask distributed scheduler at this address")
+    sweep = commands.add_parser(
+        "sweep", help="detection-power sweep: repeated campaigns over a grid of campaign keys")
+    sweep.add_argument("--config", required=True, help="sweep YAML: a campaign config plus a "
+                       "sweep: section (see sma_nodes/config/sweep_example.yaml)")
+    sweep.add_argument("--out", required=True,
+                       help="sweep directory (sweep.json, campaigns/, report/); rerun to resume")
+    sweep.add_argument("--jobs", type=int, default=default_jobs(),
+                       help="local worker processes (default: %(default)s)")
+    sweep.add_argument("--scheduler",
+                       help="run the campaigns on the Dask distributed scheduler at this address")
     sweep.add_argument("--force", action="store_true", help="allow more than 10,000 campaigns")
     sweep.set_defaults(run=_sweep)
     bag = commands.add_parser("bag", help="rig bags (rosbag2 MCAP layout)").add_subparsers(dest="bag_command", required=True)

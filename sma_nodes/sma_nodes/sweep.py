@@ -63,7 +63,9 @@ def run_sweep_campaign(config_dict: dict) -> dict:
 
 
 def _ignore_interrupts():
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent handles Ctrl-C and terminates the pool
+    signal.signal(
+        signal.SIGINT, signal.SIG_IGN
+    )  # the parent handles Ctrl-C and terminates the pool
 
 
 def _indexed(task):
@@ -94,7 +96,10 @@ def _dask(tasks, address: str):
         client = Client(address, timeout="10s")
     except OSError as exc:
         raise SmaError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
-    futures = {client.submit(run_sweep_campaign, config_dict, pure=False): index for index, config_dict in tasks}
+    futures = {
+        client.submit(run_sweep_campaign, config_dict, pure=False): index
+        for index, config_dict in tasks
+    }
     try:
         for future in as_completed(futures):
             yield futures[future], future.result()
@@ -111,13 +116,16 @@ class SweepProgress:
         self.interactive = stream.isatty()
         self.start = self.last = time.monotonic()
 
-    def __call__(self, done: int, total: int, computed: int, remaining: int, settings: dict, repeat: int) -> None:
+    def __call__(
+        self, done: int, total: int, computed: int, remaining: int, settings: dict, repeat: int
+    ) -> None:
         elapsed = time.monotonic() - self.start
         eta = remaining * elapsed / computed if computed else float("nan")
         eta_text = f"{eta // 60:.0f} min {eta % 60:02.0f} s" if eta == eta else "--"
         filled = round(self.width * done / total) if total else self.width
         point = ", ".join(f"{k}={v}" for k, v in settings.items())
-        text = f"[{'=' * filled}{' ' * (self.width - filled)}] {done}/{total} campaigns | {point} r{repeat} | ETA {eta_text}"
+        bar = "=" * filled + " " * (self.width - filled)
+        text = f"[{bar}] {done}/{total} campaigns | {point} r{repeat} | ETA {eta_text}"
         if self.interactive:
             self.stream.write("\r\033[K" + text + ("\n" if done == total else ""))
         elif done == total or time.monotonic() - self.last > 5:
@@ -164,12 +172,21 @@ def run_sweep(sweep: Sweep, out, jobs: int = 1, scheduler: str = None, progress=
         records[index] = {"settings": settings, "repeat": repeat, **record}
         store.save(key, records[index])
         if progress:
-            progress(loaded + computed, len(campaigns), computed, len(pending) - computed, settings, repeat)
+            progress(
+                loaded + computed,
+                len(campaigns),
+                computed,
+                len(pending) - computed,
+                settings,
+                repeat,
+            )
     significance = sweep.settings.significance
     points = []
     for start in range(0, len(campaigns), repeats):
-        outcomes = [r["error"] if "error" in r else campaign_detections(r["document"], significance)
-                    for r in (records[start + k] for k in range(repeats))]
+        outcomes = [
+            r["error"] if "error" in r else campaign_detections(r["document"], significance)
+            for r in (records[start + k] for k in range(repeats))
+        ]
         points.append(point_summary(campaigns[start][0], outcomes, significance))
     document = {"config": sweep.base.to_dict(), "sweep": sweep.to_dict(), "points": points}
     _write(out / "sweep.json", document)

@@ -54,9 +54,13 @@ def test_normal_mode_cbsi_misreads_non_proportional_damping():
 
 
 def test_normal_mode_cbsi_is_exact_on_overdamped_proportional_modes():
-    structure = chain_structure([1.0, 1.0, 1.0], [10.0, 10.0, 10.0], damping_alpha=3.0, damping_beta=1.5)
+    structure = chain_structure(
+        [1.0, 1.0, 1.0], [10.0, 10.0, 10.0], damping_alpha=3.0, damping_beta=1.5
+    )
     modal = _modal(structure)
-    assert np.sum(np.abs(modal.eigenvalues.imag) < 1e-12) >= 4, "the test structure must have overdamped modes"
+    assert (
+        np.sum(np.abs(modal.eigenvalues.imag) < 1e-12) >= 4
+    ), "the test structure must have overdamped modes"
     identified = normal_mode_cbsi(modal)
     for name in ("M", "D", "K"):
         assert _relative(getattr(identified, name), getattr(structure, name)) < 1e-6, name
@@ -68,3 +72,18 @@ def test_normal_mode_cbsi_rejects_poles_that_form_no_modes(paper_structure):
     unpaired = modal.select(upper[:2])  # two complex poles of different modes, no conjugates
     with pytest.raises(IdentificationError, match="do not form them"):
         normal_mode_cbsi(unpaired)
+
+
+def test_a_normal_mode_campaign_uses_the_normal_mode_variant():
+    from sma_nodes.core.campaign import run_campaign
+    from sma_nodes.core.config import CampaignConfig
+
+    config = CampaignConfig().replace(
+        trial={"samples": 800, "trials": 3},
+        control={"cases": ["open_loop", "position"]},
+        identification={"cbsi": "normal_mode"},
+    )
+    document = run_campaign(config)
+    for case, result in document["cases"].items():
+        assert result["cbsi_variants"]["normal_mode"]["T"] == result["T"], case
+        assert result["cbsi_variants"]["general"]["T"] != result["T"], case

@@ -7,11 +7,20 @@ import pytest
 from scipy.stats import binomtest
 
 from sma_nodes.core.errors import ConfigError
-from sma_nodes.core.sweep import campaign_detections, point_summary, sweep_from_dict, wilson_interval
+from sma_nodes.core.sweep import (
+    campaign_detections,
+    point_summary,
+    sweep_from_dict,
+    wilson_interval,
+)
 
 
 def _sweep(grid, **section):
-    return {"trial": {"samples": 800, "trials": 3}, "damage": {"spring": 1}, "sweep": {"grid": grid, **section}}
+    return {
+        "trial": {"samples": 800, "trials": 3},
+        "damage": {"spring": 1},
+        "sweep": {"grid": grid, **section},
+    }
 
 
 @pytest.mark.parametrize("successes, trials", [(0, 8), (1, 8), (4, 8), (8, 8), (3, 17), (0, 1)])
@@ -24,7 +33,11 @@ def test_wilson_interval_matches_scipy(successes, trials):
 
 
 def test_grid_is_the_full_product_in_file_order():
-    sweep = sweep_from_dict(_sweep({"damage.fraction": [0.0, 0.01], "structure.scatter": ["fixed", "per_trial"]}, repeats=3))
+    sweep = sweep_from_dict(
+        _sweep(
+            {"damage.fraction": [0.0, 0.01], "structure.scatter": ["fixed", "per_trial"]}, repeats=3
+        )
+    )
     assert sweep.points == [
         {"damage.fraction": 0.0, "structure.scatter": "fixed"},
         {"damage.fraction": 0.0, "structure.scatter": "per_trial"},
@@ -33,27 +46,62 @@ def test_grid_is_the_full_product_in_file_order():
     ]
     assert sweep.campaigns == 12
     config = sweep.campaign_config(sweep.points[3], 2)
-    assert (config.damage.fraction, config.structure.scatter, config.trial.seed) == (0.01, "per_trial", 2004 + 2)
+    assert (config.damage.fraction, config.structure.scatter, config.trial.seed) == (
+        0.01,
+        "per_trial",
+        2004 + 2,
+    )
     assert config.trial.samples == 800  # the base point's keys stay
 
 
 def test_cbsi_variant_may_be_on_the_grid():
     sweep = sweep_from_dict(_sweep({"identification.cbsi": ["general", "normal_mode"]}))
-    assert [sweep.campaign_config(p, 0).identification.cbsi for p in sweep.points] == ["general", "normal_mode"]
+    assert [sweep.campaign_config(p, 0).identification.cbsi for p in sweep.points] == [
+        "general",
+        "normal_mode",
+    ]
 
 
 @pytest.mark.parametrize(
     "grid, section, message",
     [
-        ({"damage.fractoin": [0.01]}, {}, r"f\.yaml: sweep\.grid: damage\.fractoin = 0\.01: damage\.fractoin: unknown key"),
-        ({"damage.fraction": ["big"]}, {}, r"f\.yaml: sweep\.grid: damage\.fraction = 'big': damage\.fraction: expected a number"),
-        ({"damage.fraction": [0.01, 1.5]}, {}, r"f\.yaml: sweep\.grid: damage\.fraction = 1\.5: damage\.fraction: must be < 1"),
-        ({"identification.cbsi": ["modal"]}, {}, r"sweep\.grid: identification\.cbsi = 'modal': .*expected one of general, normal_mode"),
-        ({"fraction": [0.01]}, {}, r"f\.yaml: sweep\.grid: fraction: expected a campaign key as section\.key"),
-        ({"structure.dofs": [2, 3], "damage.spring": [1, 3]}, {}, r"structure\.dofs = 2, damage\.spring = 3: damage\.spring: must be in 1\.\.2"),
+        (
+            {"damage.fractoin": [0.01]},
+            {},
+            r"f\.yaml: sweep\.grid: damage\.fractoin = 0\.01: damage\.fractoin: unknown key",
+        ),
+        (
+            {"damage.fraction": ["big"]},
+            {},
+            r"f\.yaml: sweep\.grid: damage\.fraction = 'big': damage\.fraction: expected a number",
+        ),
+        (
+            {"damage.fraction": [0.01, 1.5]},
+            {},
+            r"f\.yaml: sweep\.grid: damage\.fraction = 1\.5: damage\.fraction: must be < 1",
+        ),
+        (
+            {"identification.cbsi": ["modal"]},
+            {},
+            r"sweep\.grid: identification\.cbsi = 'modal': .*expected one of general, normal_mode",
+        ),
+        (
+            {"fraction": [0.01]},
+            {},
+            r"f\.yaml: sweep\.grid: fraction: expected a campaign key as section\.key",
+        ),
+        (
+            {"structure.dofs": [2, 3], "damage.spring": [1, 3]},
+            {},
+            r"structure\.dofs = 2, damage\.spring = 3: damage\.spring: must be in 1\.\.2",
+        ),
         ({}, {}, r"f\.yaml: sweep\.grid: expected a non-empty mapping"),
         ({"damage.fraction": []}, {}, r"sweep\.grid: damage\.fraction: expected a non-empty list"),
-        ({"damage.fraction": [0.01]}, {"repeats": 0}, r"f\.yaml: sweep\.repeats: must be >= 1, got 0"),
+        (
+            {"damage.fraction": [0.01]},
+            {"repeats": 0},
+            r"f\.yaml: sweep\.repeats: must be >= 1, got 0",
+        ),
         ({"damage.fraction": [0.01]}, {"significance": 1.0}, r"sweep\.significance: must be < 1"),
         ({"damage.fraction": [0.01]}, {"repeat": 3}, r"sweep\.repeat: unknown key"),
     ],
@@ -69,21 +117,42 @@ def test_a_sweep_file_needs_a_sweep_section_and_valid_campaign_keys():
     with pytest.raises(ConfigError, match="f.yaml: sweep.grid: missing"):
         sweep_from_dict({"sweep": {"repeats": 2}}, source="f.yaml")
     with pytest.raises(ConfigError, match="f.yaml: trial.samples: expected an integer"):
-        sweep_from_dict({"trial": {"samples": "many"}, "sweep": {"grid": {"damage.fraction": [0.0]}}}, source="f.yaml")
+        sweep_from_dict(
+            {"trial": {"samples": "many"}, "sweep": {"grid": {"damage.fraction": [0.0]}}},
+            source="f.yaml",
+        )
 
 
 def test_more_than_ten_thousand_campaigns_need_force():
     data = _sweep({"trial.seed": list(range(1251))}, repeats=8)
-    with pytest.raises(ConfigError, match="1251 points x 8 repeats = 10008 campaigns, more than 10,000; pass --force"):
+    with pytest.raises(
+        ConfigError,
+        match="1251 points x 8 repeats = 10008 campaigns, more than 10,000; pass --force",
+    ):
         sweep_from_dict(data)
     assert sweep_from_dict(data, force=True).campaigns == 10008
 
 
-def _document(T, p, T_true, healthy_means=(10.0, 10.0, 10.0), damaged_means=(10.0, 9.9, 9.9), error=0.01):
+def _document(
+    T, p, T_true, healthy_means=(10.0, 10.0, 10.0), damaged_means=(10.0, 9.9, 9.9), error=0.01
+):
     rows = lambda means: [list(means), list(means)]  # noqa: E731 - two identical trials
-    population = lambda means: {"K_diag": rows(means), "K_diag_true": rows(means), "K_error_mean": error}  # noqa: E731
-    return {"cases": {"open_loop": {"T": T, "p": p, "T_true": T_true, "healthy": population(healthy_means),
-                                    "damaged": population(damaged_means)}}}
+    population = lambda means: {
+        "K_diag": rows(means),
+        "K_diag_true": rows(means),
+        "K_error_mean": error,
+    }  # noqa: E731
+    return {
+        "cases": {
+            "open_loop": {
+                "T": T,
+                "p": p,
+                "T_true": T_true,
+                "healthy": population(healthy_means),
+                "damaged": population(damaged_means),
+            }
+        }
+    }
 
 
 def test_detection_needs_p_below_significance_and_a_stiffness_loss():
@@ -95,9 +164,15 @@ def test_detection_needs_p_below_significance_and_a_stiffness_loss():
 
 def test_point_summary_rates_intervals_and_moments():
     significance = 0.01
-    outcomes = [campaign_detections(_document([0.5, 1.0, T3], [0.5, 0.3, p3], [0.0, None, 4.0]), significance)
-                for T3, p3 in ((5.0, 1e-4), (6.0, 1e-5), (1.0, 0.3), (7.0, 1e-6))]
-    summary = point_summary({"damage.fraction": 0.01}, outcomes + ["no design trial could be identified"], significance)
+    outcomes = [
+        campaign_detections(
+            _document([0.5, 1.0, T3], [0.5, 0.3, p3], [0.0, None, 4.0]), significance
+        )
+        for T3, p3 in ((5.0, 1e-4), (6.0, 1e-5), (1.0, 0.3), (7.0, 1e-6))
+    ]
+    summary = point_summary(
+        {"damage.fraction": 0.01}, outcomes + ["no design trial could be identified"], significance
+    )
     assert (summary["repeats"], summary["failed"]) == (4, 1)
     result = summary["cases"]["open_loop"]
     assert result["detection_rate"] == [0.0, 0.0, 0.75]

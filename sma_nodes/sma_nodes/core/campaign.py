@@ -159,7 +159,8 @@ class TrialResult:
         def plain(a):
             return None if a is None else np.asarray(a).tolist()
 
-        return {"trial": self.trial, "quality": self.quality, "note": self.note, "M": plain(self.M), "D": plain(self.D), "K": plain(self.K), "K_true": plain(self.K_true), "K_diag_by_cbsi": self.K_diag_by_cbsi}
+        return {"trial": self.trial, "quality": self.quality, "note": self.note, "M": plain(self.M), "D": plain(self.D), "K": plain(self.K), "K_true": plain(self.K_true),
+                "K_diag_by_cbsi": self.K_diag_by_cbsi}
 
 
 def evaluate_trial(config: CampaignConfig, trial: int, excitation, displacements, truth: Structure, mode: str, gain) -> TrialResult:
@@ -174,7 +175,8 @@ def evaluate_trial(config: CampaignConfig, trial: int, excitation, displacements
     except SmaError as exc:
         return TrialResult(trial, "failed", str(exc), None, None, None, K_true)
     m = ident.model
-    return TrialResult(trial, ident.quality, ident.era.note, m.M, m.D, m.K, K_true, stiffness_by_cbsi(ident))
+    return TrialResult(trial, ident.quality, ident.era.note, m.M, m.D, m.K, K_true,
+                       stiffness_by_cbsi(ident))
 
 
 def run_population_trial(config: CampaignConfig, mode: str, gain, population: str, trial: int, noise) -> TrialResult:
@@ -195,7 +197,8 @@ def population_summary(results) -> dict:
         "failed": sum(not r.ok for r in results),
         "K_error_mean": float(np.mean(errors)) if errors else None,
         "K_diag_by_cbsi": {
-            name: [r.K_diag_by_cbsi[name] for r in good if r.K_diag_by_cbsi and r.K_diag_by_cbsi[name] is not None]
+            name: [r.K_diag_by_cbsi[name] for r in good
+                   if r.K_diag_by_cbsi and r.K_diag_by_cbsi[name] is not None]
             for name in CBSI_VARIANTS
         },
         "trials": [r.to_dict() for r in results],
@@ -215,8 +218,10 @@ def compare_populations(healthy: dict, present: dict) -> dict:
         other = present.get("K_diag_by_cbsi", {}).get(name, [])
         if min(len(rows), len(other)) >= 2:
             variant = pooled_t(rows, other)
-            variants[name] = {"T": _finite_or_none(variant.T), "p": _finite_or_none(variant.p), "trials": [len(rows), len(other)]}
-    return {"T": _finite_or_none(stats.T), "p": _finite_or_none(stats.p), "T_true": _finite_or_none(truth.T), "p_true": _finite_or_none(truth.p),
+            variants[name] = {"T": _finite_or_none(variant.T), "p": _finite_or_none(variant.p),
+                              "trials": [len(rows), len(other)]}
+    return {"T": _finite_or_none(stats.T), "p": _finite_or_none(stats.p),
+            "T_true": _finite_or_none(truth.T), "p_true": _finite_or_none(truth.p),
             "cbsi_variants": variants}
 
 

@@ -129,11 +129,12 @@ def _mode_pairs(s, residues) -> list:
 
     pairs += max(_matchings(real), key=opposition) if real else []
     used = sorted(i for pair in pairs for i in pair)
-    conjugate = all(abs(s[b] - s[a].conjugate()) <= 1e-9 * scale[a] for a, b in pairs[: len(upper)])
+    conjugate = all(abs(s[b] - s[a].conjugate()) <= 1e-9 * scale[a] for a, b in pairs[:len(upper)])
     return pairs if conjugate and used == list(range(len(s))) else []
 
 
-def normal_mode_cbsi(modal: ModalModel, input_matrix=None, displacement_matrix=None, max_condition: float = 1e12) -> SecondOrderModel:
+def normal_mode_cbsi(modal: ModalModel, input_matrix=None, displacement_matrix=None,
+                     max_condition: float = 1e12) -> SecondOrderModel:
     """Mass, damping and stiffness matrices by the classical normal-mode extraction.
 
     Each mode, a pole pair ``(s1, s2)`` (conjugate, or two real poles of an
@@ -160,7 +161,8 @@ def normal_mode_cbsi(modal: ModalModel, input_matrix=None, displacement_matrix=N
     residues = modal.output_shapes.T[:, :, None] * Bc[:, None, :]  # continuous c_i b_i^T
     pairs = _mode_pairs(s, residues)
     if len(pairs) != dofs:
-        raise IdentificationError(f"normal-mode CBSI needs {dofs} modes (pole pairs); the poles {np.round(s, 4).tolist()} do not form them")
+        raise IdentificationError(f"normal-mode CBSI needs {dofs} modes (pole pairs); "
+                                  f"the poles {np.round(s, 4).tolist()} do not form them")
     to_dofs, from_inputs = np.linalg.pinv(Cd), np.linalg.pinv(B_in)
     shapes = np.empty((dofs, dofs))
     stiffness, damping = np.empty(dofs), np.empty(dofs)
@@ -169,18 +171,20 @@ def normal_mode_cbsi(modal: ModalModel, input_matrix=None, displacement_matrix=N
         outer = to_dofs @ (0.5 * (residues[a] - residues[b]) * (s[a] - s[b])).real @ from_inputs
         values, vectors = np.linalg.eigh(0.5 * (outer + outer.T))
         if not (values[-1] > 0 and stiffness[column] > 0):
-            raise IdentificationError(f"mode {column + 1} has no real mode shape (its phi phi^T is not positive)")
+            raise IdentificationError(
+                f"mode {column + 1} has no real mode shape (its phi phi^T is not positive)")
         shapes[:, column] = np.sqrt(values[-1]) * vectors[:, -1]
     if np.linalg.cond(shapes) > max_condition:
         raise IdentificationError("the identified normal mode shapes are singular")
     inverse = np.linalg.inv(shapes)
     M = inverse.T @ inverse
-    dropped = sum(residues[a] + residues[b] for a, b in pairs).real  # C_d B of the continuous model
+    dropped = sum(residues[a] + residues[b] for a, b in pairs).real  # C_d B, continuous
     return SecondOrderModel(
         M=M,
         D=inverse.T @ np.diag(damping) @ inverse,
         K=inverse.T @ np.diag(stiffness) @ inverse,
-        velocity_feedthrough=float(np.linalg.norm(to_dofs @ dropped) / np.linalg.norm(np.linalg.inv(M) @ B_in)),
+        velocity_feedthrough=float(
+            np.linalg.norm(to_dofs @ dropped) / np.linalg.norm(np.linalg.inv(M) @ B_in)),
     )
 
 

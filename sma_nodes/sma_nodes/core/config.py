@@ -147,7 +147,8 @@ class IdentificationConfig:
     eigenvalue_tolerance: float = _key(0.05, _number(0, low_open=True), "mode matching: relative eigenvalue distance")
     mac_threshold: float = _key(0.9, _number(0, 1), "mode matching: smallest input/output MAC")
     residue_tolerance: float = _key(0.2, _number(0, low_open=True), "mode matching: relative residue size")
-    cbsi: str = _key("general", _choice(tuple(CBSI_VARIANTS)), "general (any damping) or normal_mode (proportional damping)")
+    cbsi: str = _key("general", _choice(tuple(CBSI_VARIANTS)),
+                     "general (any damping) or normal_mode (proportional damping)")
 
 
 @dataclass(frozen=True)

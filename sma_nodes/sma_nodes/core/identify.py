@@ -75,15 +75,17 @@ def identify(u, y, dt: float, settings: IdentificationSettings = IdentificationS
         )
     markov = okid(u, y, settings.observer_order, era_settings.rows + era_settings.cols)
     result = robust_era(markov, 2 * dofs, dt, era_settings)
-    return TrialIdentification(model=CBSI_VARIANTS[settings.cbsi](result.modal, input_matrix=input_matrix), era=result)
+    extract = CBSI_VARIANTS[settings.cbsi]
+    return TrialIdentification(model=extract(result.modal, input_matrix=input_matrix), era=result)
 
 
 def stiffness_by_cbsi(identification: TrialIdentification, input_matrix=None) -> dict:
-    """Identified ``K`` diagonal under every CBSI variant (None where one fails), same ERA model."""
+    """The identified ``K`` diagonal under every CBSI variant (None where one fails)."""
     out = {}
     for name, extract in CBSI_VARIANTS.items():
         try:
-            out[name] = extract(identification.era.modal, input_matrix=input_matrix).K.diagonal().tolist()
+            model = extract(identification.era.modal, input_matrix=input_matrix)
+            out[name] = model.K.diagonal().tolist()
         except IdentificationError:
             out[name] = None
     return out

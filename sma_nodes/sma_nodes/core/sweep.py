@@ -44,7 +44,10 @@ _CONFIDENCE = 0.95
 
 def _grid(value):
     if not isinstance(value, dict) or not value:
-        raise ValueError(f"expected a non-empty mapping of dotted campaign keys to lists of values, got {value!r}")
+        raise ValueError(
+            "expected a non-empty mapping of dotted campaign keys to lists of values, got "
+            f"{value!r}"
+        )
     for key, values in value.items():
         if not isinstance(values, list) or not values:
             raise ValueError(f"{key}: expected a non-empty list of values, got {values!r}")
@@ -57,9 +60,13 @@ def _grid(value):
 class SweepSettings:
     """The ``sweep:`` section of a sweep file."""
 
-    grid: dict = _key(None, _grid, "dotted campaign keys -> lists of values; the sweep is their product")
+    grid: dict = _key(
+        None, _grid, "dotted campaign keys -> lists of values; the sweep is their product"
+    )
     repeats: int = _key(8, _number(1, integer=True), "independent campaigns per grid point")
-    significance: float = _key(0.01, _number(0, 1, low_open=True, high_open=True), "p below which an element is detected")
+    significance: float = _key(
+        0.01, _number(0, 1, low_open=True, high_open=True), "p below which an element is detected"
+    )
 
 
 def _apply(data: dict, settings: dict) -> dict:
@@ -87,7 +94,7 @@ class Sweep:
 
     @property
     def points(self) -> list:
-        """Settings of every grid point, ``{dotted key: value}``, in file order (last key fastest)."""
+        """Every grid point's settings ``{dotted key: value}``, in file order, last key fastest."""
         grid = self.settings.grid
         return [dict(zip(grid, values)) for values in itertools.product(*grid.values())]
 
@@ -101,8 +108,11 @@ class Sweep:
         return config.replace(trial={"seed": config.trial.seed + repeat})
 
     def to_dict(self) -> dict:
-        return {"grid": {k: list(v) for k, v in self.settings.grid.items()}, "repeats": self.settings.repeats,
-                "significance": self.settings.significance}
+        return {
+            "grid": {k: list(v) for k, v in self.settings.grid.items()},
+            "repeats": self.settings.repeats,
+            "significance": self.settings.significance,
+        }
 
 
 def _point_error(source: str, settings: dict, base: dict):
@@ -128,25 +138,34 @@ def sweep_from_dict(data, source: str = "sweep", force: bool = False) -> Sweep:
         :data:`MAX_CAMPAIGNS` campaigns without ``force``.
     """
     if not isinstance(data, dict) or "sweep" not in data:
-        raise ConfigError(f"{source}: a sweep file needs a sweep: section (grid, repeats, significance)")
+        raise ConfigError(
+            f"{source}: a sweep file needs a sweep: section (grid, repeats, significance)"
+        )
     data = dict(data)
     settings = _section(SweepSettings, data.pop("sweep"), source, "sweep")
     if settings.grid is None:
-        raise ConfigError(f"{source}: sweep.grid: missing; give at least one dotted campaign key with its values")
+        raise ConfigError(
+            f"{source}: sweep.grid: missing; give at least one dotted campaign key with its values"
+        )
     base = config_from_dict(data, source)
     base_dict = base.to_dict()
     for dotted, values in settings.grid.items():
         section_name, _, key = dotted.partition(".")
         if not key or "." in key:
-            raise ConfigError(f"{source}: sweep.grid: {dotted}: expected a campaign key as section.key")
+            raise ConfigError(
+                f"{source}: sweep.grid: {dotted}: expected a campaign key as section.key"
+            )
         for value in values:
             problem = _point_error(source, {dotted: value}, base_dict)
             if problem:
                 raise ConfigError(problem)
     sweep = Sweep(base, settings)
     if sweep.campaigns > MAX_CAMPAIGNS and not force:
-        raise ConfigError(f"{source}: sweep: {len(sweep.points)} points x {settings.repeats} repeats = {sweep.campaigns} "
-                          f"campaigns, more than {MAX_CAMPAIGNS:,}; pass --force to run them")
+        raise ConfigError(
+            f"{source}: sweep: {len(sweep.points)} points x {settings.repeats} repeats = "
+            f"{sweep.campaigns} "
+            f"campaigns, more than {MAX_CAMPAIGNS:,}; pass --force to run them"
+        )
     for point in sweep.points:  # combinations (e.g. damage.spring against structure.dofs)
         problem = _point_error(source, point, base_dict)
         if problem:
@@ -179,7 +198,9 @@ def wilson_interval(successes: int, trials: int, confidence: float = _CONFIDENCE
 
 def _with_infinities(values, healthy, damaged) -> np.ndarray:
     """A document's T (``null`` = infinite) as floats, an infinity signed by the mean difference."""
-    difference = np.mean(np.asarray(healthy, float), axis=0) - np.mean(np.asarray(damaged, float), axis=0)
+    difference = np.mean(np.asarray(healthy, float), axis=0) - np.mean(
+        np.asarray(damaged, float), axis=0
+    )
     finite = np.array([np.nan if v is None else v for v in values], float)
     return np.where(np.isnan(finite), np.copysign(np.inf, difference), finite)
 
@@ -202,13 +223,18 @@ def campaign_detections(document: dict, significance: float) -> dict:
         T_true = _with_infinities(result["T_true"], healthy["K_diag_true"], damaged["K_diag_true"])
         p = np.asarray(result["p"], float)
         errors = [e for e in (healthy["K_error_mean"], damaged["K_error_mean"]) if e is not None]
-        out[case] = {"detected": ((p < significance) & (T > 0)).tolist(), "T": T, "T_true": T_true,
-                     "K_error": float(np.mean(errors)) if errors else None}
+        out[case] = {
+            "detected": ((p < significance) & (T > 0)).tolist(),
+            "T": T,
+            "T_true": T_true,
+            "K_error": float(np.mean(errors)) if errors else None,
+        }
     return out
 
 
 def _moments(rows: np.ndarray):
     """Per-column mean and std (ddof 1; 0 for one row); ``None`` where a value is infinite."""
+
     def plain(values):
         return [float(v) if np.isfinite(v) else None for v in values]
 
@@ -257,8 +283,13 @@ def point_summary(settings: dict, outcomes: list, significance: float) -> dict:
             "T_true_std": true_std,
             "K_error_mean": float(np.mean(k_errors)) if k_errors else None,
         }
-    return {"settings": dict(settings), "repeats": len(done), "failed": len(outcomes) - len(done), "errors": errors,
-            "cases": cases}
+    return {
+        "settings": dict(settings),
+        "repeats": len(done),
+        "failed": len(outcomes) - len(done),
+        "errors": errors,
+        "cases": cases,
+    }
 
 
 def damaged_element(config: dict) -> int:

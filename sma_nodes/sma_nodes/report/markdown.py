@@ -485,19 +485,23 @@ def _cbsi_variants_section(document: dict) -> list:
             T, p = stats["T"][0], stats["p"][0]
             signed = math.inf if T is None else T
             does = "changes significantly" if p < ALPHA else "is unchanged"
-            parts.append(f"{name}{' (used)' if name == used else ''}: K11 {does} (T = {_t(signed)}, p = {_p(p)}, healthy mean "
-                         f"{healthy.mean():.4f} N/m against a true {truth:.4f}, damaged mean change "
-                         f"{_pct((damaged.mean() - healthy.mean()) / healthy.mean())})")
-        missing = [name for name in result["healthy"].get("K_diag_by_cbsi", {}) if name not in variants]
+            change = _pct((damaged.mean() - healthy.mean()) / healthy.mean())
+            label = f"{name} (used)" if name == used else name
+            parts.append(f"{label}: K11 {does} (T = {_t(signed)}, "
+                         f"p = {_p(p)}, healthy mean {healthy.mean():.4f} N/m against a true "
+                         f"{truth:.4f}, damaged mean change {change})")
+        missing = [name for name in result["healthy"].get("K_diag_by_cbsi", {})
+                   if name not in variants]
         if missing:
-            parts.append(f"{_join(missing)}: fewer than two trials per population could be extracted")
+            parts.append(f"{_join(missing)}: fewer than two trials per population were extracted")
         lines.append(f"- **{case_label(case)}**: " + "; ".join(parts) + ".")
     if not lines:
         return []
     return ["## K11 under each CBSI variant", "",
-            "The same ERA model of every trial, turned into M, D, K by the general CBSI (any damping) and by the "
-            "classical normal-mode CBSI (proportional damping assumed). The damage does not act on K11, so a "
-            "significant K11 change is the variant's misreading of the loop's damping.", ""] + lines + [""]
+            "The same ERA model of every trial, turned into M, D, K by the general CBSI (any "
+            "damping) and by the classical normal-mode CBSI (proportional damping assumed). The "
+            "damage does not act on K11, so a significant K11 change is the variant's misreading "
+            "of the loop's damping.", ""] + lines + [""]
 
 
 def _setup_paragraph(document: dict) -> str:

@@ -29,8 +29,15 @@ import numpy as np
 from .figures import _CASE_COLORS, _figure, case_label, save_figure
 from .markdown import IDENTIFICATION_CAPPED, SCATTER_CAPPED, spring_signature
 
-__all__ = ["numeric_keys", "sweep_findings", "sweep_table", "verdict_markdown", "detection_figure",
-           "gain_heatmap_figure", "write_sweep_report"]
+__all__ = [
+    "numeric_keys",
+    "sweep_findings",
+    "sweep_table",
+    "verdict_markdown",
+    "detection_figure",
+    "gain_heatmap_figure",
+    "write_sweep_report",
+]
 
 
 def _element(i: int) -> str:
@@ -47,6 +54,7 @@ def _setting(document: dict, point: dict, dotted: str):
 
 def numeric_keys(document: dict) -> list:
     """Grid keys whose values are all numbers (curves are drawn against these)."""
+
     def numeric(v):
         return isinstance(v, (int, float)) and not isinstance(v, bool)
 
@@ -54,7 +62,7 @@ def numeric_keys(document: dict) -> list:
 
 
 def _points_by(document: dict, keys: list) -> dict:
-    """Points grouped by their values of the grid keys other than ``keys``: ``{other settings: [points]}``."""
+    """Points grouped by their values of the other grid keys: ``{other settings: [points]}``."""
     groups = {}
     for point in document["points"]:
         rest = tuple((k, v) for k, v in point["settings"].items() if k not in keys)
@@ -67,7 +75,10 @@ def _label(settings) -> str:
 
 
 def _dofs(document: dict) -> int:
-    return max((len(r["detection_rate"]) for p in document["points"] for r in p["cases"].values()), default=0)
+    return max(
+        (len(r["detection_rate"]) for p in document["points"] for r in p["cases"].values()),
+        default=0,
+    )
 
 
 def _cases(document: dict) -> list:
@@ -86,7 +97,11 @@ def _limit(T, T_true) -> str:
     if T_true <= 0:
         return "both"
     ratio = T / T_true
-    return "scatter" if ratio >= SCATTER_CAPPED else "identification" if ratio < IDENTIFICATION_CAPPED else "both"
+    return (
+        "scatter"
+        if ratio >= SCATTER_CAPPED
+        else "identification" if ratio < IDENTIFICATION_CAPPED else "both"
+    )
 
 
 def sweep_findings(document: dict) -> dict:
@@ -116,8 +131,15 @@ def sweep_findings(document: dict) -> dict:
         for case, result in point["cases"].items():
             for i in range(dofs):
                 if i not in lowered and result["detection_ci"][i][0] > significance:
-                    false_alarms.append({"settings": point["settings"], "case": case, "element": i,
-                                         "rate": result["detection_rate"][i], "ci": result["detection_ci"][i]})
+                    false_alarms.append(
+                        {
+                            "settings": point["settings"],
+                            "case": case,
+                            "element": i,
+                            "rate": result["detection_rate"][i],
+                            "ci": result["detection_ci"][i],
+                        }
+                    )
         if fraction <= 0 or "open_loop" not in point["cases"]:
             continue
         element = spring - 1
@@ -138,13 +160,24 @@ def sweep_findings(document: dict) -> dict:
                 verdict = "undetected"
             else:
                 verdict = "unclear"
-            comparisons.append({
-                "settings": point["settings"], "case": case, "element": element, "rate": rate, "ci": ci,
-                "open_rate": base_rate, "open_ci": base_ci, "gain": rate - base_rate, "verdict": verdict,
-                "limit": _limit(base["T_mean"][element], base["T_true_mean"][element]),
-                "open_T": base["T_mean"][element], "open_T_true": base["T_true_mean"][element],
-                "T": closed["T_mean"][element], "T_true": closed["T_true_mean"][element],
-            })
+            comparisons.append(
+                {
+                    "settings": point["settings"],
+                    "case": case,
+                    "element": element,
+                    "rate": rate,
+                    "ci": ci,
+                    "open_rate": base_rate,
+                    "open_ci": base_ci,
+                    "gain": rate - base_rate,
+                    "verdict": verdict,
+                    "limit": _limit(base["T_mean"][element], base["T_true_mean"][element]),
+                    "open_T": base["T_mean"][element],
+                    "open_T_true": base["T_true_mean"][element],
+                    "T": closed["T_mean"][element],
+                    "T_true": closed["T_true_mean"][element],
+                }
+            )
     return {"comparisons": comparisons, "false_alarms": false_alarms, "significance": significance}
 
 
@@ -169,12 +202,16 @@ def _table_rows(document: dict):
         if not point["cases"]:
             yield settings, "(all failed)", [], "", "", ""
         for case, result in point["cases"].items():
-            rates = [_rate(r, ci) for r, ci in zip(result["detection_rate"], result["detection_ci"])]
+            rates = [
+                _rate(r, ci) for r, ci in zip(result["detection_rate"], result["detection_ci"])
+            ]
             T = "/".join(_num(v, 1) for v in result["T_mean"])
             T_true = "/".join(_num(v, 1) for v in result["T_true_mean"])
-            error = "n/a" if result["K_error_mean"] is None else f"{100 * result['K_error_mean']:.2f} %"
-            yield settings, f"{case} ({point['repeats']}{', %d failed' % point['failed'] if point['failed'] else ''})", \
-                rates, T, T_true, error
+            error = (
+                "n/a" if result["K_error_mean"] is None else f"{100 * result['K_error_mean']:.2f} %"
+            )
+            failed = f", {point['failed']} failed" if point["failed"] else ""
+            yield settings, f"{case} ({point['repeats']}{failed})", rates, T, T_true, error
             settings = ""
 
 
@@ -183,39 +220,57 @@ def sweep_table(document: dict) -> str:
     dofs = _dofs(document)
     rows = list(_table_rows(document))
     width = max([len("point")] + [len(r[0]) for r in rows])
-    header = f"{'point':<{width}}  {'case (repeats)':<22}" + "".join(f"  {_element(i):<18}" for i in range(dofs))
+    header = f"{'point':<{width}}  {'case (repeats)':<22}" + "".join(
+        f"  {_element(i):<18}" for i in range(dofs)
+    )
     header += f"  {'T mean':<18}  {'T_true mean':<18}  K error"
     lines = [header]
     for settings, case, rates, T, T_true, error in rows:
-        lines.append(f"{settings:<{width}}  {case:<22}" + "".join(f"  {r:<18}" for r in rates)
-                     + f"  {T:<18}  {T_true:<18}  {error}")
+        lines.append(
+            f"{settings:<{width}}  {case:<22}"
+            + "".join(f"  {r:<18}" for r in rates)
+            + f"  {T:<18}  {T_true:<18}  {error}"
+        )
     return "\n".join(lines)
 
 
 def _table_markdown(document: dict) -> list:
     dofs = _dofs(document)
-    lines = ["| point | case (repeats) | " + " | ".join(f"{_element(i)} rate [95 % CI]" for i in range(dofs))
-             + " | T mean | T_true mean | K error |",
-             "|---|---|" + "---:|" * dofs + "---:|---:|---:|"]
+    lines = [
+        "| point | case (repeats) | "
+        + " | ".join(f"{_element(i)} rate [95 % CI]" for i in range(dofs))
+        + " | T mean | T_true mean | K error |",
+        "|---|---|" + "---:|" * dofs + "---:|---:|---:|",
+    ]
     for settings, case, rates, T, T_true, error in _table_rows(document):
-        lines.append(f"| {settings} | {case} | " + " | ".join(rates + [""] * (dofs - len(rates)))
-                     + f" | {T} | {T_true} | {error} |")
+        lines.append(
+            f"| {settings} | {case} | "
+            + " | ".join(rates + [""] * (dofs - len(rates)))
+            + f" | {T} | {T_true} | {error} |"
+        )
     return lines
 
 
 _WHY = {
-    "identification": "identification-limited: T is well below T_true (infinite T_true: a fixed structure), so the "
-                      "larger relative stiffness change SMA makes is what raises T",
-    "scatter": "scatter-capped: open-loop T is already close to T_true, the structures' own scatter sets the ceiling "
-               "and no loop can lift T above it",
+    "identification": "identification-limited: T is well below T_true (infinite T_true: a fixed "
+                      "structure), so the "
+    "larger relative stiffness change SMA makes is what raises T",
+    "scatter": "scatter-capped: open-loop T is already close to T_true, the structures' own "
+               "scatter sets the ceiling "
+    "and no loop can lift T above it",
     "both": "structural scatter and identification error both limit T",
 }
 
 
 def _comparison_text(c: dict) -> str:
-    return (f"{_settings_text(c['settings'])}: {case_label(c['case'])} {_rate(c['rate'], c['ci'])} vs open loop "
-            f"{_rate(c['open_rate'], c['open_ci'])} on {_element(c['element'])} (open-loop T = {_num(c['open_T'])}, "
-            f"T_true = {_num(c['open_T_true'])}; closed-loop T = {_num(c['T'])}, T_true = {_num(c['T_true'])})")
+    return (
+        f"{_settings_text(c['settings'])}: {case_label(c['case'])} {_rate(c['rate'], c['ci'])} vs "
+        "open loop "
+        f"{_rate(c['open_rate'], c['open_ci'])} on {_element(c['element'])} (open-loop T = "
+        f"{_num(c['open_T'])}, "
+        f"T_true = {_num(c['open_T_true'])}; closed-loop T = {_num(c['T'])}, T_true = "
+        f"{_num(c['T_true'])})"
+    )
 
 
 def verdict_markdown(document: dict) -> str:
@@ -224,28 +279,47 @@ def verdict_markdown(document: dict) -> str:
     comparisons = findings["comparisons"]
     lines = ["## Verdict", ""]
     if not comparisons:
-        lines += ["No grid point has both damage and an open-loop case to compare against, so there is no verdict on SMA.", ""]
+        lines += [
+            "No grid point has both damage and an open-loop case to compare against, so there is "
+            "no verdict on SMA.",
+            "",
+        ]
     paying = [c for c in comparisons if c["verdict"] == "pays_off"]
     if paying:
-        lines += [f"**SMA pays off** (the closed-loop detection rate of the damaged spring's element lies above the "
-                  f"open loop's, 95 % Wilson intervals apart) at {len(paying)} of {len(comparisons)} point/case pairs:", ""]
+        lines += [
+            "**SMA pays off** (the closed-loop detection rate of the damaged spring's element "
+            "lies above the "
+            f"open loop's, 95 % Wilson intervals apart) at {len(paying)} of {len(comparisons)} "
+            "point/case pairs:",
+            "",
+        ]
         for limit in ("identification", "both", "scatter"):
             group = [c for c in paying if c["limit"] == limit]
             if group:
-                lines += [f"- where open loop is {_WHY[limit]}:"] + [f"  - {_comparison_text(c)}" for c in group]
+                lines += [f"- where open loop is {_WHY[limit]}:"] + [
+                    f"  - {_comparison_text(c)}" for c in group
+                ]
         lines.append("")
     elif comparisons:
-        lines += [f"**SMA does not pay off anywhere on this grid**: at no point is a closed-loop detection rate "
-                  f"above the open loop's with the Wilson intervals apart ({len(comparisons)} point/case pairs).", ""]
+        lines += [
+            "**SMA does not pay off anywhere on this grid**: at no point is a closed-loop "
+            "detection rate "
+            f"above the open loop's with the Wilson intervals apart ({len(comparisons)} point/case "
+            "pairs).",
+            "",
+        ]
     rest = [c for c in comparisons if c["verdict"] != "pays_off"]
     if rest:
         lines += ["**Where it does not pay off, and why:**", ""]
         reasons = {
-            "saturated": "open loop already detects the damage in every repeat, so there is nothing to gain",
-            "undetected": "neither loop detects the damage in any repeat: it is below what this test length, noise "
-                          "and scatter resolve",
+            "saturated": "open loop already detects the damage in every repeat, so there is "
+                         "nothing to gain",
+            "undetected": "neither loop detects the damage in any repeat: it is below what this "
+                          "test length, noise "
+            "and scatter resolve",
             "worse": "the closed loop detects it *less* often than the open loop",
-            "unclear": "the Wilson intervals overlap: this many repeats do not resolve the difference",
+            "unclear": "the Wilson intervals overlap: this many repeats do not resolve the "
+                       "difference",
         }
         for verdict, reason in reasons.items():
             group = [c for c in rest if c["verdict"] == verdict]
@@ -259,17 +333,34 @@ def verdict_markdown(document: dict) -> str:
     alarms = findings["false_alarms"]
     significance = findings["significance"]
     if alarms:
-        lines += [f"**False alarms**: {len(alarms)} element(s) that the damage does not lower are detected more often "
-                  f"than the significance level {significance} allows (lower Wilson bound above it):", ""]
-        lines += [f"- {_settings_text(a['settings'])}: {case_label(a['case'])} {_element(a['element'])} "
-                  f"{_rate(a['rate'], a['ci'])}" for a in alarms]
+        lines += [
+            f"**False alarms**: {len(alarms)} element(s) that the damage does not lower are "
+            "detected more often "
+            f"than the significance level {significance} allows (lower Wilson bound above it):",
+            "",
+        ]
+        lines += [
+            f"- {_settings_text(a['settings'])}: {case_label(a['case'])} {_element(a['element'])} "
+            f"{_rate(a['rate'], a['ci'])}"
+            for a in alarms
+        ]
     else:
-        lines += [f"**False alarms**: none beyond chance. Every element the damage does not lower (every element at "
-                  f"damage.fraction 0) has a Wilson interval reaching down to the significance level {significance}."]
-    lines += ["", f"*Rules:* detected = p < {significance} and T > 0 in a campaign; the rate is over the repeats of a point. "
-              f"Pays off = closed-loop interval entirely above the open loop's on K_ss of the damaged spring s. "
-              f"Open-loop T/T_true >= {SCATTER_CAPPED}: scatter-capped; < {IDENTIFICATION_CAPPED} or T_true infinite: "
-              "identification-limited."]
+        lines += [
+            "**False alarms**: none beyond chance. Every element the damage does not lower (every "
+            "element at "
+            "damage.fraction 0) has a Wilson interval reaching down to the significance level "
+            f"{significance}."
+        ]
+    lines += [
+        "",
+        f"*Rules:* detected = p < {significance} and T > 0 in a campaign; the rate is over the "
+        "repeats of a point. "
+        "Pays off = closed-loop interval entirely above the open loop's on K_ss of the damaged "
+        "spring s. "
+        f"Open-loop T/T_true >= {SCATTER_CAPPED}: scatter-capped; < {IDENTIFICATION_CAPPED} or "
+        "T_true infinite: "
+        "identification-limited.",
+    ]
     return "\n".join(lines)
 
 
@@ -277,7 +368,8 @@ def verdict_markdown(document: dict) -> str:
 
 
 def detection_figure(document: dict, key: str):
-    """Detection rate against the numeric grid key ``key``: a column per ``K_ii``, a row per other setting."""
+    """Detection rate against the numeric grid key ``key``: a column per ``K_ii``, a row per
+    combination of the other grid keys."""
     import matplotlib
 
     from .figures import _STYLE
@@ -305,10 +397,24 @@ def detection_figure(document: dict, key: str):
                     color = _CASE_COLORS.get(case, f"C{c}")
                     ax.fill_between(xs, ci[:, 0], ci[:, 1], color=color, alpha=0.12, lw=0)
                     dodge = (c - (len(cases) - 1) / 2) * 0.08 * spacing  # intervals side by side
-                    ax.errorbar(xs + dodge, rate, yerr=[rate - ci[:, 0], ci[:, 1] - rate], color=color, marker="o", ms=4,
-                                capsize=3, lw=1.4, label=case_label(case) if row == 0 and i == 0 else None)
-                ax.axhline(significance, color="0.4", ls=":", lw=0.9,
-                           label=f"significance {significance}" if row == 0 and i == 0 else None)
+                    ax.errorbar(
+                        xs + dodge,
+                        rate,
+                        yerr=[rate - ci[:, 0], ci[:, 1] - rate],
+                        color=color,
+                        marker="o",
+                        ms=4,
+                        capsize=3,
+                        lw=1.4,
+                        label=case_label(case) if row == 0 and i == 0 else None,
+                    )
+                ax.axhline(
+                    significance,
+                    color="0.4",
+                    ls=":",
+                    lw=0.9,
+                    label=f"significance {significance}" if row == 0 and i == 0 else None,
+                )
                 ax.set_ylim(-0.04, 1.04)
                 ax.set_xticks(x)
                 ax.grid(True, alpha=0.25)
@@ -319,7 +425,10 @@ def detection_figure(document: dict, key: str):
                 if i == 0:
                     ax.set_ylabel(f"detection rate\n({_label(rest)})" if rest else "detection rate")
         fig.legend(loc="outside lower center", ncol=len(cases) + 1, frameon=False)
-        fig.suptitle(f"Detection rate against {key} (95 % Wilson intervals, p < {significance} and T > 0)", fontsize=12)
+        fig.suptitle(
+            f"Detection rate against {key} (95 % Wilson intervals, p < {significance} and T > 0)",
+            fontsize=12,
+        )
     return fig
 
 
@@ -331,7 +440,10 @@ def _heat_keys(document: dict) -> list:
 
 
 def gain_heatmap_figure(document: dict):
-    """Closed-loop minus open-loop detection rate on ``K_ss`` over two grid keys, a panel per closed-loop case."""
+    """Closed-loop minus open-loop detection rate on ``K_ss`` over two grid keys.
+
+    A panel per closed-loop case, a panel row per combination of any further grid keys.
+    """
     import matplotlib
 
     from .figures import _STYLE
@@ -343,7 +455,10 @@ def gain_heatmap_figure(document: dict):
     x_key, y_key = keys[0], (keys[1] if len(keys) > 1 else None)
     y_values = values[y_key] if y_key else [None]
     with matplotlib.rc_context(_STYLE):
-        fig = _figure(max(4.8, 1.0 * len(values[x_key]) + 2.2) * len(closed), 1.0 * len(y_values) * len(groups) + 2.4)
+        fig = _figure(
+            max(4.8, 1.0 * len(values[x_key]) + 2.2) * len(closed),
+            1.0 * len(y_values) * len(groups) + 2.4,
+        )
         axes = fig.subplots(len(groups), len(closed), squeeze=False)
         image = None
         for row, (rest, points) in enumerate(groups.items()):
@@ -356,18 +471,29 @@ def gain_heatmap_figure(document: dict):
                     element = _setting(document, point, "damage.spring") - 1
                     xi = values[x_key].index(point["settings"][x_key])
                     yi = y_values.index(point["settings"][y_key]) if y_key else 0
-                    gain[yi, xi] = (point["cases"][case]["detection_rate"][element]
-                                    - point["cases"]["open_loop"]["detection_rate"][element])
+                    gain[yi, xi] = (
+                        point["cases"][case]["detection_rate"][element]
+                        - point["cases"]["open_loop"]["detection_rate"][element]
+                    )
                 image = ax.imshow(gain, cmap="RdBu", vmin=-1, vmax=1, aspect="auto", origin="lower")
                 for (yi, xi), v in np.ndenumerate(gain):
-                    ax.text(xi, yi, "n/a" if math.isnan(v) else f"{v:+.2f}", ha="center", va="center", fontsize=8.5,
-                            color="white" if abs(v) > 0.6 else "black")
+                    ax.text(
+                        xi,
+                        yi,
+                        "n/a" if math.isnan(v) else f"{v:+.2f}",
+                        ha="center",
+                        va="center",
+                        fontsize=8.5,
+                        color="white" if abs(v) > 0.6 else "black",
+                    )
                 ax.set_xticks(range(len(values[x_key])), [str(v) for v in values[x_key]])
                 ax.set_yticks(range(len(y_values)), [str(v) for v in y_values] if y_key else [""])
                 ax.set_xlabel(x_key)
                 if y_key:
                     ax.set_ylabel(y_key)
-                ax.set_title(f"{case_label(case)} \u2212 open loop" + (f"\n({_label(rest)})" if rest else ""))
+                ax.set_title(
+                    f"{case_label(case)} \u2212 open loop" + (f"\n({_label(rest)})" if rest else "")
+                )
         if image is not None:
             fig.colorbar(image, ax=axes, label="gain in K_ss detection rate", shrink=0.9)
         fig.suptitle("Where SMA pays off: detection-rate gain over open loop", fontsize=12)
@@ -378,11 +504,16 @@ def _setup_text(document: dict) -> str:
     c, sweep = document["config"], document["sweep"]
     grid = "; ".join(f"{k} in {v}" for k, v in sweep["grid"].items())
     points = len(document["points"])
-    return (f"Sweep of {points} grid points x {sweep['repeats']} repeats = {points * sweep['repeats']} campaigns ({grid}). "
-            f"Base campaign: {c['structure']['dofs']}-DOF chain, {c['trial']['trials']} trials of {c['trial']['samples']} "
-            f"samples per population, damage on spring {c['damage']['spring']}, cases {', '.join(c['control']['cases'])}, "
-            f"CBSI {c['identification']['cbsi']}. Repeat r uses seed {c['trial']['seed']} + r; "
-            f"detected = p < {sweep['significance']} and T > 0.")
+    return (
+        f"Sweep of {points} grid points x {sweep['repeats']} repeats = {points * sweep['repeats']} "
+        f"campaigns ({grid}). "
+        f"Base campaign: {c['structure']['dofs']}-DOF chain, {c['trial']['trials']} trials of "
+        f"{c['trial']['samples']} "
+        f"samples per population, damage on spring {c['damage']['spring']}, cases "
+        f"{', '.join(c['control']['cases'])}, "
+        f"CBSI {c['identification']['cbsi']}. Repeat r uses seed {c['trial']['seed']} + r; "
+        f"detected = p < {sweep['significance']} and T > 0."
+    )
 
 
 def write_sweep_report(document: dict, out_dir) -> dict:
@@ -399,27 +530,48 @@ def write_sweep_report(document: dict, out_dir) -> dict:
     files = {}
     if any(p["cases"] for p in document["points"]):
         for key in numeric_keys(document):
-            files[f"detection_{key}"] = save_figure(detection_figure(document, key), out_dir / f"detection_{key}.png")
+            files[f"detection_{key}"] = save_figure(
+                detection_figure(document, key), out_dir / f"detection_{key}.png"
+            )
         cases = _cases(document)
         if "open_loop" in cases and len(cases) > 1:
-            files["gain_heatmap"] = save_figure(gain_heatmap_figure(document), out_dir / "gain_heatmap.png")
-    lines = ["# SMA damage identification: detection-power sweep", "", _setup_text(document), "",
-             verdict_markdown(document), "", "## Detection rates", "",
-             "Detection rate over the repeats with its 95 % Wilson interval, per diagonal element; T and T_true: means "
-             "over the repeats per element (inf: no spread, a fixed structure); K error: mean identification error "
-             "||K_id - K_true|| / ||K_true||.", ""]
+            files["gain_heatmap"] = save_figure(
+                gain_heatmap_figure(document), out_dir / "gain_heatmap.png"
+            )
+    lines = [
+        "# SMA damage identification: detection-power sweep",
+        "",
+        _setup_text(document),
+        "",
+        verdict_markdown(document),
+        "",
+        "## Detection rates",
+        "",
+        "Detection rate over the repeats with its 95 % Wilson interval, per diagonal element; T "
+        "and T_true: means "
+        "over the repeats per element (inf: no spread, a fixed structure); K error: mean "
+        "identification error "
+        "||K_id - K_true|| / ||K_true||.",
+        "",
+    ]
     lines += _table_markdown(document) + [""]
     failed = [p for p in document["points"] if p["failed"]]
     if failed:
         lines += ["Failed campaigns (left out of the rates):", ""]
-        lines += [f"- {_settings_text(p['settings'])}: {p['failed']} ({'; '.join(p['errors'])})" for p in failed] + [""]
+        lines += [
+            f"- {_settings_text(p['settings'])}: {p['failed']} ({'; '.join(p['errors'])})"
+            for p in failed
+        ] + [""]
     if files:
         lines += ["## Figures", ""]
         for key, path in files.items():
-            title = "Gain over open loop" if key == "gain_heatmap" else f"Detection rate against {key.removeprefix('detection_')}"
+            title = (
+                "Gain over open loop"
+                if key == "gain_heatmap"
+                else f"Detection rate against {key.removeprefix('detection_')}"
+            )
             lines += [f"### {title}", "", f"![{title}]({path.name})", ""]
     report = out_dir / "report.md"
     report.write_text("\n".join(lines).rstrip() + "\n")
     files["report"] = report
     return files
-
