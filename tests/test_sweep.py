@@ -136,3 +136,11 @@ def test_bad_sweep_files_exit_2_with_one_line_before_any_work(tmp_path, capsys, 
         len(err) == 1 and err[0].startswith(f"sma-rig: error: {path}: ") and message in err[0]
     ), err
     assert not out.exists()
+
+
+def test_an_unreachable_scheduler_is_one_line_and_exit_2(tmp_path, capsys):
+    path = tmp_path / "sweep.yaml"
+    path.write_text("trial: {samples: 800, trials: 3}\nsweep: {grid: {damage.fraction: [0.01]}, repeats: 1}\n")
+    assert main(["sweep", "--config", str(path), "--out", str(tmp_path / "out"), "--scheduler", "nowhere://x"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err[-1].startswith("sma-rig: error: cannot reach the Dask scheduler at nowhere://x"), err

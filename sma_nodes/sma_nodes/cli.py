@@ -113,7 +113,7 @@ def _identify(args) -> int:
 
 def _sweep(args) -> int:
     from .core.sweep import load_sweep
-    from .report.sweep import sweep_table, write_sweep_report
+    from .report.sweep import sweep_table, verdict_markdown, write_sweep_report
     from .sweep import SweepProgress, run_sweep
 
     sweep = load_sweep(args.config, force=args.force)
@@ -129,6 +129,7 @@ def _sweep(args) -> int:
     run = document.pop("run")
     report = write_sweep_report(document, out / "report")["report"]
     print(sweep_table(document))
+    print("\n" + verdict_markdown(document))
     print(f"\n{run['computed']} campaign(s) run, {run['loaded']} resumed from {out / 'campaigns'}; "
           f"wall time {time.monotonic() - start:.1f} s; results in {out / 'sweep.json'}; "
           f"report in {report}")

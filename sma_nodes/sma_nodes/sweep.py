@@ -94,7 +94,7 @@ def _dask(tasks, address: str):
 
     try:
         client = Client(address, timeout="10s")
-    except OSError as exc:
+    except (OSError, ValueError) as exc:  # unreachable, or not an address
         raise SmaError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
     futures = {
         client.submit(run_sweep_campaign, config_dict, pure=False): index
