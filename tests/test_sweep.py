@@ -80,6 +80,8 @@ def test_an_interrupted_sweep_resumes_without_redoing_a_campaign(tmp_path, pool_
     assert document["run"] == {"computed": CAMPAIGNS - 2, "loaded": 2}
     assert {path: path.stat().st_mtime_ns for path in stored} == before
     assert json.loads((tmp_path / "sweep.json").read_text()) == pool_run[1]
+    again = run_sweep(sweep_from_dict(SMALL), tmp_path, jobs=2)
+    assert again["run"] == {"computed": 0, "loaded": CAMPAIGNS}
 
 
 def test_dask_local_cluster_gives_the_process_pool_numbers(tmp_path, pool_run):

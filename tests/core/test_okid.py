@@ -49,3 +49,10 @@ def test_an_unexcited_system_is_refused():
     u = np.zeros((500, 2))
     with pytest.raises(IdentificationError, match="rank deficient"):
         okid(u, np.zeros((500, 2)), observer_order=3, count=10)
+
+
+def test_a_diverged_response_is_an_identification_error(rng):
+    u = rng.standard_normal((500, 2))
+    y = np.outer(1.5 ** np.arange(500), [1.0, -1.0]) * 1e100  # finite, but its squares overflow
+    with pytest.raises(IdentificationError, match="response diverged"):
+        okid(u, y, observer_order=3, count=10)

@@ -60,7 +60,8 @@ def observer_markov(u, y, order: int):
     Raises
     ------
     IdentificationError
-        If there are too few samples for the unknowns, or the regression is singular.
+        If there are too few samples for the unknowns, the regression is singular, or the
+        record is so large (a diverged response) that it overflows.
     """
     u, y = check_io(u, y)
     L, r = u.shape
@@ -75,7 +76,10 @@ def observer_markov(u, y, order: int):
         )
     v = np.hstack([u, y])
     regressor = np.hstack([u[order:]] + [v[order - i : L - i] for i in range(1, order + 1)])
-    gram = regressor.T @ regressor
+    with np.errstate(over="ignore"):
+        gram = regressor.T @ regressor
+    if not np.all(np.isfinite(gram)):
+        raise IdentificationError("the record overflows the OKID regression: the response diverged")
     # Only the input columns must be persistently exciting: noise-free outputs
     # make the output columns dependent (the observer is then not unique, the
     # system Markov parameters still are).
