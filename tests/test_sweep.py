@@ -142,7 +142,61 @@ def test_bad_sweep_files_exit_2_with_one_line_before_any_work(tmp_path, capsys, 
 
 def test_an_unreachable_scheduler_is_one_line_and_exit_2(tmp_path, capsys):
     path = tmp_path / "sweep.yaml"
-    path.write_text("trial: {samples: 800, trials: 3}\nsweep: {grid: {damage.fraction: [0.01]}, repeats: 1}\n")
-    assert main(["sweep", "--config", str(path), "--out", str(tmp_path / "out"), "--scheduler", "nowhere://x"]) == 2
+    path.write_text(
+        "trial: {samples: 800, trials: 3}\nsweep: {grid: {damage.fraction: [0.01]}, repeats: 1}\n"
+    )
+    assert (
+        main(
+            [
+                "sweep",
+                "--config",
+                str(path),
+                "--out",
+                str(tmp_path / "out"),
+                "--scheduler",
+                "nowhere://x",
+            ]
+        )
+        == 2
+    )
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("sma-rig: error: cannot reach the Dask scheduler at nowhere://x"), err
+
+
+def test_the_report_handles_three_grid_keys_with_list_and_text_values(tmp_path):
+    import numpy as np
+
+    from sma_nodes.core.sweep import point_summary
+
+    grid = {
+        "damage.fraction": [0.0, 0.01],
+        "identification.cbsi": ["general", "normal_mode"],
+        "structure.stiffness": [10.0, [10.0, 10.0, 12.0]],
+    }
+    sweep = sweep_from_dict(
+        {"trial": {"samples": 800, "trials": 3}, "sweep": {"grid": grid, "repeats": 2}}
+    )
+    points = []
+    for point in sweep.points:
+        hit = point["damage.fraction"] > 0
+
+        def outcome(boost):
+            return {
+                "detected": [False, hit and boost, hit],
+                "T": np.array([0.1, 2.0 + boost, 5.0]),
+                "T_true": np.array([0.0, np.inf, np.inf]),
+                "K_error": 0.01,
+            }
+
+        outcomes = [{"open_loop": outcome(False), "full_state": outcome(True)}] * 2
+        points.append(point_summary(point, outcomes, 0.01))
+    document = {
+        "config": {**sweep.base.to_dict(), "control": {"cases": ["open_loop", "full_state"]}},
+        "sweep": sweep.to_dict(),
+        "points": points,
+    }
+    files = write_sweep_report(document, tmp_path)
+    assert set(files) == {"detection_damage.fraction", "gain_heatmap", "report"}
+    text = files["report"].read_text()
+    assert "structure.stiffness = [10.0, 10.0, 12.0]" in text
+    assert len(list(tmp_path.glob("*.png"))) == 2

@@ -150,7 +150,7 @@ def sweep_from_dict(data, source: str = "sweep", force: bool = False) -> Sweep:
     base = config_from_dict(data, source)
     base_dict = base.to_dict()
     for dotted, values in settings.grid.items():
-        section_name, _, key = dotted.partition(".")
+        key = dotted.partition(".")[2]
         if not key or "." in key:
             raise ConfigError(
                 f"{source}: sweep.grid: {dotted}: expected a campaign key as section.key"
@@ -163,8 +163,7 @@ def sweep_from_dict(data, source: str = "sweep", force: bool = False) -> Sweep:
     if sweep.campaigns > MAX_CAMPAIGNS and not force:
         raise ConfigError(
             f"{source}: sweep: {len(sweep.points)} points x {settings.repeats} repeats = "
-            f"{sweep.campaigns} "
-            f"campaigns, more than {MAX_CAMPAIGNS:,}; pass --force to run them"
+            f"{sweep.campaigns} campaigns, more than {MAX_CAMPAIGNS:,}; pass --force to run them"
         )
     for point in sweep.points:  # combinations (e.g. damage.spring against structure.dofs)
         problem = _point_error(source, point, base_dict)

@@ -61,13 +61,13 @@ def numeric_keys(document: dict) -> list:
     return [k for k, values in document["sweep"]["grid"].items() if all(numeric(v) for v in values)]
 
 
-def _points_by(document: dict, keys: list) -> dict:
-    """Points grouped by their values of the other grid keys: ``{other settings: [points]}``."""
+def _points_by(document: dict, keys: list) -> list:
+    """Points grouped by their values of the other grid keys: ``[(other settings, [points])]``."""
     groups = {}
     for point in document["points"]:
         rest = tuple((k, v) for k, v in point["settings"].items() if k not in keys)
-        groups.setdefault(rest, []).append(point)
-    return groups
+        groups.setdefault(repr(rest), (rest, []))[1].append(point)  # repr: values may be lists
+    return list(groups.values())
 
 
 def _label(settings) -> str:
@@ -381,7 +381,7 @@ def detection_figure(document: dict, key: str):
     with matplotlib.rc_context(_STYLE):
         fig = _figure(3.6 * dofs + 1.0, 2.9 * len(groups) + 0.8)
         axes = fig.subplots(len(groups), dofs, squeeze=False, sharex=True, sharey=True)
-        for row, (rest, points) in enumerate(groups.items()):
+        for row, (rest, points) in enumerate(groups):
             points = sorted(points, key=lambda p: p["settings"][key])
             x = np.array([p["settings"][key] for p in points], float)
             spacing = np.diff(np.unique(x)).min() if np.unique(x).size > 1 else 1.0
@@ -461,7 +461,7 @@ def gain_heatmap_figure(document: dict):
         )
         axes = fig.subplots(len(groups), len(closed), squeeze=False)
         image = None
-        for row, (rest, points) in enumerate(groups.items()):
+        for row, (rest, points) in enumerate(groups):
             for col, case in enumerate(closed):
                 ax = axes[row][col]
                 gain = np.full((len(y_values), len(values[x_key])), np.nan)
