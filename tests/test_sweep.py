@@ -190,8 +190,9 @@ def test_the_report_handles_three_grid_keys_with_list_and_text_values(tmp_path):
 
         outcomes = [{"open_loop": outcome(False), "full_state": outcome(True)}] * 2
         points.append(point_summary(point, outcomes, 0.01))
+    config = sweep.base.replace(control={"cases": ["open_loop", "full_state"]}).to_dict()
     document = {
-        "config": {**sweep.base.to_dict(), "control": {"cases": ["open_loop", "full_state"]}},
+        "config": config,
         "sweep": sweep.to_dict(),
         "points": points,
     }

@@ -25,9 +25,11 @@ import math
 from pathlib import Path
 
 import numpy as np
+from scipy import stats as _stats
 
+from ..core.sweep import wilson_interval
 from .figures import _CASE_COLORS, _figure, case_label, save_figure
-from .markdown import IDENTIFICATION_CAPPED, SCATTER_CAPPED, spring_signature
+from .markdown import IDENTIFICATION_CAPPED, LARGE_K_ERROR, SCATTER_CAPPED, spring_signature
 
 __all__ = [
     "numeric_keys",
@@ -116,11 +118,15 @@ def sweep_findings(document: dict) -> dict:
         ``worse``, ``saturated``, ``undetected`` or ``unclear``), ``limit``
         (see :func:`_limit`) and the open-loop ``T``/``T_true`` means;
         ``false_alarms``: elements the damage does not lower (every element
-        at fraction 0) whose interval lies above the significance level.
+        at fraction 0) whose interval lies above the significance level;
+        ``chance_alarms``: how many of those to expect by chance alone over
+        all the elements tested (a detection needs p < significance on the
+        side T > 0, so its chance per campaign is half the significance).
     """
     significance = document["sweep"]["significance"]
     cases = _cases(document)
     comparisons, false_alarms = [], []
+    chance = 0.0
     for point in document["points"]:
         if not point["cases"]:
             continue
@@ -128,9 +134,13 @@ def sweep_findings(document: dict) -> dict:
         fraction = _setting(document, point, "damage.fraction")
         spring = _setting(document, point, "damage.spring")
         lowered = set(spring_signature(spring, dofs)) if fraction > 0 else set()
+        flagged = _flagged_from(point["repeats"], significance)
         for case, result in point["cases"].items():
             for i in range(dofs):
-                if i not in lowered and result["detection_ci"][i][0] > significance:
+                if i in lowered:
+                    continue
+                chance += float(_stats.binom.sf(flagged - 1, point["repeats"], significance / 2))
+                if result["detection_ci"][i][0] > significance:
                     false_alarms.append(
                         {
                             "settings": point["settings"],
@@ -152,6 +162,8 @@ def sweep_findings(document: dict) -> dict:
             ci, base_ci = closed["detection_ci"][element], base["detection_ci"][element]
             if ci[0] > base_ci[1]:
                 verdict = "pays_off"
+            elif (closed["K_error_mean"] or 0) > LARGE_K_ERROR:
+                verdict = "breakdown"
             elif ci[1] < base_ci[0]:
                 verdict = "worse"
             elif rate == base_rate == 1:
@@ -170,6 +182,7 @@ def sweep_findings(document: dict) -> dict:
                     "open_rate": base_rate,
                     "open_ci": base_ci,
                     "gain": rate - base_rate,
+                    "K_error": closed["K_error_mean"],
                     "verdict": verdict,
                     "limit": _limit(base["T_mean"][element], base["T_true_mean"][element]),
                     "open_T": base["T_mean"][element],
@@ -178,7 +191,14 @@ def sweep_findings(document: dict) -> dict:
                     "T_true": closed["T_true_mean"][element],
                 }
             )
-    return {"comparisons": comparisons, "false_alarms": false_alarms, "significance": significance}
+    return {"comparisons": comparisons, "false_alarms": false_alarms, "chance_alarms": chance,
+            "significance": significance}
+
+
+def _flagged_from(repeats: int, significance: float) -> int:
+    """Fewest detections of ``repeats`` whose Wilson interval lies above ``significance``."""
+    return next((k for k in range(repeats + 1) if wilson_interval(k, repeats)[0] > significance),
+                repeats + 1)
 
 
 # --------------------------------------------------------------------------- text
@@ -196,6 +216,13 @@ def _settings_text(settings: dict) -> str:
     return ", ".join(f"{k} = {v}" for k, v in settings.items())
 
 
+def _error_text(error) -> str:
+    """A mean relative K error in percent; an outlier's absurd one in scientific notation."""
+    if error is None:
+        return "n/a"
+    return f"{100 * error:.2f} %" if error < 1 else f"{100 * error:.1e} %"
+
+
 def _table_rows(document: dict):
     for point in document["points"]:
         settings = _settings_text(point["settings"])
@@ -207,9 +234,7 @@ def _table_rows(document: dict):
             ]
             T = "/".join(_num(v, 1) for v in result["T_mean"])
             T_true = "/".join(_num(v, 1) for v in result["T_true_mean"])
-            error = (
-                "n/a" if result["K_error_mean"] is None else f"{100 * result['K_error_mean']:.2f} %"
-            )
+            error = _error_text(result["K_error_mean"])
             failed = f", {point['failed']} failed" if point["failed"] else ""
             yield settings, f"{case} ({point['repeats']}{failed})", rates, T, T_true, error
             settings = ""
@@ -263,104 +288,95 @@ _WHY = {
 
 
 def _comparison_text(c: dict) -> str:
+    factor = ""
+    if c["T"] is not None and c["open_T"] is not None and c["open_T"] > 0:
+        factor = f", x{c['T'] / c['open_T']:.1f}"
     return (
         f"{_settings_text(c['settings'])}: {case_label(c['case'])} {_rate(c['rate'], c['ci'])} vs "
-        "open loop "
-        f"{_rate(c['open_rate'], c['open_ci'])} on {_element(c['element'])} (open-loop T = "
-        f"{_num(c['open_T'])}, "
-        f"T_true = {_num(c['open_T_true'])}; closed-loop T = {_num(c['T'])}, T_true = "
-        f"{_num(c['T_true'])})"
+        f"open loop {_rate(c['open_rate'], c['open_ci'])} on {_element(c['element'])} "
+        f"(T = {_num(c['T'])} vs {_num(c['open_T'])}{factor}; "
+        f"T_true = {_num(c['T_true'])} vs {_num(c['open_T_true'])})"
     )
+
+
+_REASONS = {
+    "saturated": "open loop already detects the damage in every repeat, so there is nothing to "
+    "gain in detection (SMA's larger T is a margin only)",
+    "undetected": "neither loop detects the damage in any repeat: it is below what this test "
+    "length, noise and scatter resolve",
+    "breakdown": "the closed loop's identification breaks down (mean K error above "
+    f"{100 * LARGE_K_ERROR:g} % of ||K_true||), so its rate means nothing: a damage near the "
+    "stiffness fraction SMA leaves (gamma = {gamma}) can leave a true loop without static "
+    "stiffness",
+    "worse": "the closed loop detects it *less* often than the open loop",
+    "unclear": "the Wilson intervals overlap: this many repeats do not resolve the difference",
+}
+
+
+def _verdict_groups(rest: list, gamma) -> list:
+    lines = []
+    for verdict, reason in _REASONS.items():
+        reason = reason.replace("{gamma}", str(gamma))
+        group = [c for c in rest if c["verdict"] == verdict]
+        if not group:
+            continue
+        if verdict == "breakdown":
+            errors = ", ".join(_error_text(c["K_error"]) for c in group)
+            why = f"mean K error {errors}"
+        else:
+            limits = sorted({c["limit"] for c in group})
+            why = "open loop there: " + "; ".join(_WHY[k] for k in limits)
+        lines += [f"- {reason} ({len(group)} pair(s); {why}):"]
+        lines += [f"  - {_comparison_text(c)}" for c in group]
+    return lines
 
 
 def verdict_markdown(document: dict) -> str:
     """The ``## Verdict`` section of the sweep report, generated from :func:`sweep_findings`."""
     findings = sweep_findings(document)
-    comparisons = findings["comparisons"]
+    comparisons, significance = findings["comparisons"], findings["significance"]
     lines = ["## Verdict", ""]
-    if not comparisons:
-        lines += [
-            "No grid point has both damage and an open-loop case to compare against, so there is "
-            "no verdict on SMA.",
-            "",
-        ]
     paying = [c for c in comparisons if c["verdict"] == "pays_off"]
-    if paying:
-        lines += [
-            "**SMA pays off** (the closed-loop detection rate of the damaged spring's element "
-            "lies above the "
-            f"open loop's, 95 % Wilson intervals apart) at {len(paying)} of {len(comparisons)} "
-            "point/case pairs:",
-            "",
-        ]
+    if not comparisons:
+        lines += ["No grid point has both damage and an open-loop case to compare against, so "
+                  "there is no verdict on SMA.", ""]
+    elif paying:
+        lines += [f"**SMA pays off** at {len(paying)} of {len(comparisons)} point/case pairs: the "
+                  "closed-loop detection rate of the damaged spring's element K_ss lies above the "
+                  "open loop's, the 95 % Wilson intervals apart.", ""]
         for limit in ("identification", "both", "scatter"):
             group = [c for c in paying if c["limit"] == limit]
             if group:
-                lines += [f"- where open loop is {_WHY[limit]}:"] + [
-                    f"  - {_comparison_text(c)}" for c in group
-                ]
+                lines += [f"- where open loop is {_WHY[limit]}:"]
+                lines += [f"  - {_comparison_text(c)}" for c in group]
         lines.append("")
-    elif comparisons:
-        lines += [
-            "**SMA does not pay off anywhere on this grid**: at no point is a closed-loop "
-            "detection rate "
-            f"above the open loop's with the Wilson intervals apart ({len(comparisons)} point/case "
-            "pairs).",
-            "",
-        ]
+    else:
+        lines += ["**SMA does not pay off anywhere on this grid**: at no point is a closed-loop "
+                  "detection rate above the open loop's with the Wilson intervals apart "
+                  f"({len(comparisons)} point/case pairs).", ""]
     rest = [c for c in comparisons if c["verdict"] != "pays_off"]
     if rest:
-        lines += ["**Where it does not pay off, and why:**", ""]
-        reasons = {
-            "saturated": "open loop already detects the damage in every repeat, so there is "
-                         "nothing to gain",
-            "undetected": "neither loop detects the damage in any repeat: it is below what this "
-                          "test length, noise "
-            "and scatter resolve",
-            "worse": "the closed loop detects it *less* often than the open loop",
-            "unclear": "the Wilson intervals overlap: this many repeats do not resolve the "
-                       "difference",
-        }
-        for verdict, reason in reasons.items():
-            group = [c for c in rest if c["verdict"] == verdict]
-            if not group:
-                continue
-            limits = sorted({c["limit"] for c in group})
-            why = "; ".join(_WHY[limit] for limit in limits)
-            lines += [f"- {reason} ({len(group)} pair(s); open loop there: {why}):"]
-            lines += [f"  - {_comparison_text(c)}" for c in group]
-        lines.append("")
+        lines += ["**Where it does not pay off, and why** (T and T_true: closed loop vs open loop, "
+                  "means over the repeats; xN: the closed loop's T over the open loop's):", ""]
+        gamma = document["config"]["control"]["target_stiffness_fraction"]
+        lines += _verdict_groups(rest, gamma) + [""]
     alarms = findings["false_alarms"]
-    significance = findings["significance"]
+    chance = f"about {findings['chance_alarms']:.2g} such flags are expected by chance alone"
     if alarms:
-        lines += [
-            f"**False alarms**: {len(alarms)} element(s) that the damage does not lower are "
-            "detected more often "
-            f"than the significance level {significance} allows (lower Wilson bound above it):",
-            "",
-        ]
-        lines += [
-            f"- {_settings_text(a['settings'])}: {case_label(a['case'])} {_element(a['element'])} "
-            f"{_rate(a['rate'], a['ci'])}"
-            for a in alarms
-        ]
+        lines += [f"**False alarms**: {len(alarms)} element(s) that the damage does not lower are "
+                  f"detected more often than the significance level {significance} allows (lower "
+                  f"Wilson bound above it); over all the elements tested {chance}:", ""]
+        lines += [f"- {_settings_text(a['settings'])}: {case_label(a['case'])} "
+                  f"{_element(a['element'])} {_rate(a['rate'], a['ci'])}" for a in alarms]
     else:
-        lines += [
-            "**False alarms**: none beyond chance. Every element the damage does not lower (every "
-            "element at "
-            "damage.fraction 0) has a Wilson interval reaching down to the significance level "
-            f"{significance}."
-        ]
-    lines += [
-        "",
-        f"*Rules:* detected = p < {significance} and T > 0 in a campaign; the rate is over the "
-        "repeats of a point. "
-        "Pays off = closed-loop interval entirely above the open loop's on K_ss of the damaged "
-        "spring s. "
-        f"Open-loop T/T_true >= {SCATTER_CAPPED}: scatter-capped; < {IDENTIFICATION_CAPPED} or "
-        "T_true infinite: "
-        "identification-limited.",
-    ]
+        lines += ["**False alarms**: none. Every element the damage does not lower (every element "
+                  "at damage.fraction 0) has a Wilson interval reaching down to the significance "
+                  f"level {significance} ({chance})."]
+    lines += ["", f"*Rules:* detected = p < {significance} and T > 0 in a campaign; the rate is "
+              "over the repeats of a point. Pays off = closed-loop interval entirely above the "
+              "open loop's on K_ss of the damaged spring s. Open-loop T/T_true >= "
+              f"{SCATTER_CAPPED}: scatter-capped; < {IDENTIFICATION_CAPPED} or T_true infinite: "
+              "identification-limited."]
     return "\n".join(lines)
 
 
