@@ -432,7 +432,7 @@ def detection_figure(document: dict, key: str):
                     label=f"significance {significance}" if row == 0 and i == 0 else None,
                 )
                 ax.set_ylim(-0.04, 1.04)
-                ax.set_xticks(x)
+                ax.set_xticks(x, [f"{v:g}" for v in x], rotation=45)
                 ax.grid(True, alpha=0.25)
                 if row == 0:
                     ax.set_title(_element(i))
