@@ -5,14 +5,13 @@ graph), writes ``results.json`` and the report and prints the table;
 :func:`guarded` turns a user mistake into one line and exit code 2.
 """
 
-import json
-import os
 import sys
 import time
 from pathlib import Path
 
 from ..core.campaign import run_campaign
 from ..core.errors import SmaError
+from ..identifier.store import write_json
 from ..report.table import results_table
 
 __all__ = ["run_and_report", "guarded", "write_json"]
@@ -36,12 +35,6 @@ def _progress_printer(stream):
         stream.flush()
 
     return show
-
-
-def write_json(path: Path, document: dict) -> None:
-    partial = path.with_suffix(".json.partial")
-    partial.write_text(json.dumps(document, indent=1, allow_nan=False))
-    os.replace(partial, path)  # never leave a half-written results.json
 
 
 def run_and_report(config, out: Path, graph: bool, jobs: int = 1, domain_id=None, start_nodes: bool = True,

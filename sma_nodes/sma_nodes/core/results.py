@@ -12,11 +12,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .cbsi import CBSI_VARIANTS
 from .config import CampaignConfig
 from .controller import feedback_outputs
 from .design import effective_structure
 from .errors import SmaError
-from .identify import identify
+from .identify import identify, stiffness_by_cbsi
 from .statespace import sampled_structure
 from .stats import pooled_t
 from .structure import Structure
@@ -48,6 +49,8 @@ class TrialResult:
     K: np.ndarray
     K_true: np.ndarray
     simulation: str = "stepper"  # how the trial was simulated: block or stepper
+    #: identified K diagonal under each CBSI variant (None: that variant failed)
+    K_diag_by_cbsi: dict = None
 
     @property
     def ok(self) -> bool:
@@ -57,7 +60,8 @@ class TrialResult:
         def plain(a):
             return None if a is None else np.asarray(a).tolist()
 
-        return {"trial": self.trial, "quality": self.quality, "note": self.note, "M": plain(self.M), "D": plain(self.D), "K": plain(self.K), "K_true": plain(self.K_true)}
+        return {"trial": self.trial, "quality": self.quality, "note": self.note, "M": plain(self.M), "D": plain(self.D), "K": plain(self.K), "K_true": plain(self.K_true),
+                "K_diag_by_cbsi": self.K_diag_by_cbsi}
 
 
 def evaluate_trial(config: CampaignConfig, trial: int, excitation, displacements, truth: Structure, mode: str, gain) -> TrialResult:
@@ -72,7 +76,8 @@ def evaluate_trial(config: CampaignConfig, trial: int, excitation, displacements
     except SmaError as exc:
         return TrialResult(trial, "failed", str(exc), None, None, None, K_true)
     m = ident.model
-    return TrialResult(trial, ident.quality, ident.era.note, m.M, m.D, m.K, K_true)
+    return TrialResult(trial, ident.quality, ident.era.note, m.M, m.D, m.K, K_true,
+                       K_diag_by_cbsi=stiffness_by_cbsi(ident))
 
 
 def population_summary(results) -> dict:
@@ -86,6 +91,11 @@ def population_summary(results) -> dict:
         "fallbacks": sum(r.quality == "fallback" for r in results),
         "failed": sum(not r.ok for r in results),
         "K_error_mean": float(np.mean(errors)) if errors else None,
+        "K_diag_by_cbsi": {
+            name: [r.K_diag_by_cbsi[name] for r in good
+                   if r.K_diag_by_cbsi and r.K_diag_by_cbsi[name] is not None]
+            for name in CBSI_VARIANTS
+        },
         "trials": [r.to_dict() for r in results],
     }
 
@@ -98,7 +108,16 @@ def compare_populations(healthy: dict, present: dict) -> dict:
     """T, p, T_true and p_true of the stiffness diagonal, from two population summaries."""
     stats = pooled_t(healthy["K_diag"], present["K_diag"])
     truth = pooled_t(healthy["K_diag_true"], present["K_diag_true"])
-    return {"T": _finite_or_none(stats.T), "p": _finite_or_none(stats.p), "T_true": _finite_or_none(truth.T), "p_true": _finite_or_none(truth.p)}
+    variants = {}
+    for name, rows in healthy.get("K_diag_by_cbsi", {}).items():
+        other = present.get("K_diag_by_cbsi", {}).get(name, [])
+        if min(len(rows), len(other)) >= 2:
+            variant = pooled_t(rows, other)
+            variants[name] = {"T": _finite_or_none(variant.T), "p": _finite_or_none(variant.p),
+                              "trials": [len(rows), len(other)]}
+    return {"T": _finite_or_none(stats.T), "p": _finite_or_none(stats.p),
+            "T_true": _finite_or_none(truth.T), "p_true": _finite_or_none(truth.p),
+            "cbsi_variants": variants}
 
 
 def by_index(results) -> list:

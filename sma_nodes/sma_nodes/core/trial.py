@@ -79,7 +79,7 @@ def identification_settings(config: CampaignConfig) -> IdentificationSettings:
         mac_threshold=i.mac_threshold,
         residue_tolerance=i.residue_tolerance,
     )
-    return IdentificationSettings(observer_order=i.observer_order, era=era)
+    return IdentificationSettings(observer_order=i.observer_order, era=era, cbsi=i.cbsi)
 
 
 def noise_levels(config: CampaignConfig, mode: str, gain):

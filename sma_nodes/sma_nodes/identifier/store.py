@@ -25,7 +25,8 @@ from ..core.results import TrialResult, design_record
 __all__ = ["ResultStore"]
 
 
-def _write(path: Path, document) -> None:
+def write_json(path: Path, document) -> None:
+    """Write ``document`` atomically (a partial file, then ``os.replace``): a file that exists is complete."""
     path.parent.mkdir(parents=True, exist_ok=True)
     # one partial file per writer: a mirror may share the directory with the identifier's store
     partial = path.with_name(f"{path.name}.{os.getpid()}.partial")
@@ -48,7 +49,7 @@ class ResultStore:
         self._on_record = on_record
 
     def _save(self, path: Path, document: dict) -> None:
-        _write(path, document)
+        write_json(path, document)
         if self._on_record is not None:
             self._on_record(path.relative_to(self.directory).as_posix(), document)
 
@@ -59,7 +60,7 @@ class ResultStore:
             raise ValueError(f"record {name!r} lies outside {self.directory}")
         if path.is_file() and json.loads(path.read_text()) == document:
             return  # a record published again (a restarted identifier reloads its store): keep the file
-        _write(path, document)
+        write_json(path, document)
 
     def records(self):
         """``(name, document)`` of every stored record, in name order."""
@@ -83,7 +84,8 @@ class ResultStore:
             document = json.loads(path.read_text())
             info = TrialInfo(**document["info"])
             r = document["result"]
-            result = TrialResult(r["trial"], r["quality"], r["note"], _array(r["M"]), _array(r["D"]), _array(r["K"]), _array(r["K_true"]))
+            result = TrialResult(r["trial"], r["quality"], r["note"], _array(r["M"]), _array(r["D"]), _array(r["K"]), _array(r["K_true"]),
+                                 K_diag_by_cbsi=r.get("K_diag_by_cbsi"))
             populations.setdefault(info.label, []).append((info, result))
         return populations
 
