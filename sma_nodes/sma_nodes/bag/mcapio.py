@@ -1,9 +1,16 @@
 """MCAP plumbing shared by the writer, the reader and the repair tool.
 
 All records are built and parsed by the ``mcap`` library (``mcap.writer.Writer``,
-``mcap.records``); this module only decides the writer options, checks a
-file's framing (magic, footer, summary CRC, chunk CRCs) and scans a damaged file
-record by record.
+``mcap.records``, ``mcap.reader.SeekingReader`` for a sound file's summary, header and
+metadata); this module only decides the writer options, checks what the library does
+not and scans a damaged file record by record.
+
+Kept by hand, because ``mcap`` 1.6 does not do it: the framing check before the
+summary is read (magic at both ends, the footer, the summary CRC, which
+``SeekingReader`` never validates), which tells a file cut short (truncated, a
+killed recorder that ``repair`` can mend) from a damaged one (corrupt); and
+``scan_file``, which reads a cut file up to its last whole record, where the
+library's readers stop at the first error and keep nothing.
 """
 
 import io
@@ -16,9 +23,10 @@ from typing import Optional
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
+from mcap.reader import SeekingReader
 from mcap.records import (Channel, Chunk, ChunkIndex, Footer, Header, Message, Metadata,
                           MetadataIndex, Schema, Statistics)
-from mcap.stream_reader import CRCValidationError, StreamReader, breakup_chunk, get_chunk_data_stream
+from mcap.stream_reader import CRCValidationError, breakup_chunk, get_chunk_data_stream
 from mcap.summary import Summary
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, IndexType, Writer
 
@@ -145,36 +153,15 @@ def check_file(path: Path) -> FileCheck:
             actual = zlib.crc32(raw_footer[:-4], zlib.crc32(summary_bytes))
             if actual != summary_crc:
                 raise CorruptBagError(f"{where}: the MCAP summary is damaged (CRC mismatch)")
-        summary = Summary()
-        statistics = None
         try:
-            reader = StreamReader(io.BytesIO(summary_bytes + raw_footer + MAGIC), skip_magic=True)
-            for record in reader.records:
-                if isinstance(record, Schema):
-                    summary.schemas[record.id] = record
-                elif isinstance(record, Channel):
-                    summary.channels[record.id] = record
-                elif isinstance(record, ChunkIndex):
-                    summary.chunk_indexes.append(record)
-                elif isinstance(record, MetadataIndex):
-                    summary.metadata_indexes.append(record)
-                elif isinstance(record, Statistics):
-                    statistics = record
-            opcode, body = _read_record_at(stream, len(MAGIC), summary_start, where)
-            if opcode != Opcode.HEADER:
-                raise CorruptBagError(f"{where}: the MCAP file does not start with a header record")
-            header = _parse(opcode, body)
-            metadata = []
-            for index in summary.metadata_indexes:
-                opcode, body = _read_record_at(stream, index.offset, summary_start, where)
-                if opcode != Opcode.METADATA:
-                    raise CorruptBagError(f"{where}: metadata index {index.name!r} points at no metadata record")
-                record = _parse(opcode, body)
-                metadata.append((record.name, dict(record.metadata)))
-        except CorruptBagError:
-            raise
+            stream.seek(0)
+            reader = SeekingReader(stream)
+            summary = reader.get_summary()
+            header = reader.get_header()
+            metadata = [(record.name, dict(record.metadata)) for record in reader.iter_metadata()]
         except PARSE_ERRORS as exc:
             raise CorruptBagError(f"{where}: the MCAP summary cannot be parsed ({exc})") from None
+        statistics = summary.statistics
         if statistics is None:
             raise CorruptBagError(f"{where}: the MCAP summary has no statistics record")
         if header.profile != PROFILE:
