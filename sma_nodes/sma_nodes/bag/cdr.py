@@ -9,6 +9,10 @@ alignment ("CDR message size mismatch"), and a bag would carry stray memory.
 What DDS sends, and so what ``ros2 bag record`` stores, is the exact length.
 :class:`BagWriter` therefore cuts every message to :func:`cdr_length` (its
 ``trim_cdr`` option), which also rejects bytes too short for the type.
+Messages taken from a raw subscription are already exact (``exact_length``);
+the identifier records its own outputs (identified matrices, damage report,
+designed gain) from the messages it publishes, and any caller of the writer
+may hand it ``serialize_message`` bytes, so the trim stays.
 
 The walk follows plain CDR (XCDR1, the ROS 2 default; both byte orders):
 alignment of each primitive to its size (8 at most), counted from the byte
