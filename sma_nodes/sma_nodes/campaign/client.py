@@ -14,9 +14,11 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.parameter import Parameter
-from rcl_interfaces.srv import SetParametersAtomically
+from rclpy.parameter import Parameter, parameter_value_to_python
+from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters, SetParametersAtomically
 from std_srvs.srv import Trigger
+
+from ..nodes.common import init_rclpy
 
 __all__ = ["wait_until", "RigClient", "InProcessGraph"]
 
@@ -40,6 +42,7 @@ class RigClient(Node):
     def __init__(self, context, name="rig_client"):
         super().__init__(name, context=context)
         self.heard = {}
+        self._instances = {}  # node name -> {instance: (first heard, last heard)}
         self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
 
     def call(self, service, srv_type=Trigger, request=None, timeout=30.0, alive=None):
@@ -67,10 +70,38 @@ class RigClient(Node):
         request = SetParametersAtomically.Request(parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()])
         return self.call(f"/{node_name}/set_parameters_atomically", SetParametersAtomically, request, timeout, alive).result
 
+    def get_remote(self, node_name, timeout=30.0, alive=None) -> dict:
+        """Every parameter of another node: ``{name: value}``."""
+        listed = self.call(f"/{node_name}/list_parameters", ListParameters, ListParameters.Request(), timeout, alive)
+        names = list(listed.result.names)
+        values = self.call(f"/{node_name}/get_parameters", GetParameters, GetParameters.Request(names=names), timeout, alive)
+        return {name: parameter_value_to_python(value) for name, value in zip(names, values.values)}
+
+    def read_only_remote(self, node_name, names, timeout=30.0, alive=None) -> dict:
+        """``{name: read_only}`` of another node's parameters ``names``."""
+        if not names:
+            return {}
+        response = self.call(f"/{node_name}/describe_parameters", DescribeParameters, DescribeParameters.Request(names=list(names)), timeout, alive)
+        return {d.name: d.read_only for d in response.descriptors}
+
     def _on_diagnostics(self, msg):
         for status in msg.status:
             if status.name.startswith("rig/"):
-                self.heard[status.name[4:]] = (time.monotonic(), {kv.key: kv.value for kv in status.values})
+                now = time.monotonic()
+                self.heard[status.name[4:]] = (now, {kv.key: kv.value for kv in status.values})
+                first, _ = self._instances.setdefault(status.name[4:], {}).get(status.hardware_id, (now, now))
+                self._instances[status.name[4:]][status.hardware_id] = (first, now)
+
+    def duplicates(self, node_name, overlap=2.5) -> list:
+        """Instances (``host:pid``) of ``node_name`` that have been speaking at the same time for ``overlap`` s.
+
+        A restarted node is no duplicate: the dead instance fell silent before the new one spoke.
+        """
+        spans = sorted(self._instances.get(node_name, {}).items(), key=lambda item: item[1])
+        for (a, (_, last_a)), (b, (first_b, _)) in zip(spans, spans[1:]):
+            if last_a - first_b >= overlap:
+                return [a, b]
+        return []
 
     def connected(self, node_name, since=0.0, **readers) -> bool:
         """Whether ``node_name``'s last heartbeat (newer than ``since``) has every input matched
@@ -98,10 +129,7 @@ class InProcessGraph:
 
     def __init__(self, domain_id=None):
         self.context = Context()
-        if domain_id is None:
-            rclpy.init(context=self.context)
-        else:
-            rclpy.init(context=self.context, domain_id=domain_id)
+        init_rclpy(context=self.context, domain_id=domain_id)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.nodes = []
         self._thread = None

@@ -44,13 +44,13 @@ def write_json(path: Path, document: dict) -> None:
     os.replace(partial, path)  # never leave a half-written results.json
 
 
-def run_and_report(config, out: Path, graph: bool, jobs: int = 1, domain_id=None, start_nodes: bool = True) -> int:
+def run_and_report(config, out: Path, graph: bool, jobs: int = 1, domain_id=None, start_nodes: bool = True, wait_s: float = 30.0) -> int:
     """Run a campaign (offline or through the graph), write results.json and the report, print the table."""
     start = time.monotonic()
     if graph:
         from .driver import GraphCampaign
 
-        driver = GraphCampaign(config, out, progress=_progress_printer(sys.stderr), domain_id=domain_id, start_nodes=start_nodes)
+        driver = GraphCampaign(config, out, progress=_progress_printer(sys.stderr), domain_id=domain_id, start_nodes=start_nodes, wait_s=wait_s)
         try:
             document = driver.run()
         finally:
@@ -76,8 +76,8 @@ def _write_report(document, config, out: Path) -> Path:
     return files["report"]
 
 
-def guarded(run, prog: str = "sma-rig") -> int:
-    """``run()``'s exit code; a user mistake is one line and exit 2, Ctrl-C exit 130."""
+def guarded(run, prog: str = "sma-rig", interrupted: int = 130) -> int:
+    """``run()``'s exit code; a user mistake is one line and exit 2, Ctrl-C exit ``interrupted``."""
     try:
         return run()
     except SmaError as exc:
@@ -85,4 +85,4 @@ def guarded(run, prog: str = "sma-rig") -> int:
         return 2
     except KeyboardInterrupt:
         print(f"{prog}: interrupted; run the same command again to resume", file=sys.stderr)
-        return 130
+        return interrupted
