@@ -43,10 +43,10 @@ from ..core.results import build_document, case_entry
 from ..core.trial import campaign_damage, noise_levels
 from ..core.config import CampaignConfig
 from ..core.errors import SmaError
+from ..nodes.common import StopSignals
 from .client import InProcessGraph, RigClient, wait_until
 from .launcher import dead_report, start_node, write_params_file
 from ..identifier.store import ResultStore
-from ..nodes.common import StopSignals
 
 __all__ = ["GraphCampaign", "node_parameters"]
 
