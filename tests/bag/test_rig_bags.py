@@ -160,6 +160,8 @@ def test_sigkill_of_the_recording_identifier_keeps_completed_trials(tmp_path):
         for done in (1, 2):
             assert probe.call(topics.NEW_TRIAL).success
             wait_until(lambda: len(probe.received[topics.IDENTIFIED]) == done, 60, f"trial {done} identified")
+        # a long third trial: the loop must still be inside it when the kill lands
+        assert probe.set_remote("plant_simulator", **{"trial.samples": 100 * SAMPLES}).successful
         assert probe.call(topics.NEW_TRIAL).success
         wait_until(lambda: len(probe.received[topics.SENSORS]) > 2 * SAMPLES + 300, 60, "trial 3 under way")
         processes["identifier"].popen.send_signal(signal.SIGKILL)

@@ -154,6 +154,8 @@ def test_the_control_law_holds_on_the_messages_actually_received(make_rig):
     F = -0.5 * np.array([[20.0, -10.0, 0.0], [-10.0, 20.0, -10.0], [0.0, -10.0, 10.0]])
     rig = make_rig(common={"trial.samples": 400}, sma_controller={"mode": "position", "gain": F.ravel().tolist()})
     rig.run(1, label="position/healthy")
+    # the probe may still be reading the trial when the identifier has identified it
+    wait_until(lambda: all(len(rig.probe.received[t]) >= 400 for t in topics.SAMPLE_TOPICS), 30, "the probe to receive the trial")
     y = {s.key.index: s.values for s in (read_sensor(m, 3) for _, m in rig.probe.received[topics.SENSORS])}
     u_c = {s.key.index: s.values for s in (read_force(m, 3) for _, m in rig.probe.received[topics.EXCITATION])}
     u = {s.key.index: s.values for s in (read_force(m, 3) for _, m in rig.probe.received[topics.ACTUATOR])}
