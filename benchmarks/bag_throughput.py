@@ -35,9 +35,13 @@ from std_msgs.msg import Float64MultiArray  # noqa: E402
 from sma_nodes.bag import BagWriter, TopicInfo, open_bag  # noqa: E402
 
 TOPICS = [
-    TopicInfo("/rig/sensors", "sensor_msgs/msg/JointState", {"reliability": "reliable", "depth": 100}),
+    TopicInfo(
+        "/rig/sensors", "sensor_msgs/msg/JointState", {"reliability": "reliable", "depth": 100}
+    ),
     TopicInfo("/clock", "rosgraph_msgs/msg/Clock", {"reliability": "best_effort", "depth": 1}),
-    TopicInfo("/rig/command", "std_msgs/msg/Float64MultiArray", {"reliability": "reliable", "depth": 10}),
+    TopicInfo(
+        "/rig/command", "std_msgs/msg/Float64MultiArray", {"reliability": "reliable", "depth": 10}
+    ),
 ]
 PERIOD_NS = 200_000_000  # 5 Hz
 
@@ -46,13 +50,19 @@ def samples(count: int) -> list:
     out = []
     for k in range(count):
         t = 1_700_000_000_000_000_000 + k * PERIOD_NS
-        joint = JointState(name=["m1", "m2", "m3"], position=[0.1 * k, 0.2, 0.3],
-                           velocity=[1.0, 2.0, 3.0], effort=[])
+        joint = JointState(
+            name=["m1", "m2", "m3"],
+            position=[0.1 * k, 0.2, 0.3],
+            velocity=[1.0, 2.0, 3.0],
+            effort=[],
+        )
         joint.header.stamp.sec, joint.header.stamp.nanosec = divmod(t, 1_000_000_000)
         clock = Clock()
         clock.clock.sec, clock.clock.nanosec = divmod(t, 1_000_000_000)
         command = Float64MultiArray(data=[0.5 * k, -0.5 * k, 1.0])
-        out.append((t, serialize_message(joint), serialize_message(clock), serialize_message(command)))
+        out.append(
+            (t, serialize_message(joint), serialize_message(clock), serialize_message(command))
+        )
     return out
 
 
@@ -80,21 +90,27 @@ def main(argv=None) -> None:
     args = parser.parse_args(argv)
     data = samples(args.samples)
     n_msgs = 3 * args.samples
-    print(f"{args.trials} trials x {args.samples} samples x 3 topics "
-          f"({n_msgs} messages per trial; JointState {len(data[0][1])} B as rclpy serializes it)")
+    print(
+        f"{args.trials} trials x {args.samples} samples x 3 topics "
+        f"({n_msgs} messages per trial; JointState {len(data[0][1])} B as rclpy serializes it)"
+    )
 
     with tempfile.TemporaryDirectory() as tmp:
         for trim in (True, False):
             directory = Path(tmp) / f"bag_trim{int(trim)}"
             writes, ends = record(directory, data, args.trials, trim)
             rate = n_msgs / statistics.median(writes)
-            print(f"record (trim_cdr={trim!s:5}): {rate:10,.0f} messages/s "
-                  f"({1e6 / rate:.1f} us/message), end_trial {1e3 * statistics.median(ends):.1f} ms")
+            print(
+                f"record (trim_cdr={trim!s:5}): {rate:10,.0f} messages/s "
+                f"({1e6 / rate:.1f} us/message), end_trial {1e3 * statistics.median(ends):.1f} ms"
+            )
         directory = Path(tmp) / "bag_trim1"
         sizes = [p.stat().st_size for p in sorted(directory.glob("*.mcap"))]
         size = statistics.median(sizes)
-        print(f"size: {size / 1e6:.2f} MB per {args.samples}-sample trial file, "
-              f"{size / args.samples:.0f} B per sample, {size / n_msgs:.0f} B per message")
+        print(
+            f"size: {size / 1e6:.2f} MB per {args.samples}-sample trial file, "
+            f"{size / args.samples:.0f} B per sample, {size / n_msgs:.0f} B per message"
+        )
 
         start = time.perf_counter()
         bag = open_bag(directory)
@@ -102,8 +118,10 @@ def main(argv=None) -> None:
         start = time.perf_counter()
         count = sum(1 for _ in bag.messages())
         read = time.perf_counter() - start
-        print(f"open_bag (verify=True): {1e3 * opened:.0f} ms for {len(bag.files)} files; "
-              f"messages(): {count / read:,.0f} messages/s")
+        print(
+            f"open_bag (verify=True): {1e3 * opened:.0f} ms for {len(bag.files)} files; "
+            f"messages(): {count / read:,.0f} messages/s"
+        )
         start = time.perf_counter()
         for message in bag.messages(trials=[0]):
             bag.decode(message)
@@ -112,6 +130,7 @@ def main(argv=None) -> None:
 
         from rosbags.highlevel import AnyReader
         from rosbags.typesys import Stores, get_typestore
+
         start = time.perf_counter()
         with AnyReader([directory], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
             raw_count = sum(1 for _ in reader.messages())

@@ -44,9 +44,16 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")  # before numpy loads BLAS
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_LOCALHOST_ONLY", None)  # deprecated in Jazzy; conflicts with the range
 _REPO = Path(__file__).resolve().parents[1]
-_prefixes = [str(_REPO / "ros2_ws" / "install" / p) for p in ("sma_nodes", "sma_msgs_py")] + [sys.prefix]
+_prefixes = [str(_REPO / "ros2_ws" / "install" / p) for p in ("sma_nodes", "sma_msgs_py")] + [
+    sys.prefix
+]
 os.environ["AMENT_PREFIX_PATH"] = os.pathsep.join(
-    _prefixes + [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p and p not in _prefixes]
+    _prefixes
+    + [
+        p
+        for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)
+        if p and p not in _prefixes
+    ]
 )
 
 import argparse  # noqa: E402
@@ -60,15 +67,16 @@ import uuid  # noqa: E402
 
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from rcl_interfaces.msg import Log  # noqa: E402
+from rcl_interfaces.srv import SetParametersAtomically  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor  # noqa: E402
 from rclpy.experimental import EventsExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from rcl_interfaces.msg import Log  # noqa: E402
-from rcl_interfaces.srv import SetParametersAtomically  # noqa: E402
+from recording_overhead import cpu_seconds  # noqa: E402  (this script's directory)
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
@@ -78,8 +86,6 @@ from sma_nodes.campaign.driver import GraphCampaign  # noqa: E402
 from sma_nodes.campaign.launcher import dead_report, start_node, write_params_file  # noqa: E402
 from sma_nodes.core.config import load_config  # noqa: E402
 
-from recording_overhead import cpu_seconds  # noqa: E402  (this script's directory)
-
 PARAMS = _REPO / "sma_nodes" / "sma_nodes" / "config" / "paper_params.yaml"
 PAPER = _REPO / "sma_nodes" / "sma_nodes" / "config" / "paper.yaml"
 #: K of the paper's 3-DOF grounded chain (10 N/m springs); F = -0.5 K halves it, a stable position loop.
@@ -88,7 +94,12 @@ GAIN = (-0.5 * K_CHAIN).ravel().tolist()
 PING, PONG = "/bench/ping", "/bench/pong"
 WARMUP_SAMPLES = 300
 WARMUP_ROUNDS = 200
-ROSOUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+ROSOUT_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
 
 
 def wait_until(predicate, timeout, what, interval=0.005):
@@ -101,7 +112,12 @@ def wait_until(predicate, timeout, what, interval=0.005):
 
 
 def child_env(domain):
-    return {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST", "OMP_NUM_THREADS": "1"}
+    return {
+        **os.environ,
+        "ROS_DOMAIN_ID": str(domain),
+        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+        "OMP_NUM_THREADS": "1",
+    }
 
 
 EXECUTORS = {"single": SingleThreadedExecutor, "events": EventsExecutor}
@@ -130,7 +146,9 @@ class Spinner:
         self.nodes.append(node)
         self.executor.add_node(node)
         if self._thread is None:
-            self._thread = threading.Thread(target=_spin_until, args=(self.executor, self._stop.is_set), daemon=True)
+            self._thread = threading.Thread(
+                target=_spin_until, args=(self.executor, self._stop.is_set), daemon=True
+            )
             self._thread.start()
         return node
 
@@ -138,7 +156,9 @@ class Spinner:
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=10)
-        if self.kind == "single":  # EventsExecutor.shutdown() can hang; the context's shutdown ends it
+        if (
+            self.kind == "single"
+        ):  # EventsExecutor.shutdown() can hang; the context's shutdown ends it
             self.executor.shutdown()
         for node in self.nodes:
             node.destroy_node()
@@ -148,11 +168,19 @@ class Spinner:
 def node_executors():
     """The executor each rig node class spins with (``executor_class``, else single-threaded)."""
     names = {}
-    for module, cls in (("plant_simulator", "PlantSimulator"), ("sma_controller", "SmaController"), ("identifier", "Identifier")):
+    for module, cls in (
+        ("plant_simulator", "PlantSimulator"),
+        ("sma_controller", "SmaController"),
+        ("identifier", "Identifier"),
+    ):
         try:
             node_class = getattr(importlib.import_module(f"sma_nodes.nodes.{module}"), cls)
-            names[module] = getattr(getattr(node_class, "executor_class", SingleThreadedExecutor), "__name__", "?")
-        except Exception as exc:  # a benchmark reports, it does not fail on a node module being edited
+            names[module] = getattr(
+                getattr(node_class, "executor_class", SingleThreadedExecutor), "__name__", "?"
+            )
+        except (
+            Exception
+        ) as exc:  # a benchmark reports, it does not fail on a node module being edited
             names[module] = f"unknown ({type(exc).__name__})"
     return names
 
@@ -167,7 +195,11 @@ def pong_main(executor_kind):
     try:
         publisher = node.create_publisher(JointState, PONG, topics.STREAM_QOS)
         # subscribe only once the reply path is matched, so the first ping's reply cannot be lost
-        wait_until(lambda: publisher.get_subscription_count() >= 1, 60, "the ping side to subscribe to the pongs")
+        wait_until(
+            lambda: publisher.get_subscription_count() >= 1,
+            60,
+            "the ping side to subscribe to the pongs",
+        )
         node.create_subscription(JointState, PING, publisher.publish, topics.STREAM_QOS)
         executor = EXECUTORS[executor_kind]()
         executor.add_node(node)
@@ -187,7 +219,9 @@ class Pinger(Node):
         super().__init__("bench_ping", context=context)
         self.message = sensor_message(SampleKey("bench", 1, 0), 0, np.arange(6.0))
         self.publisher = self.create_publisher(JointState, PING, topics.STREAM_QOS)
-        self.subscription = self.create_subscription(JointState, PONG, self._on_pong, topics.STREAM_QOS)
+        self.subscription = self.create_subscription(
+            JointState, PONG, self._on_pong, topics.STREAM_QOS
+        )
         self.remaining = 0
         self.done = threading.Event()
         self.end = None
@@ -206,20 +240,34 @@ class Pinger(Node):
         start = time.perf_counter()
         self.publisher.publish(self.message)
         if not self.done.wait(timeout):
-            raise TimeoutError(f"ping-pong: {self.remaining} of {rounds} round trips still outstanding after {timeout} s")
+            raise TimeoutError(
+                f"ping-pong: {self.remaining} of {rounds} round trips still outstanding after {timeout} s"
+            )
         return self.end - start
 
 
 def pingpong(domain, rounds, workdir, executor):
     log = open(workdir / f"pong-{executor}.log", "a")
-    pong = subprocess.Popen([sys.executable, str(Path(__file__).resolve()), "--pong", executor], env=child_env(domain),
-                            stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
+    pong = subprocess.Popen(
+        [sys.executable, str(Path(__file__).resolve()), "--pong", executor],
+        env=child_env(domain),
+        stdout=log,
+        stderr=subprocess.STDOUT,
+        stdin=subprocess.DEVNULL,
+    )
     spinner = None
     try:
         spinner = Spinner(domain, executor)
         pinger = spinner.add(Pinger(spinner.context))
-        wait_until(lambda: pong.poll() is None and pinger.publisher.get_subscription_count() >= 1
-                   and pinger.subscription.get_publisher_count() >= 1, 60, "the pong process to match")
+        wait_until(
+            lambda: (
+                pong.poll() is None
+                and pinger.publisher.get_subscription_count() >= 1
+                and pinger.subscription.get_publisher_count() >= 1
+            ),
+            60,
+            "the pong process to match",
+        )
         pinger.run(WARMUP_ROUNDS, 60)
         return pinger.run(rounds, 60 + rounds / 100)
     finally:
@@ -281,8 +329,14 @@ class Probe(Node):
     def subscribe_sensors(self, record_all):
         self.record_all = record_all
         self.sensors = []
-        self.sensor_subscription = self.create_subscription(JointState, topics.SENSORS, self._on_sensor, topics.STREAM_QOS)
-        wait_until(lambda: self.sensor_subscription.get_publisher_count() >= 1, 30, "the probe's sensor subscription to match the plant")
+        self.sensor_subscription = self.create_subscription(
+            JointState, topics.SENSORS, self._on_sensor, topics.STREAM_QOS
+        )
+        wait_until(
+            lambda: self.sensor_subscription.get_publisher_count() >= 1,
+            30,
+            "the probe's sensor subscription to match the plant",
+        )
 
     def unsubscribe_sensors(self):
         if self.sensor_subscription is not None:
@@ -324,8 +378,12 @@ class Probe(Node):
             self.destroy_client(client)
 
     def set_remote(self, node_name, **values):
-        request = SetParametersAtomically.Request(parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()])
-        result = self._call(f"/{node_name}/set_parameters_atomically", SetParametersAtomically, request).result
+        request = SetParametersAtomically.Request(
+            parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
+        )
+        result = self._call(
+            f"/{node_name}/set_parameters_atomically", SetParametersAtomically, request
+        ).result
         if not result.successful:
             raise RuntimeError(f"setting {values} on {node_name} refused: {result.reason}")
 
@@ -346,7 +404,10 @@ class Graph:
         self.overrides = write_params_file(
             workdir / "overrides.yaml",
             {"rig_id": self.rig_id, "trial.samples": warmup_samples},
-            {"plant_simulator": {"mode": "lockstep"}, "sma_controller": {"mode": "position", "gain": GAIN}},
+            {
+                "plant_simulator": {"mode": "lockstep"},
+                "sma_controller": {"mode": "position", "gain": GAIN},
+            },
         )
         self.processes = {}
         self.logs = {}
@@ -355,7 +416,9 @@ class Graph:
 
     def start(self, name):
         self.logs[name] = open(self.workdir / f"{name}.log", "w")
-        self.processes[name] = start_node(name, (PARAMS, self.overrides), env=child_env(self.domain), log=self.logs[name])
+        self.processes[name] = start_node(
+            name, (PARAMS, self.overrides), env=child_env(self.domain), log=self.logs[name]
+        )
 
     def alive(self):
         dead = dead_report(self.processes.values())
@@ -368,10 +431,22 @@ class Graph:
         own = 1 if p.sensor_subscription is not None else 0
         checks = [
             (lambda: p.count_publishers(topics.SENSORS) >= 1, "the plant to publish the sensors"),
-            (lambda: p.count_subscribers(topics.ACTUATOR) >= 1, "the plant to subscribe to the commands"),
-            (lambda: p.count_publishers(topics.ACTUATOR) >= 1, "the controller to publish the commands"),
-            (lambda: p.count_subscribers(topics.SENSORS) >= sensor_readers + own, f"{sensor_readers} node(s) to subscribe to the sensors"),
-            (lambda: p.count_subscribers(topics.EXCITATION) >= excitation_readers, f"{excitation_readers} node(s) to subscribe to the excitation"),
+            (
+                lambda: p.count_subscribers(topics.ACTUATOR) >= 1,
+                "the plant to subscribe to the commands",
+            ),
+            (
+                lambda: p.count_publishers(topics.ACTUATOR) >= 1,
+                "the controller to publish the commands",
+            ),
+            (
+                lambda: p.count_subscribers(topics.SENSORS) >= sensor_readers + own,
+                f"{sensor_readers} node(s) to subscribe to the sensors",
+            ),
+            (
+                lambda: p.count_subscribers(topics.EXCITATION) >= excitation_readers,
+                f"{excitation_readers} node(s) to subscribe to the excitation",
+            ),
         ]
         for predicate, what in checks:
             wait_until(lambda: self.alive() and predicate(), 60, what)
@@ -390,24 +465,38 @@ class Graph:
             try:
                 trial = self.probe.new_trial()
                 key = f"{self.rig_id}/{trial}/0"
-                wait_until(lambda: self.alive() and key in self.probe.first_sample, 30, f"sample 0 of trial {trial}")
+                wait_until(
+                    lambda: self.alive() and key in self.probe.first_sample,
+                    30,
+                    f"sample 0 of trial {trial}",
+                )
             finally:
                 self.probe.unsubscribe_sensors()  # the probe must not load the loop it measures
             first = self.probe.first_sample[key]
             try:
                 end, info = self.probe.wait_for(
-                    lambda: self.probe.announcements.get((trial, "complete")) or self.probe.announcements.get((trial, "aborted")),
-                    timeout, f"trial {trial} to end")
+                    lambda: (
+                        self.probe.announcements.get((trial, "complete"))
+                        or self.probe.announcements.get((trial, "aborted"))
+                    ),
+                    timeout,
+                    f"trial {trial} to end",
+                )
             except TimeoutError:
                 if attempt == retries - 1:
                     raise
-                print(f"  (trial {trial} of {samples} samples stalled; starting another)", flush=True)
+                print(
+                    f"  (trial {trial} of {samples} samples stalled; starting another)", flush=True
+                )
                 continue
             if info.state == "complete":
                 return trial, first, end
             if attempt == retries - 1:
                 raise RuntimeError(f"trial {trial} aborted: {info.note}")
-            print(f"  (trial {trial} of {samples} samples aborted by the plant: {info.note}; starting another)", flush=True)
+            print(
+                f"  (trial {trial} of {samples} samples aborted by the plant: {info.note}; starting another)",
+                flush=True,
+            )
 
     def warm_up_identifier(self, attempts=4):
         """Warm-up trials until the identifier identifies one: proof that it receives every sample.
@@ -423,7 +512,10 @@ class Graph:
             except TimeoutError:
                 if attempt == attempts - 1:
                     raise
-                print(f"  (the identifier missed samples of warm-up trial {trial}; another)", flush=True)
+                print(
+                    f"  (the identifier missed samples of warm-up trial {trial}; another)",
+                    flush=True,
+                )
 
     def realtime(self, samples):
         p = self.probe
@@ -432,8 +524,14 @@ class Graph:
         try:
             started = time.perf_counter()
             trial = p.new_trial()
-            _, info = p.wait_for(lambda: p.announcements.get((trial, "complete")) or p.announcements.get((trial, "aborted")),
-                                 samples * 0.2 + 60, f"realtime trial {trial} to end")
+            _, info = p.wait_for(
+                lambda: (
+                    p.announcements.get((trial, "complete"))
+                    or p.announcements.get((trial, "aborted"))
+                ),
+                samples * 0.2 + 60,
+                f"realtime trial {trial} to end",
+            )
         finally:
             p.unsubscribe_sensors()
         if info.state != "complete":
@@ -471,9 +569,13 @@ def recorded_campaign(domain, workdir, trials, samples):
 
     def progress(*args):
         cpu = {name: cpu_seconds(p.pid) for name, p in driver.processes.items()}
-        ticks.append((time.monotonic(), args[6], {**cpu, "driver (this process)": time.process_time()}))
+        ticks.append(
+            (time.monotonic(), args[6], {**cpu, "driver (this process)": time.process_time()})
+        )
 
-    driver = GraphCampaign(config, workdir / "campaign", progress=progress, domain_id=domain, campaign="bench")
+    driver = GraphCampaign(
+        config, workdir / "campaign", progress=progress, domain_id=domain, campaign="bench"
+    )
     start = time.monotonic()
     try:
         driver.run()
@@ -481,7 +583,13 @@ def recorded_campaign(domain, workdir, trials, samples):
         codes = driver.stop()
     (t0, n0, cpu0), (t1, n1, cpu1) = ticks[0], ticks[-1]
     total = n1 * samples
-    return total / (t1 - start), (n1 - n0) * samples / (t1 - t0), _cpu_line(cpu0, cpu1, (n1 - n0) * samples), total, codes
+    return (
+        total / (t1 - start),
+        (n1 - n0) * samples / (t1 - t0),
+        _cpu_line(cpu0, cpu1, (n1 - n0) * samples),
+        total,
+        codes,
+    )
 
 
 def _leftovers(marker):
@@ -501,9 +609,12 @@ def run_pingpong(domain, rounds, workdir, when):
     for executor in EXECUTORS:
         elapsed = pingpong(domain, rounds, workdir, executor)
         rates[executor] = rounds / elapsed
-        print(f"ping-pong {when}, 2 rclpy processes, {EXECUTORS[executor].__name__} both sides, 3-joint JointState each way "
-              f"(reliable, keep-all): {rounds} round trips in {elapsed:.2f} s = {rates[executor]:.0f} round trips/s "
-              f"({1e6 / rates[executor]:.0f} us each)", flush=True)
+        print(
+            f"ping-pong {when}, 2 rclpy processes, {EXECUTORS[executor].__name__} both sides, 3-joint JointState each way "
+            f"(reliable, keep-all): {rounds} round trips in {elapsed:.2f} s = {rates[executor]:.0f} round trips/s "
+            f"({1e6 / rates[executor]:.0f} us each)",
+            flush=True,
+        )
     return rates
 
 
@@ -535,14 +646,41 @@ def _machine(marker):
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--samples", type=int, default=10000, help="samples of the lockstep trial (default 10000)")
-    parser.add_argument("--realtime-samples", type=int, default=150, help="samples of the 5 Hz realtime trial (default 150)")
-    parser.add_argument("--pingpong-rounds", type=int, default=5000, help="timed ping-pong round trips (default 5000)")
+    parser.add_argument(
+        "--samples", type=int, default=10000, help="samples of the lockstep trial (default 10000)"
+    )
+    parser.add_argument(
+        "--realtime-samples",
+        type=int,
+        default=150,
+        help="samples of the 5 Hz realtime trial (default 150)",
+    )
+    parser.add_argument(
+        "--pingpong-rounds",
+        type=int,
+        default=5000,
+        help="timed ping-pong round trips (default 5000)",
+    )
     parser.add_argument("--skip-realtime", action="store_true")
-    parser.add_argument("--campaign-trials", type=int, default=2, help="trials per population of the recorded campaign (default 2)")
-    parser.add_argument("--campaign-samples", type=int, default=10000, help="samples per trial of the recorded campaign (default 10000)")
+    parser.add_argument(
+        "--campaign-trials",
+        type=int,
+        default=2,
+        help="trials per population of the recorded campaign (default 2)",
+    )
+    parser.add_argument(
+        "--campaign-samples",
+        type=int,
+        default=10000,
+        help="samples per trial of the recorded campaign (default 10000)",
+    )
     parser.add_argument("--skip-campaign", action="store_true")
-    parser.add_argument("--domain", type=int, default=None, help="ROS domain of the ping-pong (the graph uses the next); default 201..229 from the pid")
+    parser.add_argument(
+        "--domain",
+        type=int,
+        default=None,
+        help="ROS domain of the ping-pong (the graph uses the next); default 201..229 from the pid",
+    )
     parser.add_argument("--pong", choices=sorted(EXECUTORS), help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.pong:
@@ -552,10 +690,16 @@ def main(argv=None):
     domain = args.domain if args.domain is not None else 201 + 3 * (os.getpid() % 10)
     workdir = Path(tempfile.mkdtemp(prefix="sma-graph-bench-"))
     ticks = _cpu_ticks()
-    print(f"ROS domains {domain} (ping-pong) and {domain + 1} (graph), logs in {workdir}; {os.cpu_count()} cores, "
-          f"{_machine(str(workdir))}", flush=True)
+    print(
+        f"ROS domains {domain} (ping-pong) and {domain + 1} (graph), logs in {workdir}; {os.cpu_count()} cores, "
+        f"{_machine(str(workdir))}",
+        flush=True,
+    )
 
-    print(f"node executors (executor_class of the node classes as now on disk): {node_executors()}", flush=True)
+    print(
+        f"node executors (executor_class of the node classes as now on disk): {node_executors()}",
+        flush=True,
+    )
     pingpong_rates = run_pingpong(domain, args.pingpong_rounds, workdir, "before the graph")
 
     graph = Graph(domain + 1, workdir, WARMUP_SAMPLES)
@@ -571,9 +715,12 @@ def main(argv=None):
         _, first, complete = graph.trial(args.samples, timeout)
         rate = args.samples / (complete - first)
         ratios.append(("2 processes", rate))
-        print(f"lockstep, plant_simulator + sma_controller (2 processes), position F = -0.5 K: {args.samples} samples in "
-              f"{complete - first:.2f} s = {rate:.0f} samples/s ({1e6 / rate:.0f} us each); "
-              f"CPU per sample (us): {_cpu_line(cpu, graph.cpu(), args.samples)}", flush=True)
+        print(
+            f"lockstep, plant_simulator + sma_controller (2 processes), position F = -0.5 K: {args.samples} samples in "
+            f"{complete - first:.2f} s = {rate:.0f} samples/s ({1e6 / rate:.0f} us each); "
+            f"CPU per sample (us): {_cpu_line(cpu, graph.cpu(), args.samples)}",
+            flush=True,
+        )
 
         graph.start("identifier")
         graph.wait_graph(sensor_readers=2, excitation_readers=1)
@@ -582,53 +729,82 @@ def main(argv=None):
         trial, first, complete = graph.trial(args.samples, timeout)
         rate = args.samples / (complete - first)
         ratios.append(("3 processes, with the identifier", rate))
-        print(f"lockstep, plant_simulator + sma_controller + identifier (3 processes): {args.samples} samples in "
-              f"{complete - first:.2f} s = {rate:.0f} samples/s ({1e6 / rate:.0f} us each); "
-              f"CPU per sample (us): {_cpu_line(cpu, graph.cpu(), args.samples)}", flush=True)
+        print(
+            f"lockstep, plant_simulator + sma_controller + identifier (3 processes): {args.samples} samples in "
+            f"{complete - first:.2f} s = {rate:.0f} samples/s ({1e6 / rate:.0f} us each); "
+            f"CPU per sample (us): {_cpu_line(cpu, graph.cpu(), args.samples)}",
+            flush=True,
+        )
         identified, text = graph.probe.log_line("identifier", f"trial {trial} ", 120, after=first)
-        print(f"identifier: trial of {args.samples} samples identified {identified - complete:.2f} s after 'complete' "
-              f"({text.split(': ', 1)[-1]})", flush=True)
+        print(
+            f"identifier: trial of {args.samples} samples identified {identified - complete:.2f} s after 'complete' "
+            f"({text.split(': ', 1)[-1]})",
+            flush=True,
+        )
 
         if not args.skip_realtime:
             received, missed = graph.realtime(args.realtime_samples)
             if len(received) < 3:
-                print(f"realtime 5 Hz: only {len(received)} of {args.realtime_samples} samples arrived; no period figures", flush=True)
+                print(
+                    f"realtime 5 Hz: only {len(received)} of {args.realtime_samples} samples arrived; no period figures",
+                    flush=True,
+                )
             else:
                 arrivals = np.array([t for t, _ in received])
                 deviation = np.abs(np.diff(arrivals) - 0.2) * 1e3
                 worst = int(np.argmax(deviation))
-                print(f"realtime 5 Hz, 3 processes, {len(received)} of {args.realtime_samples} samples: |period - 200 ms| at the probe "
-                      f"median {np.median(deviation):.2f} ms, p99 {np.percentile(deviation, 99):.2f} ms (targets < 2 and < 10 ms), "
-                      f"max {deviation.max():.2f} ms (samples {worst}-{worst + 1}); {int(np.sum(deviation > 10))} period(s) off by > 10 ms; "
-                      f"missed command deadlines {missed}", flush=True)
+                print(
+                    f"realtime 5 Hz, 3 processes, {len(received)} of {args.realtime_samples} samples: |period - 200 ms| at the probe "
+                    f"median {np.median(deviation):.2f} ms, p99 {np.percentile(deviation, 99):.2f} ms (targets < 2 and < 10 ms), "
+                    f"max {deviation.max():.2f} ms (samples {worst}-{worst + 1}); {int(np.sum(deviation > 10))} period(s) off by > 10 ms; "
+                    f"missed command deadlines {missed}",
+                    flush=True,
+                )
                 spacing = np.diff([s.stamp_ns for _, s in received])
                 indices = [s.key.index for _, s in received]
                 exact = int(np.sum(spacing == 200_000_000))
-                order = f"0..{indices[-1]} in order" if indices == list(range(len(indices))) else "NOT in order"
-                print(f"realtime sim-time stamps: {exact} of {spacing.size} spacings exactly 200 ms (min {spacing.min() / 1e6:.3f}, "
-                      f"max {spacing.max() / 1e6:.3f} ms); sample indices {order}", flush=True)
+                order = (
+                    f"0..{indices[-1]} in order"
+                    if indices == list(range(len(indices)))
+                    else "NOT in order"
+                )
+                print(
+                    f"realtime sim-time stamps: {exact} of {spacing.size} spacings exactly 200 ms (min {spacing.min() / 1e6:.3f}, "
+                    f"max {spacing.max() / 1e6:.3f} ms); sample indices {order}",
+                    flush=True,
+                )
     finally:
         codes = graph.close()
     if not args.skip_campaign:
-        overall, steady, cpu, total, campaign_codes = recorded_campaign(domain + 2, workdir, args.campaign_trials, args.campaign_samples)
-        print(f"recorded graph campaign (paper setup, 7 populations x {args.campaign_trials} trials x {args.campaign_samples} samples, "
-              f"bags recorded): {overall:.0f} samples/s over the run ({total} samples, start-up included), {steady:.0f} samples/s "
-              f"from the first trial's end to the last's (target >= 2500); CPU per sample (us): {cpu}; node exit codes {campaign_codes}",
-              flush=True)
+        overall, steady, cpu, total, campaign_codes = recorded_campaign(
+            domain + 2, workdir, args.campaign_trials, args.campaign_samples
+        )
+        print(
+            f"recorded graph campaign (paper setup, 7 populations x {args.campaign_trials} trials x {args.campaign_samples} samples, "
+            f"bags recorded): {overall:.0f} samples/s over the run ({total} samples, start-up included), {steady:.0f} samples/s "
+            f"from the first trial's end to the last's (target >= 2500); CPU per sample (us): {cpu}; node exit codes {campaign_codes}",
+            flush=True,
+        )
     # once more after the graph: the machine is shared, so the limit is the best of the runs
-    for executor, rate in run_pingpong(domain, args.pingpong_rounds, workdir, "after the graph").items():
+    for executor, rate in run_pingpong(
+        domain, args.pingpong_rounds, workdir, "after the graph"
+    ).items():
         pingpong_rates[executor] = max(rate, pingpong_rates[executor])
     best = max(pingpong_rates, key=pingpong_rates.get)
     limit = pingpong_rates[best]
     for name, rate in ratios:
-        print(f"ratio lockstep / ping-pong limit ({name}): {rate:.0f} / {limit:.0f} = {100 * rate / limit:.1f} % (target >= 55 % with the identifier; "
-              f"limit: best ping-pong, {EXECUTORS[best].__name__}; against the best {SingleThreadedExecutor.__name__} "
-              f"ping-pong {100 * rate / pingpong_rates['single']:.1f} %)")
+        print(
+            f"ratio lockstep / ping-pong limit ({name}): {rate:.0f} / {limit:.0f} = {100 * rate / limit:.1f} % (target >= 55 % with the identifier; "
+            f"limit: best ping-pong, {EXECUTORS[best].__name__}; against the best {SingleThreadedExecutor.__name__} "
+            f"ping-pong {100 * rate / pingpong_rates['single']:.1f} %)"
+        )
     leftovers = _leftovers(str(workdir))
     print(f"node exit codes {codes}; leftover processes: {leftovers or 'none'}")
     busy, steal, total = (b - a for a, b in zip(ticks, _cpu_ticks()))
-    print(f"machine during the run: {100 * busy / total:.0f} % of {os.cpu_count()} cores busy (all processes), "
-          f"steal {100 * steal / total:.1f} %; now {_machine(str(workdir))}")
+    print(
+        f"machine during the run: {100 * busy / total:.0f} % of {os.cpu_count()} cores busy (all processes), "
+        f"steal {100 * steal / total:.1f} %; now {_machine(str(workdir))}"
+    )
     print(f"wall time {time.perf_counter() - wall:.1f} s")
     return 0
 

@@ -66,23 +66,32 @@ def _simulations(config, repeats):
 
         def simulate(runner):
             _, plant = make_plant(config, "healthy", 0, *noise)
-            return runner(plant, make_controller(config, mode, gain, "healthy", 0), config.trial.samples)
+            return runner(
+                plant, make_controller(config, mode, gain, "healthy", 0), config.trial.samples
+            )
 
         stepper_time, stepper = _median_time(lambda: simulate(run_trial), max(3, repeats // 5))
         block_time, (block, path) = _median_time(lambda: simulate(run_trial_block), repeats)
         error = max(
-            np.max(np.abs(getattr(block, name) - getattr(stepper, name)) / np.sqrt(np.mean(getattr(stepper, name) ** 2, axis=0)))
+            np.max(
+                np.abs(getattr(block, name) - getattr(stepper, name))
+                / np.sqrt(np.mean(getattr(stepper, name) ** 2, axis=0))
+            )
             for name in ("measured", "command", "excitation")
         )
-        print(f"simulation {mode:10s}: stepper {stepper_time * 1e3:6.1f} ms, block ({path}) {block_time * 1e3:5.2f} ms, "
-              f"{stepper_time / block_time:5.1f}x faster; largest |block - stepper| / RMS {error:.1e}")
+        print(
+            f"simulation {mode:10s}: stepper {stepper_time * 1e3:6.1f} ms, block ({path}) {block_time * 1e3:5.2f} ms, "
+            f"{stepper_time / block_time:5.1f}x faster; largest |block - stepper| / RMS {error:.1e}"
+        )
 
 
 def _campaign(config, jobs, simulation):
     start = time.perf_counter()
     document = run_campaign(config, jobs=jobs, simulation=simulation)
     elapsed = time.perf_counter() - start
-    trials = sum(len(c[p]["trials"]) for c in document["cases"].values() for p in ("healthy", "damaged"))
+    trials = sum(
+        len(c[p]["trials"]) for c in document["cases"].values() for p in ("healthy", "damaged")
+    )
     trials += len(document["design"]["population"]["trials"])
     return elapsed, trials, document
 
@@ -97,7 +106,9 @@ def main(argv=None):
     _simulations(config, args.repeats)
     _, plant = make_plant(config, "healthy", 0, *noise_levels(config, "open_loop", None))
     start = time.perf_counter()
-    record = run_trial(plant, make_controller(config, "open_loop", None, "healthy", 0), config.trial.samples)
+    record = run_trial(
+        plant, make_controller(config, "open_loop", None, "healthy", 0), config.trial.samples
+    )
     simulation = time.perf_counter() - start
     K_true = effective_structure(plant.model, None, "open_loop").K
     u, y, dt = record.excitation, record.displacements, config.dt
@@ -105,29 +116,41 @@ def main(argv=None):
 
     ours_time, ours = _median_time(lambda: identify(u, y, dt, settings), args.repeats)
     ours_error = np.linalg.norm(ours.model.K - K_true) / np.linalg.norm(K_true)
-    print(f"trial: {config.trial.samples} samples, {u.shape[1]} inputs, {y.shape[1]} outputs; simulation {simulation * 1e3:.1f} ms")
-    print(f"OKID(p={settings.observer_order}) + robust ERA ({settings.era.rows}x{settings.era.cols}, orders "
-          f"{settings.era.validation_orders}) + CBSI: median {ours_time * 1e3:.1f} ms, "
-          f"||K_id - K||_F/||K||_F = {ours_error:.2e}, quality {ours.quality}")
+    print(
+        f"trial: {config.trial.samples} samples, {u.shape[1]} inputs, {y.shape[1]} outputs; simulation {simulation * 1e3:.1f} ms"
+    )
+    print(
+        f"OKID(p={settings.observer_order}) + robust ERA ({settings.era.rows}x{settings.era.cols}, orders "
+        f"{settings.era.validation_orders}) + CBSI: median {ours_time * 1e3:.1f} ms, "
+        f"||K_id - K||_F/||K||_F = {ours_error:.2e}, quality {ours.quality}"
+    )
     # control.markov assumes C A^k B = 0 beyond its count: with the same Hankel
     # size (121) it truncates the slow open-loop decay; 601 is where it gets
     # within 2x of our accuracy
     for count in (settings.era.rows + settings.era.cols + 1, 601):
-        base_time, base = _median_time(lambda: _baseline(u, y, dt, count, settings.era.rows, settings.era.cols), 3)
+        base_time, base = _median_time(
+            lambda: _baseline(u, y, dt, count, settings.era.rows, settings.era.cols), 3
+        )
         base_error = np.linalg.norm(base.K - K_true) / np.linalg.norm(K_true)
-        print(f"python-control {control.__version__} markov(m={count}) + eigensys_realization + CBSI: "
-              f"median {base_time * 1e3:.1f} ms, ||K_id - K||_F/||K||_F = {base_error:.2e}; "
-              f"ours is {base_time / ours_time:.1f}x faster, baseline/ours error {base_error / ours_error:.2f}")
+        print(
+            f"python-control {control.__version__} markov(m={count}) + eigensys_realization + CBSI: "
+            f"median {base_time * 1e3:.1f} ms, ||K_id - K||_F/||K||_F = {base_error:.2e}; "
+            f"ours is {base_time / ours_time:.1f}x faster, baseline/ours error {base_error / ours_error:.2f}"
+        )
 
     if not args.skip_campaign:
         jobs = default_jobs()
         times = {}
         for simulation in ("stepper", "block"):
             times[simulation], trials, document = _campaign(config, jobs, simulation)
-            print(f"offline paper campaign, {simulation} simulation (cases {', '.join(document['cases'])}): "
-                  f"{times[simulation]:.1f} s for {trials} trials of {config.trial.samples} samples with {jobs} worker(s), "
-                  f"{document['simulation']['stepper_fallbacks']} stepper fallback(s)")
-        print(f"offline paper campaign: block is {times['stepper'] / times['block']:.1f}x faster than stepper")
+            print(
+                f"offline paper campaign, {simulation} simulation (cases {', '.join(document['cases'])}): "
+                f"{times[simulation]:.1f} s for {trials} trials of {config.trial.samples} samples with {jobs} worker(s), "
+                f"{document['simulation']['stepper_fallbacks']} stepper fallback(s)"
+            )
+        print(
+            f"offline paper campaign: block is {times['stepper'] / times['block']:.1f}x faster than stepper"
+        )
 
 
 if __name__ == "__main__":

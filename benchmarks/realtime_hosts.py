@@ -25,7 +25,9 @@ from pathlib import Path
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 _REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(_REPO))
-_prefixes = [str(_REPO / "ros2_ws" / "install" / p) for p in ("sma_nodes", "sma_msgs_py")] + [sys.prefix]
+_prefixes = [str(_REPO / "ros2_ws" / "install" / p) for p in ("sma_nodes", "sma_msgs_py")] + [
+    sys.prefix
+]
 os.environ["AMENT_PREFIX_PATH"] = os.pathsep.join(_prefixes)
 
 import numpy as np  # noqa: E402
@@ -46,17 +48,29 @@ def probe_main(samples: int) -> None:
     graph = InProcessGraph(int(os.environ["ROS_DOMAIN_ID"]))
     client = graph.add(RigClient, name="jitter_probe")
     arrivals = []
-    client.create_subscription(JointState, topics.SENSORS, lambda _: arrivals.append(time.monotonic()), topics.STREAM_QOS)
+    client.create_subscription(
+        JointState, topics.SENSORS, lambda _: arrivals.append(time.monotonic()), topics.STREAM_QOS
+    )
     graph.start()
     try:
-        wanted = {"plant_simulator": {"sensors": 3, "trial": 1}, "sma_controller": {"commands": 1}, "identifier": {}}
+        wanted = {
+            "plant_simulator": {"sensors": 3, "trial": 1},
+            "sma_controller": {"commands": 1},
+            "identifier": {},
+        }
         client.wait_connected(wanted, 60)
         result = client.set_remote("plant_simulator", mode="realtime", **{"trial.samples": samples})
         if not result.successful:
             raise SystemExit(f"the plant refused the trial: {result.reason}")
         assert client.call(topics.NEW_TRIAL).success
-        wait_until(lambda: len(arrivals) >= samples, samples * 0.2 + 30, f"{samples} realtime samples")
-        wait_until(lambda: "missed_deadlines" in client.heard.get("plant_simulator", (0, {}))[1], 5, "a heartbeat")
+        wait_until(
+            lambda: len(arrivals) >= samples, samples * 0.2 + 30, f"{samples} realtime samples"
+        )
+        wait_until(
+            lambda: "missed_deadlines" in client.heard.get("plant_simulator", (0, {}))[1],
+            5,
+            "a heartbeat",
+        )
         missed = int(client.heard["plant_simulator"][1]["missed_deadlines"])
     finally:
         graph.close()
@@ -68,26 +82,57 @@ def run_placement(hosts_of, samples, workdir):
     with TestHosts(2) as hosts:
         env = {**os.environ, "ROS_DOMAIN_ID": "7", **discovery_env("default")}
         env.pop("ROS_LOCALHOST_ONLY", None)
-        own = write_params_file(workdir / "own.yaml", per_node={"identifier": {"results_dir": str(workdir / "store")}})
+        own = write_params_file(
+            workdir / "own.yaml", per_node={"identifier": {"results_dir": str(workdir / "store")}}
+        )
         for name, host in hosts_of.items():
             log = open(workdir / f"{name}.log", "w")
-            hosts.popen(host, [installed_executable(name), "--ros-args", "--params-file", PARAMS, "--params-file", own],
-                        env=env, stdout=log, stderr=log)
-        probe = hosts.popen(hosts_of["sma_controller"], [sys.executable, __file__, "--probe", str(samples)], env=env,
-                            stdout=-1, stderr=open(workdir / "probe.log", "w"), text=True)
+            hosts.popen(
+                host,
+                [
+                    installed_executable(name),
+                    "--ros-args",
+                    "--params-file",
+                    PARAMS,
+                    "--params-file",
+                    own,
+                ],
+                env=env,
+                stdout=log,
+                stderr=log,
+            )
+        probe = hosts.popen(
+            hosts_of["sma_controller"],
+            [sys.executable, __file__, "--probe", str(samples)],
+            env=env,
+            stdout=-1,
+            stderr=open(workdir / "probe.log", "w"),
+            text=True,
+        )
         out, _ = probe.communicate(timeout=samples * 0.2 + 120)
         if probe.returncode != 0:
             raise SystemExit("probe failed:\n" + (workdir / "probe.log").read_text()[-3000:])
         result = json.loads(out.strip().splitlines()[-1])
     periods = np.diff(result["arrivals"])
     deviation = np.abs(periods - 0.2) * 1e3
-    return {"median_period_ms": np.median(periods) * 1e3, "p50": np.median(deviation), "p99": np.percentile(deviation, 99),
-            "max": deviation.max(), "missed": result["missed_deadlines"], "samples": len(result["arrivals"])}
+    return {
+        "median_period_ms": np.median(periods) * 1e3,
+        "p50": np.median(deviation),
+        "p99": np.percentile(deviation, 99),
+        "max": deviation.max(),
+        "missed": result["missed_deadlines"],
+        "samples": len(result["arrivals"]),
+    }
 
 
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--samples", type=int, default=200, help="realtime samples per placement, at least 136 (5 per second)")
+    parser.add_argument(
+        "--samples",
+        type=int,
+        default=200,
+        help="realtime samples per placement, at least 136 (5 per second)",
+    )
     parser.add_argument("--probe", type=int, help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     if args.probe:
@@ -100,11 +145,17 @@ def main(argv=None):
     for label, hosts_of in placements.items():
         with tempfile.TemporaryDirectory() as workdir:
             rows[label] = run_placement(hosts_of, args.samples, Path(workdir))
-    print(f"realtime 5 Hz, {args.samples} samples per placement, multicast discovery, UDPv4 (network namespaces)")
-    print(f"{'placement':<10} {'samples':>7} {'median period':>14} {'|dev| p50':>10} {'p99':>8} {'max':>8} {'missed':>7}")
+    print(
+        f"realtime 5 Hz, {args.samples} samples per placement, multicast discovery, UDPv4 (network namespaces)"
+    )
+    print(
+        f"{'placement':<10} {'samples':>7} {'median period':>14} {'|dev| p50':>10} {'p99':>8} {'max':>8} {'missed':>7}"
+    )
     for label, r in rows.items():
-        print(f"{label:<10} {r['samples']:>7} {r['median_period_ms']:>11.2f} ms {r['p50']:>7.2f} ms {r['p99']:>5.2f} ms "
-              f"{r['max']:>5.2f} ms {r['missed']:>7}")
+        print(
+            f"{label:<10} {r['samples']:>7} {r['median_period_ms']:>11.2f} ms {r['p50']:>7.2f} ms {r['p99']:>5.2f} ms "
+            f"{r['max']:>5.2f} ms {r['missed']:>7}"
+        )
 
 
 if __name__ == "__main__":

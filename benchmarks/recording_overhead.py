@@ -32,7 +32,9 @@ from sma_nodes.campaign.client import InProcessGraph, RigClient, wait_until  # n
 from sma_nodes.campaign.launcher import start_node, write_params_file  # noqa: E402
 
 NODES = ("plant_simulator", "sma_controller", "identifier")
-PARAMS = Path(__file__).resolve().parents[1] / "sma_nodes" / "sma_nodes" / "config" / "paper_params.yaml"
+PARAMS = (
+    Path(__file__).resolve().parents[1] / "sma_nodes" / "sma_nodes" / "config" / "paper_params.yaml"
+)
 
 
 def cpu_seconds(pid):
@@ -43,32 +45,62 @@ def cpu_seconds(pid):
 
 def lockstep(samples, trials, record_dir, domain, work):
     """Samples/s of each trial after a warm-up one, and each node's CPU time per sample over them."""
-    overrides = {"identifier": {"record_dir": str(record_dir), "campaign": "bench"}} if record_dir else {}
+    overrides = (
+        {"identifier": {"record_dir": str(record_dir), "campaign": "bench"}} if record_dir else {}
+    )
     params = write_params_file(work / f"p{domain}.yaml", {"trial.samples": samples}, overrides)
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain)}
-    processes = [start_node(n, (PARAMS, params), env=env, log=open(work / f"{n}{domain}.log", "w")) for n in NODES]
+    processes = [
+        start_node(n, (PARAMS, params), env=env, log=open(work / f"{n}{domain}.log", "w"))
+        for n in NODES
+    ]
     graph = InProcessGraph(domain)
     client = graph.add(RigClient)
     events = []
-    client.create_subscription(DiagnosticArray, topics.TRIAL, lambda m: events.append((time.monotonic(), read_trial(m))), topics.EVENT_QOS)
+    client.create_subscription(
+        DiagnosticArray,
+        topics.TRIAL,
+        lambda m: events.append((time.monotonic(), read_trial(m))),
+        topics.EVENT_QOS,
+    )
     graph.start()
     try:
         # a recording identifier reads the commands too
-        client.wait_connected({"plant_simulator": {"sensors": 2, "trial": 2}, "sma_controller": {"excitation": 1, "commands": 1 + bool(record_dir)}, "identifier": {}})
+        client.wait_connected(
+            {
+                "plant_simulator": {"sensors": 2, "trial": 2},
+                "sma_controller": {"excitation": 1, "commands": 1 + bool(record_dir)},
+                "identifier": {},
+            }
+        )
         rates = []
         for k in range(trials + 1):
             if k == 1:
                 cpu = [cpu_seconds(p.pid) for p in processes]
             trial = int(client.call(topics.NEW_TRIAL).message)
-            wait_until(lambda: any(i.trial == trial and i.state == "complete" for _, i in events), 600, "the trial")
+            wait_until(
+                lambda: any(i.trial == trial and i.state == "complete" for _, i in events),
+                600,
+                "the trial",
+            )
             start = next(t for t, i in events if i.trial == trial and i.state == "running")
             end = next(t for t, i in events if i.trial == trial and i.state == "complete")
             if k:
                 rates.append(samples / (end - start))
-        cpu = {p.name: (cpu_seconds(p.pid) - c) / (samples * trials) for p, c in zip(processes, cpu)}
+        cpu = {
+            p.name: (cpu_seconds(p.pid) - c) / (samples * trials) for p, c in zip(processes, cpu)
+        }
         if record_dir:
             # every trial's file is closed once its identification is in
-            wait_until(lambda: sum(len(open_bag(p).trials) for p in record_dir.iterdir()) == trials + 1 if record_dir.exists() else False, 60, "the bag")
+            wait_until(
+                lambda: (
+                    sum(len(open_bag(p).trials) for p in record_dir.iterdir()) == trials + 1
+                    if record_dir.exists()
+                    else False
+                ),
+                60,
+                "the bag",
+            )
     finally:
         for p in processes:
             p.stop()
@@ -82,10 +114,27 @@ def replay(bag, domain):
     graph = InProcessGraph(domain)
     client = graph.add(RigClient)
     arrivals = []
-    client.create_subscription(JointState, topics.SENSORS, lambda m: arrivals.append(time.monotonic()), topics.STREAM_QOS)
-    client.create_subscription(JointState, topics.EXCITATION, lambda m: arrivals.append(time.monotonic()), topics.STREAM_QOS)
-    client.create_subscription(JointState, topics.ACTUATOR, lambda m: arrivals.append(time.monotonic()), topics.STREAM_QOS)
-    replayer = graph.add(BagReplay, {"bag": str(bag), "rate": 0.0, "wait_for_subscribers": 1, "topics": [topics.SENSORS, topics.EXCITATION, topics.ACTUATOR]})
+    client.create_subscription(
+        JointState, topics.SENSORS, lambda m: arrivals.append(time.monotonic()), topics.STREAM_QOS
+    )
+    client.create_subscription(
+        JointState,
+        topics.EXCITATION,
+        lambda m: arrivals.append(time.monotonic()),
+        topics.STREAM_QOS,
+    )
+    client.create_subscription(
+        JointState, topics.ACTUATOR, lambda m: arrivals.append(time.monotonic()), topics.STREAM_QOS
+    )
+    replayer = graph.add(
+        BagReplay,
+        {
+            "bag": str(bag),
+            "rate": 0.0,
+            "wait_for_subscribers": 1,
+            "topics": [topics.SENSORS, topics.EXCITATION, topics.ACTUATOR],
+        },
+    )
     graph.start()
     try:
         wait_until(replayer.done.is_set, 600, "the replay")
@@ -99,8 +148,12 @@ def replay(bag, domain):
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--samples", type=int, default=4000)
-    parser.add_argument("--trials", type=int, default=4, help="measured trials per graph, after one warm-up trial")
-    parser.add_argument("--rounds", type=int, default=2, help="graphs without and with recording, alternated")
+    parser.add_argument(
+        "--trials", type=int, default=4, help="measured trials per graph, after one warm-up trial"
+    )
+    parser.add_argument(
+        "--rounds", type=int, default=2, help="graphs without and with recording, alternated"
+    )
     args = parser.parse_args(argv)
     base = 150 + os.getpid() % 40
     runs = {False: [], True: []}
@@ -109,22 +162,40 @@ def main(argv=None):
         for round_ in range(args.rounds):
             for recording in (False, True):
                 domain = base + 2 * round_ + recording
-                runs[recording].append(lockstep(args.samples, args.trials, work / f"bags{round_}" if recording else None, domain, work))
+                runs[recording].append(
+                    lockstep(
+                        args.samples,
+                        args.trials,
+                        work / f"bags{round_}" if recording else None,
+                        domain,
+                        work,
+                    )
+                )
         bag = next((work / "bags0").iterdir())
         opened = open_bag(bag)
         sizes = [f.path.stat().st_size for f in opened.files]
         counts = [t.message_count for t in opened.trials]
         replay_rate = replay(bag, base + 2 * args.rounds)
     rate = {r: statistics.median(x for rates, _ in runs[r] for x in rates) for r in runs}
-    print(f"lockstep, 3 processes, {args.samples} samples x {args.trials} trials x {args.rounds} graphs each (after a warm-up trial): "
-          f"median {rate[False]:.0f} samples/s without recording, {rate[True]:.0f} with; slowdown {100 * (1 - rate[True] / rate[False]):.1f} %")
+    print(
+        f"lockstep, 3 processes, {args.samples} samples x {args.trials} trials x {args.rounds} graphs each (after a warm-up trial): "
+        f"median {rate[False]:.0f} samples/s without recording, {rate[True]:.0f} with; slowdown {100 * (1 - rate[True] / rate[False]):.1f} %"
+    )
     for recording in runs:
         rates = ", ".join(f"{x:.0f}" for rates, _ in runs[recording] for x in rates)
-        cpu = ", ".join(f"{n} {1e6 * statistics.mean(c[n] for _, c in runs[recording]):.0f}" for n in NODES)
-        print(f"  {'with' if recording else 'without'} recording: trials {rates} samples/s; CPU per sample (us): {cpu}")
-    print(f"bag: {statistics.mean(sizes) / 1e6:.2f} MB and {statistics.mean(counts):.0f} messages per {args.samples}-sample trial "
-          f"({statistics.mean(sizes) / args.samples:.0f} B per sample)")
-    print(f"replay (bag_replay rate:=0, 3 sample topics, to a subscriber in another node): {replay_rate:.0f} messages/s")
+        cpu = ", ".join(
+            f"{n} {1e6 * statistics.mean(c[n] for _, c in runs[recording]):.0f}" for n in NODES
+        )
+        print(
+            f"  {'with' if recording else 'without'} recording: trials {rates} samples/s; CPU per sample (us): {cpu}"
+        )
+    print(
+        f"bag: {statistics.mean(sizes) / 1e6:.2f} MB and {statistics.mean(counts):.0f} messages per {args.samples}-sample trial "
+        f"({statistics.mean(sizes) / args.samples:.0f} B per sample)"
+    )
+    print(
+        f"replay (bag_replay rate:=0, 3 sample topics, to a subscriber in another node): {replay_rate:.0f} messages/s"
+    )
 
 
 if __name__ == "__main__":

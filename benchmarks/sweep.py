@@ -21,9 +21,9 @@ import tempfile  # noqa: E402
 import time  # noqa: E402
 from pathlib import Path  # noqa: E402
 
+from sma_nodes.campaign.sweep import SweepProgress, run_sweep  # noqa: E402
 from sma_nodes.core.campaign import default_jobs, run_campaign  # noqa: E402
 from sma_nodes.core.sweep import load_sweep  # noqa: E402
-from sma_nodes.campaign.sweep import SweepProgress, run_sweep  # noqa: E402
 
 EXAMPLE = (
     Path(__file__).resolve().parents[1]

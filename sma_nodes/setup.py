@@ -1,43 +1,45 @@
 """Install script of the ``sma_nodes`` ament_python package."""
 
-from glob import glob
 import os
+from glob import glob
 
 from setuptools import find_packages, setup
 
-package_name = 'sma_nodes'
+package_name = "sma_nodes"
 here = os.path.dirname(os.path.abspath(__file__))
 config_files = sorted(
     os.path.relpath(path, here)
-    for path in glob(os.path.join(here, package_name, 'config', '*.yaml')))
+    for path in glob(os.path.join(here, package_name, "config", "*.yaml"))
+)
 
 setup(
     name=package_name,
-    version='0.1.0',
-    packages=find_packages(exclude=['test', 'test.*', 'tests', 'tests.*']),
+    version="0.1.0",
+    packages=find_packages(exclude=["test", "test.*", "tests", "tests.*"]),
     include_package_data=True,
-    package_data={package_name: ['config/*.yaml']},
+    package_data={package_name: ["config/*.yaml"]},
     data_files=[
-        ('share/ament_index/resource_index/packages',
-            ['resource/' + package_name]),
-        ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', config_files),
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/config", config_files),
     ],
-    install_requires=['setuptools'],
+    install_requires=["setuptools"],
     zip_safe=False,
-    maintainer='SMA rig maintainers',
-    maintainer_email='maintainer@example.com',
-    description=('ROS 2 nodes, numerical core and campaign CLI of the SMA '
-                 'structural damage identification test rig.'),
-    license='Apache-2.0',
+    maintainer="SMA rig maintainers",
+    maintainer_email="maintainer@example.com",
+    description=(
+        "ROS 2 nodes, numerical core and campaign CLI of the SMA "
+        "structural damage identification test rig."
+    ),
+    license="Apache-2.0",
     entry_points={
-        'console_scripts': [
-            'sma-rig = sma_nodes.cli:main',
-            'plant_simulator = sma_nodes.nodes.plant_simulator:main',
-            'sma_controller = sma_nodes.nodes.sma_controller:main',
-            'identifier = sma_nodes.nodes.identifier:main',
-            'bag_replay = sma_nodes.nodes.bag_replay:main',
-            'campaign = sma_nodes.nodes.campaign:main',
+        "console_scripts": [
+            "sma-rig = sma_nodes.cli:main",
+            "plant_simulator = sma_nodes.nodes.plant_simulator:main",
+            "sma_controller = sma_nodes.nodes.sma_controller:main",
+            "identifier = sma_nodes.nodes.identifier:main",
+            "bag_replay = sma_nodes.nodes.bag_replay:main",
+            "campaign = sma_nodes.nodes.campaign:main",
         ],
     },
 )

@@ -16,19 +16,19 @@ that numeric libraries and rclpy see the settings below:
 """
 
 import os
-from pathlib import Path
 import sys
+from pathlib import Path
 
 import pytest
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
-WS_INSTALL = REPO_ROOT / 'ros2_ws' / 'install'
-PACKAGES = ('sma_nodes', 'sma_msgs_py')
+WS_INSTALL = REPO_ROOT / "ros2_ws" / "install"
+PACKAGES = ("sma_nodes", "sma_msgs_py")
 
 
 def session_domain_id(pid=None):
     """Return the ROS domain id of this session: 1..101, never 0."""
-    override = os.environ.get('SMA_TEST_ROS_DOMAIN_ID')
+    override = os.environ.get("SMA_TEST_ROS_DOMAIN_ID")
     if override:
         return int(override)
     pid = os.getpid() if pid is None else pid
@@ -36,19 +36,19 @@ def session_domain_id(pid=None):
 
 
 def _prepend_path_var(name, entries):
-    current = [p for p in os.environ.get(name, '').split(os.pathsep) if p]
+    current = [p for p in os.environ.get(name, "").split(os.pathsep) if p]
     new = [str(e) for e in entries]
     os.environ[name] = os.pathsep.join(new + [p for p in current if p not in new])
 
 
 def _configure_environment():
-    os.environ['OMP_NUM_THREADS'] = '1'
-    os.environ['ROS_DOMAIN_ID'] = str(session_domain_id())
-    os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ.pop('ROS_LOCALHOST_ONLY', None)
+    os.environ["OMP_NUM_THREADS"] = "1"
+    os.environ["ROS_DOMAIN_ID"] = str(session_domain_id())
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ.pop("ROS_LOCALHOST_ONLY", None)
     prefixes = [WS_INSTALL / pkg for pkg in PACKAGES if (WS_INSTALL / pkg).is_dir()]
     prefixes.append(Path(sys.prefix))
-    _prepend_path_var('AMENT_PREFIX_PATH', prefixes)
+    _prepend_path_var("AMENT_PREFIX_PATH", prefixes)
 
 
 _configure_environment()
@@ -60,12 +60,14 @@ def pytest_configure(config):
 
 
 def pytest_report_header(config):
-    return (f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} "
-            f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']} "
-            f"OMP_NUM_THREADS={os.environ['OMP_NUM_THREADS']}")
+    return (
+        f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} "
+        f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']} "
+        f"OMP_NUM_THREADS={os.environ['OMP_NUM_THREADS']}"
+    )
 
 
-@pytest.fixture(scope='session')
+@pytest.fixture(scope="session")
 def repo_root():
     """Top directory of the repository."""
     return REPO_ROOT
@@ -100,6 +102,8 @@ def pytest_terminal_summary(terminalreporter):
     if any(FAULT_TALLY.values()) or "fault" in str(terminalreporter.config.option.keyword):
         terminalreporter.write_line(
             "fault injection: {} bad inputs rejected, {} faults survived, {} recorded samples lost".format(
-                FAULT_TALLY["bad inputs rejected"], FAULT_TALLY["faults survived"], FAULT_TALLY["recorded samples lost"]
+                FAULT_TALLY["bad inputs rejected"],
+                FAULT_TALLY["faults survived"],
+                FAULT_TALLY["recorded samples lost"],
             )
         )

@@ -14,13 +14,28 @@ control: {cases: [open_loop, position]}
 
 
 def _sma_rig(*args, cwd):
-    return subprocess.run([sys.executable, "-m", "sma_nodes.cli", *args], cwd=cwd, capture_output=True, text=True, timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "sma_nodes.cli", *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
 
 
 def test_campaign_writes_results_and_prints_the_table(tmp_path):
     config = tmp_path / "small.yaml"
     config.write_text(SMALL)
-    run = _sma_rig("campaign", "--config", str(config), "--out", str(tmp_path / "out"), "--jobs", "1", cwd=tmp_path)
+    run = _sma_rig(
+        "campaign",
+        "--config",
+        str(config),
+        "--out",
+        str(tmp_path / "out"),
+        "--jobs",
+        "1",
+        cwd=tmp_path,
+    )
     assert run.returncode == 0, run.stderr
     document = json.loads((tmp_path / "out" / "results.json").read_text())
     assert document["config"]["trial"]["samples"] == 2000
@@ -46,7 +61,9 @@ def test_campaign_writes_results_and_prints_the_table(tmp_path):
 def test_a_bad_config_is_one_clear_line_not_a_traceback(tmp_path, text, message):
     config = tmp_path / "bad.yaml"
     config.write_text(text)
-    run = _sma_rig("campaign", "--config", str(config), "--out", str(tmp_path / "out"), cwd=tmp_path)
+    run = _sma_rig(
+        "campaign", "--config", str(config), "--out", str(tmp_path / "out"), cwd=tmp_path
+    )
     assert run.returncode == 2
     assert f"bad.yaml: {message}" in run.stderr
     assert "Traceback" not in run.stderr

@@ -25,7 +25,10 @@ def test_labels_read_back_what_they_write():
     assert labels.truth_trial(labels.truth_label(17)) == 17
     assert labels.truth_trial(labels.gain_label("position")) is None
     assert labels.gain_mode(labels.gain_label("full_state")) == "full_state"
-    assert labels.identified_trial(labels.identified_label(9, "full_state/healthy")) == (9, "full_state/healthy")
+    assert labels.identified_trial(labels.identified_label(9, "full_state/healthy")) == (
+        9,
+        "full_state/healthy",
+    )
     assert labels.identified_trial(labels.truth_label(9)) is None
     with pytest.raises(ValueError):
         labels.truth_trial("emulator_truth/trial/x")

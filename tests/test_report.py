@@ -16,12 +16,18 @@ import pytest
 from scipy.linalg import eigh
 
 from sma_nodes.core.campaign import run_campaign
-from sma_nodes.core.trial import identification_settings, make_controller, make_plant, noise_levels
 from sma_nodes.core.config import CampaignConfig
 from sma_nodes.core.simulate import run_trial
 from sma_nodes.core.structure import chain_structure
+from sma_nodes.core.trial import identification_settings, make_controller, make_plant, noise_levels
 from sma_nodes.report.figures import era_example_from_config, era_example_from_record
-from sma_nodes.report.markdown import case_findings, locate_damage, spring_signature, verdict_markdown, write_report
+from sma_nodes.report.markdown import (
+    case_findings,
+    locate_damage,
+    spring_signature,
+    verdict_markdown,
+    write_report,
+)
 
 SMALL = {
     "trial": {"samples": 1500, "trials": 4},
@@ -147,7 +153,9 @@ def test_fixed_structure_verdict_blames_identification_error(fixed_document, fix
     assert "identification error alone" in verdict
     assert "Open loop versus closed loop" in verdict
     # SMA buys sensitivity against identification error: closed-loop T above open loop on K33
-    assert fixed_document["cases"]["full_state"]["T"][2] > fixed_document["cases"]["open_loop"]["T"][2]
+    assert (
+        fixed_document["cases"]["full_state"]["T"][2] > fixed_document["cases"]["open_loop"]["T"][2]
+    )
     assert re.search(r"K33 T = [\d.]+ vs [\d.]+ \(x(\d+\.\d+)\)", verdict)
 
 
@@ -198,8 +206,12 @@ def era_example():
     config = CampaignConfig().replace(structure={"scatter": "fixed"}, trial={"samples": 3000})
     noise = noise_levels(config, "open_loop", None)
     _, plant = make_plant(config, "healthy", 0, *noise)
-    record = run_trial(plant, make_controller(config, "open_loop", None, "healthy", 0), config.trial.samples)
-    return era_example_from_record(record.excitation, record.displacements, config.dt, identification_settings(config))
+    record = run_trial(
+        plant, make_controller(config, "open_loop", None, "healthy", 0), config.trial.samples
+    )
+    return era_example_from_record(
+        record.excitation, record.displacements, config.dt, identification_settings(config)
+    )
 
 
 def _true_frequencies():
@@ -245,13 +257,18 @@ def test_report_says_what_k11_does_under_each_cbsi_variant(scatter_document, sca
 
     text = scatter_report["report"].read_text()
     start = text.index("## K11 under each CBSI variant")
-    section = text[start:text.index("\n## ", start + 1)]
+    section = text[start : text.index("\n## ", start + 1)]
     assert "Open loop" not in section
     for case in ("full_state", "position"):
         result = scatter_document["cases"][case]
         assert set(result["cbsi_variants"]) == {"general", "normal_mode"}
         assert result["cbsi_variants"]["general"]["T"] == result["T"]  # the campaign's own variant
-        line = next(row for row in section.splitlines() if row.startswith(f"- **{case_label(case)}**"))
+        line = next(
+            row for row in section.splitlines() if row.startswith(f"- **{case_label(case)}**")
+        )
         for name, stats in result["cbsi_variants"].items():
             does = "changes significantly" if stats["p"][0] < 0.01 else "is unchanged"
-            assert f"{name}{' (used)' if name == 'general' else ''}: K11 {does} (T = {stats['T'][0]:.2f}," in line
+            assert (
+                f"{name}{' (used)' if name == 'general' else ''}: K11 {does} (T = {stats['T'][0]:.2f},"
+                in line
+            )

@@ -37,8 +37,14 @@ def test_encoded_bytes_are_the_message_for_rclpy_and_rosbags(dofs, kind):
         data = codec.encode(key, stamp, values)
         assert deserialize_message(data, JointState) == _message(kind, key, stamp, values)
         decoded = TYPESTORE.deserialize_cdr(data, "sensor_msgs/msg/JointState")
-        assert decoded.header.frame_id == key.encode() and list(decoded.name) == [f"m{i + 1}" for i in range(dofs)]
-        stored = np.concatenate([decoded.position, decoded.velocity]) if kind == "sensor" else decoded.effort
+        assert decoded.header.frame_id == key.encode() and list(decoded.name) == [
+            f"m{i + 1}" for i in range(dofs)
+        ]
+        stored = (
+            np.concatenate([decoded.position, decoded.velocity])
+            if kind == "sensor"
+            else decoded.effort
+        )
         np.testing.assert_array_equal(stored, values)
         assert joint_count(data) == dofs
 

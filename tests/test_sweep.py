@@ -4,10 +4,10 @@ import json
 
 import pytest
 
+from sma_nodes.campaign.sweep import run_sweep
 from sma_nodes.cli import main
 from sma_nodes.core.sweep import sweep_from_dict
 from sma_nodes.report.sweep import write_sweep_report
-from sma_nodes.campaign.sweep import run_sweep
 
 FRACTIONS = [0.0, 0.003, 0.01]
 SMALL = {
@@ -134,9 +134,9 @@ def test_bad_sweep_files_exit_2_with_one_line_before_any_work(tmp_path, capsys, 
     out = tmp_path / "out"
     assert main(["sweep", "--config", str(path), "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert (
-        len(err) == 1 and err[0].startswith(f"sma-rig: error: {path}: ") and message in err[0]
-    ), err
+    assert len(err) == 1 and err[0].startswith(f"sma-rig: error: {path}: ") and message in err[0], (
+        err
+    )
     assert not out.exists()
 
 

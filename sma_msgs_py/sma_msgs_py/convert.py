@@ -21,8 +21,8 @@ import functools
 import json
 import math
 import struct
-from pathlib import PurePosixPath
 from dataclasses import dataclass, field
+from pathlib import PurePosixPath
 
 import numpy as np
 from builtin_interfaces.msg import Time
@@ -84,7 +84,9 @@ class SampleKey:
                 raise ValueError
             key = cls(parts[0], int(parts[1]), int(parts[2]))
         except ValueError:
-            raise MessageError("key", f"frame_id {text!r} is not a sample key <rig>/<trial>/<index>") from None
+            raise MessageError(
+                "key", f"frame_id {text!r} is not a sample key <rig>/<trial>/<index>"
+            ) from None
         if key.trial < 0 or key.index < 0:
             raise MessageError("key", f"frame_id {text!r} has a negative trial or index")
         return key
@@ -191,7 +193,7 @@ def _pad(offset: int, alignment: int) -> int:
     return -(offset - 4) % alignment
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _codec(dofs: int, kind: str) -> "SampleCodec":
     return SampleCodec(dofs, kind)
 
@@ -244,7 +246,11 @@ class SampleCodec:
     def encode(self, key: SampleKey, stamp_ns: int, values) -> bytes:
         """The serialized message :func:`sensor_message` or :func:`force_message` would build."""
         frame = key.encode().encode() + b"\x00"
-        head = _CDR_LE + struct.pack("<iII", stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000, len(frame)) + frame
+        head = (
+            _CDR_LE
+            + struct.pack("<iII", stamp_ns // 1_000_000_000, stamp_ns % 1_000_000_000, len(frame))
+            + frame
+        )
         pad = _pad(len(head), 4)
         layout, fixed, expected, doubles = self._tails[(len(head) + pad - 4) % 8]
         items = [None] * (len(fixed) + len(doubles))
@@ -307,7 +313,9 @@ def matrices_message(label: str, matrices: dict) -> Float64MultiArray:
     count, rows, cols = stack.shape
     msg = Float64MultiArray()
     msg.layout.dim = [
-        MultiArrayDimension(label=f"{label}:{','.join(names)}", size=count, stride=count * rows * cols),
+        MultiArrayDimension(
+            label=f"{label}:{','.join(names)}", size=count, stride=count * rows * cols
+        ),
         MultiArrayDimension(label="rows", size=rows, stride=rows * cols),
         MultiArrayDimension(label="cols", size=cols, stride=cols),
     ]
@@ -318,8 +326,14 @@ def matrices_message(label: str, matrices: dict) -> Float64MultiArray:
 def read_matrices(msg: Float64MultiArray, label: str = None):
     """``(label, {name: matrix})`` from :func:`matrices_message`'s layout."""
     dims = msg.layout.dim
-    if len(dims) != 3 or ":" not in dims[0].label or [d.label for d in dims[1:]] != ["rows", "cols"]:
-        raise MessageError("layout", f"layout {[d.label for d in dims]} is not [<label>:<names>, rows, cols]")
+    if (
+        len(dims) != 3
+        or ":" not in dims[0].label
+        or [d.label for d in dims[1:]] != ["rows", "cols"]
+    ):
+        raise MessageError(
+            "layout", f"layout {[d.label for d in dims]} is not [<label>:<names>, rows, cols]"
+        )
     found, names = dims[0].label.split(":", 1)
     names = names.split(",")
     if label is not None and found != label:
@@ -327,7 +341,9 @@ def read_matrices(msg: Float64MultiArray, label: str = None):
     shape = (dims[0].size, dims[1].size, dims[2].size)
     data = np.asarray(msg.data, dtype=float)
     if len(names) != shape[0] or data.size != math.prod(shape) or msg.layout.data_offset != 0:
-        raise MessageError("length", f"{data.size} values do not fill the layout {shape} of {names}")
+        raise MessageError(
+            "length", f"{data.size} values do not fill the layout {shape} of {names}"
+        )
     if not np.all(np.isfinite(data)):
         raise MessageError("non_finite", "matrix data holds NaN or inf")
     stack = data.reshape(shape)
@@ -371,8 +387,12 @@ _INT_FIELDS = ("trial", "index", "seed", "samples", "dofs", "start_ns")
 
 
 def trial_message(info: TrialInfo, stamp_ns: int) -> DiagnosticArray:
-    level = {"running": DiagnosticStatus.OK, "complete": DiagnosticStatus.OK}.get(info.state, DiagnosticStatus.WARN)
-    status = DiagnosticStatus(level=level, name=_TRIAL_STATUS, message=info.state, hardware_id=info.rig)
+    level = {"running": DiagnosticStatus.OK, "complete": DiagnosticStatus.OK}.get(
+        info.state, DiagnosticStatus.WARN
+    )
+    status = DiagnosticStatus(
+        level=level, name=_TRIAL_STATUS, message=info.state, hardware_id=info.rig
+    )
     status.values = _key_values({f: getattr(info, f) for f in TrialInfo.__dataclass_fields__})
     msg = DiagnosticArray(status=[status])
     msg.header.stamp = to_time(stamp_ns)
@@ -382,15 +402,22 @@ def trial_message(info: TrialInfo, stamp_ns: int) -> DiagnosticArray:
 def read_trial(msg: DiagnosticArray) -> TrialInfo:
     statuses = [s for s in msg.status if s.name == _TRIAL_STATUS]
     if len(statuses) != 1:
-        raise MessageError("layout", f"a trial announcement holds one '{_TRIAL_STATUS}' status, got {len(statuses)}")
+        raise MessageError(
+            "layout",
+            f"a trial announcement holds one '{_TRIAL_STATUS}' status, got {len(statuses)}",
+        )
     values = _values(statuses[0])
     try:
         fields = {}
         for name in TrialInfo.__dataclass_fields__:
             raw = values[name]
-            fields[name] = int(raw) if name in _INT_FIELDS else float(raw) if name == "rate_hz" else raw
+            fields[name] = (
+                int(raw) if name in _INT_FIELDS else float(raw) if name == "rate_hz" else raw
+            )
     except (KeyError, ValueError) as exc:
-        raise MessageError("layout", f"trial announcement field {exc} is missing or malformed") from None
+        raise MessageError(
+            "layout", f"trial announcement field {exc} is missing or malformed"
+        ) from None
     if fields["state"] not in TrialInfo.STATES:
         raise MessageError("layout", f"unknown trial state {fields['state']!r}")
     return TrialInfo(**fields)
@@ -420,8 +447,17 @@ def damage_report_message(stamp_ns: int, elements, populations: str) -> Diagnost
     msg.header.stamp = to_time(stamp_ns)
     for e in elements:
         level = DiagnosticStatus.WARN if e.verdict == "changed" else DiagnosticStatus.OK
-        status = DiagnosticStatus(level=level, name=f"rig/damage/{e.name}", message=f"{e.verdict} (T={e.T:.2f}, p={e.p:.3g})", hardware_id=populations)
-        values = {k: getattr(e, k) for k in ElementReport.__dataclass_fields__ if k not in ("name", "extra")}
+        status = DiagnosticStatus(
+            level=level,
+            name=f"rig/damage/{e.name}",
+            message=f"{e.verdict} (T={e.T:.2f}, p={e.p:.3g})",
+            hardware_id=populations,
+        )
+        values = {
+            k: getattr(e, k)
+            for k in ElementReport.__dataclass_fields__
+            if k not in ("name", "extra")
+        }
         status.values = _key_values({**values, **e.extra})
         msg.status.append(status)
     return msg
@@ -435,9 +471,20 @@ def read_damage_report(msg: DiagnosticArray) -> list:
         values = _values(status)
         known = {k for k in ElementReport.__dataclass_fields__ if k not in ("name", "extra")}
         try:
-            fields = {k: (int(values[k]) if k.startswith("n_") else values[k] if k == "verdict" else float(values[k])) for k in known}
+            fields = {
+                k: (
+                    int(values[k])
+                    if k.startswith("n_")
+                    else values[k]
+                    if k == "verdict"
+                    else float(values[k])
+                )
+                for k in known
+            }
         except (KeyError, ValueError) as exc:
-            raise MessageError("layout", f"damage report field {exc} is missing or malformed") from None
+            raise MessageError(
+                "layout", f"damage report field {exc} is missing or malformed"
+            ) from None
         extra = {k: v for k, v in values.items() if k not in known}
         reports.append(ElementReport(name=status.name.rsplit("/", 1)[1], extra=extra, **fields))
     return reports
@@ -446,13 +493,17 @@ def read_damage_report(msg: DiagnosticArray) -> list:
 def _record_name(name: str) -> str:
     path = PurePosixPath(name)
     if path.is_absolute() or ".." in path.parts or path.suffix != ".json" or not path.parts:
-        raise MessageError("layout", f"a record is named by a relative path to a .json file, got {name!r}")
+        raise MessageError(
+            "layout", f"a record is named by a relative path to a .json file, got {name!r}"
+        )
     return str(path)
 
 
 def record_message(name: str, document: dict) -> String:
     """A stored record (``name``: its path relative to the result store) as JSON text."""
-    return String(data=json.dumps({"name": _record_name(name), "document": document}, allow_nan=False))
+    return String(
+        data=json.dumps({"name": _record_name(name), "document": document}, allow_nan=False)
+    )
 
 
 def read_record(msg: String):
@@ -461,7 +512,9 @@ def read_record(msg: String):
         record = json.loads(msg.data)
         name, document = record["name"], record["document"]
     except (ValueError, TypeError, KeyError) as exc:
-        raise MessageError("layout", f"a record is JSON with a name and a document: {exc}") from None
+        raise MessageError(
+            "layout", f"a record is JSON with a name and a document: {exc}"
+        ) from None
     if not isinstance(name, str) or not isinstance(document, dict):
         raise MessageError("layout", "a record's name is text and its document an object")
     return _record_name(name), document

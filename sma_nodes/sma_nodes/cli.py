@@ -22,7 +22,11 @@ __all__ = ["main"]
 
 def _campaign(args) -> int:
     config = load_config(args.config)
-    overrides = {k: v for k, v in (("samples", args.samples), ("trials", args.trials), ("seed", args.seed)) if v is not None}
+    overrides = {
+        k: v
+        for k, v in (("samples", args.samples), ("trials", args.trials), ("seed", args.seed))
+        if v is not None
+    }
     if overrides:
         config = config.replace(trial=overrides)
     out = Path(args.out)
@@ -31,11 +35,25 @@ def _campaign(args) -> int:
         raise SmaError("--attach drives a running node graph: give --graph too")
     if args.wait_s <= 0:
         raise SmaError(f"--wait-s must be positive, got {args.wait_s:g}")
-    how = ("through running nodes (attached)" if args.attach else "through the node graph") if args.graph else f"offline, {args.jobs} worker(s)"
-    print(f"campaign: {config.trial.trials} trials x {config.trial.samples} samples per population, "
-          f"cases {', '.join(config.control.cases)}, {how}", file=sys.stderr)
-    return run_and_report(config, out, graph=args.graph, jobs=args.jobs, domain_id=args.domain_id,
-                          start_nodes=not args.attach, wait_s=args.wait_s)
+    how = (
+        ("through running nodes (attached)" if args.attach else "through the node graph")
+        if args.graph
+        else f"offline, {args.jobs} worker(s)"
+    )
+    print(
+        f"campaign: {config.trial.trials} trials x {config.trial.samples} samples per population, "
+        f"cases {', '.join(config.control.cases)}, {how}",
+        file=sys.stderr,
+    )
+    return run_and_report(
+        config,
+        out,
+        graph=args.graph,
+        jobs=args.jobs,
+        domain_id=args.domain_id,
+        start_nodes=not args.attach,
+        wait_s=args.wait_s,
+    )
 
 
 def _identify(args) -> int:
@@ -52,33 +70,41 @@ def _identify(args) -> int:
         for population in ("healthy", "damaged"):
             if population in result:
                 s = result[population]
-                print(f"{case}/{population}: {len(s['K_diag'])} trials identified, {s['fallbacks']} fallbacks, {s['failed']} failed")
+                print(
+                    f"{case}/{population}: {len(s['K_diag'])} trials identified, {s['fallbacks']} fallbacks, {s['failed']} failed"
+                )
     print(f"results in {out / 'results.json'}")
     return 0
 
 
 def _sweep(args) -> int:
+    from .campaign.sweep import SweepProgress, run_sweep
     from .core.sweep import load_sweep
     from .report.sweep import sweep_table, verdict_markdown, write_sweep_report
-    from .campaign.sweep import SweepProgress, run_sweep
 
     sweep = load_sweep(args.config, force=args.force)
     if args.jobs < 1:
         raise SmaError(f"--jobs: must be >= 1, got {args.jobs}")
     out = Path(args.out)
     engine = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{args.jobs} worker(s)"
-    print(f"sweep: {len(sweep.points)} points x {sweep.settings.repeats} repeats = "
-          f"{sweep.campaigns} campaigns on {engine}", file=sys.stderr)
+    print(
+        f"sweep: {len(sweep.points)} points x {sweep.settings.repeats} repeats = "
+        f"{sweep.campaigns} campaigns on {engine}",
+        file=sys.stderr,
+    )
     start = time.monotonic()
-    document = run_sweep(sweep, out, jobs=args.jobs, scheduler=args.scheduler,
-                         progress=SweepProgress(sys.stderr))
+    document = run_sweep(
+        sweep, out, jobs=args.jobs, scheduler=args.scheduler, progress=SweepProgress(sys.stderr)
+    )
     run = document.pop("run")
     report = write_sweep_report(document, out / "report")["report"]
     print(sweep_table(document))
     print("\n" + verdict_markdown(document))
-    print(f"\n{run['computed']} campaign(s) run, {run['loaded']} resumed from {out / 'campaigns'}; "
-          f"wall time {time.monotonic() - start:.1f} s; results in {out / 'sweep.json'}; "
-          f"report in {report}")
+    print(
+        f"\n{run['computed']} campaign(s) run, {run['loaded']} resumed from {out / 'campaigns'}; "
+        f"wall time {time.monotonic() - start:.1f} s; results in {out / 'sweep.json'}; "
+        f"report in {report}"
+    )
     return 0
 
 
@@ -90,16 +116,42 @@ def _bag_repair(args) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="sma-rig", description="SMA damage-identification test rig")
+    parser = argparse.ArgumentParser(
+        prog="sma-rig", description="SMA damage-identification test rig"
+    )
     commands = parser.add_subparsers(dest="command", required=True)
     campaign = commands.add_parser("campaign", help="run the paper's experiment offline")
-    campaign.add_argument("--config", required=True, help="campaign YAML (see sma_nodes/config/paper.yaml)")
+    campaign.add_argument(
+        "--config", required=True, help="campaign YAML (see sma_nodes/config/paper.yaml)"
+    )
     campaign.add_argument("--out", required=True, help="output directory for results.json")
-    campaign.add_argument("--graph", action="store_true", help="run through the ROS node graph (separate processes over DDS), recording bags")
-    campaign.add_argument("--attach", action="store_true", help="with --graph: drive nodes already running (this host or others) instead of starting them")
-    campaign.add_argument("--wait-s", type=float, default=30.0, help="with --attach: how long to wait for a missing or lost node (default: %(default)s s)")
-    campaign.add_argument("--domain-id", type=int, help="ROS_DOMAIN_ID of the graph (default: $ROS_DOMAIN_ID or one from the pid)")
-    campaign.add_argument("--jobs", type=int, default=default_jobs(), help="offline worker processes (default: %(default)s)")
+    campaign.add_argument(
+        "--graph",
+        action="store_true",
+        help="run through the ROS node graph (separate processes over DDS), recording bags",
+    )
+    campaign.add_argument(
+        "--attach",
+        action="store_true",
+        help="with --graph: drive nodes already running (this host or others) instead of starting them",
+    )
+    campaign.add_argument(
+        "--wait-s",
+        type=float,
+        default=30.0,
+        help="with --attach: how long to wait for a missing or lost node (default: %(default)s s)",
+    )
+    campaign.add_argument(
+        "--domain-id",
+        type=int,
+        help="ROS_DOMAIN_ID of the graph (default: $ROS_DOMAIN_ID or one from the pid)",
+    )
+    campaign.add_argument(
+        "--jobs",
+        type=int,
+        default=default_jobs(),
+        help="offline worker processes (default: %(default)s)",
+    )
     campaign.add_argument("--samples", type=int, help="override trial.samples")
     campaign.add_argument("--trials", type=int, help="override trial.trials")
     campaign.add_argument("--seed", type=int, help="override trial.seed")
@@ -107,22 +159,41 @@ def build_parser() -> argparse.ArgumentParser:
     identify = commands.add_parser("identify", help="re-identify recorded bags offline (no DDS)")
     identify.add_argument("bags", nargs="+", help="bag directories, or folders of bags")
     identify.add_argument("--out", required=True, help="output directory for results.json")
-    identify.add_argument("--config", help="campaign YAML whose identification keys to use (default: the paper's)")
+    identify.add_argument(
+        "--config", help="campaign YAML whose identification keys to use (default: the paper's)"
+    )
     identify.set_defaults(run=_identify)
     sweep = commands.add_parser(
-        "sweep", help="detection-power sweep: repeated campaigns over a grid of campaign keys")
-    sweep.add_argument("--config", required=True, help="sweep YAML: a campaign config plus a "
-                       "sweep: section (see sma_nodes/config/sweep_example.yaml)")
-    sweep.add_argument("--out", required=True,
-                       help="sweep directory (sweep.json, campaigns/, report/); rerun to resume")
-    sweep.add_argument("--jobs", type=int, default=default_jobs(),
-                       help="local worker processes (default: %(default)s)")
-    sweep.add_argument("--scheduler",
-                       help="run the campaigns on the Dask distributed scheduler at this address")
+        "sweep", help="detection-power sweep: repeated campaigns over a grid of campaign keys"
+    )
+    sweep.add_argument(
+        "--config",
+        required=True,
+        help="sweep YAML: a campaign config plus a "
+        "sweep: section (see sma_nodes/config/sweep_example.yaml)",
+    )
+    sweep.add_argument(
+        "--out",
+        required=True,
+        help="sweep directory (sweep.json, campaigns/, report/); rerun to resume",
+    )
+    sweep.add_argument(
+        "--jobs",
+        type=int,
+        default=default_jobs(),
+        help="local worker processes (default: %(default)s)",
+    )
+    sweep.add_argument(
+        "--scheduler", help="run the campaigns on the Dask distributed scheduler at this address"
+    )
     sweep.add_argument("--force", action="store_true", help="allow more than 10,000 campaigns")
     sweep.set_defaults(run=_sweep)
-    bag = commands.add_parser("bag", help="rig bags (rosbag2 MCAP layout)").add_subparsers(dest="bag_command", required=True)
-    repair = bag.add_parser("repair", help="rewrite the metadata and summary of a bag cut short by a crash")
+    bag = commands.add_parser("bag", help="rig bags (rosbag2 MCAP layout)").add_subparsers(
+        dest="bag_command", required=True
+    )
+    repair = bag.add_parser(
+        "repair", help="rewrite the metadata and summary of a bag cut short by a crash"
+    )
     repair.add_argument("directory")
     repair.set_defaults(run=_bag_repair)
     return parser

@@ -9,10 +9,9 @@ message is a filled rclpy message serialized with
 sample), so a reader's output can be checked value by value.
 """
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
-
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
@@ -24,17 +23,29 @@ PERIOD_NS = 200_000_000  # 5 Hz
 TRIAL_GAP_NS = 60_000_000_000
 JOINTS = ["m1", "m2", "m3"]
 
-SENSORS = TopicInfo("/rig/sensors", "sensor_msgs/msg/JointState",
-                    {"history": "keep_last", "depth": 100, "reliability": "reliable",
-                     "durability": "volatile"})
-CLOCK = TopicInfo("/clock", "rosgraph_msgs/msg/Clock",
-                  QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                             reliability=ReliabilityPolicy.BEST_EFFORT,
-                             durability=DurabilityPolicy.VOLATILE))
-COMMAND = TopicInfo("/rig/command", "std_msgs/msg/Float64MultiArray",
-                    {"reliability": "reliable", "depth": 10})
-DIAGNOSTICS = TopicInfo("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray",
-                        {"reliability": "reliable", "durability": "transient_local", "depth": 1})
+SENSORS = TopicInfo(
+    "/rig/sensors",
+    "sensor_msgs/msg/JointState",
+    {"history": "keep_last", "depth": 100, "reliability": "reliable", "durability": "volatile"},
+)
+CLOCK = TopicInfo(
+    "/clock",
+    "rosgraph_msgs/msg/Clock",
+    QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=1,
+        reliability=ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.VOLATILE,
+    ),
+)
+COMMAND = TopicInfo(
+    "/rig/command", "std_msgs/msg/Float64MultiArray", {"reliability": "reliable", "depth": 10}
+)
+DIAGNOSTICS = TopicInfo(
+    "/diagnostics",
+    "diagnostic_msgs/msg/DiagnosticArray",
+    {"reliability": "reliable", "durability": "transient_local", "depth": 1},
+)
 TOPICS = [SENSORS, CLOCK, COMMAND, DIAGNOSTICS]
 TYPES = {t.name: t.type for t in TOPICS}
 CUSTOM = {"campaign": "paper-2004", "population": "healthy"}
@@ -76,9 +87,15 @@ def command(trial: int, k: int) -> Float64MultiArray:
 def diagnostics(trial: int) -> DiagnosticArray:
     msg = DiagnosticArray()
     msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(log_time(trial, 0), 1_000_000_000)
-    msg.status = [DiagnosticStatus(level=DiagnosticStatus.OK, name="rig/plant",
-                                   message=f"trial {trial} running", hardware_id="emulated",
-                                   values=[KeyValue(key="trial", value=str(trial))])]
+    msg.status = [
+        DiagnosticStatus(
+            level=DiagnosticStatus.OK,
+            name="rig/plant",
+            message=f"trial {trial} running",
+            hardware_id="emulated",
+            values=[KeyValue(key="trial", value=str(trial))],
+        )
+    ]
     return msg
 
 

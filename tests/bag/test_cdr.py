@@ -1,11 +1,10 @@
 """Exact CDR lengths of rclpy-serialized messages (rmw_fastrtps pads them with garbage)."""
 
 import pytest
-from rclpy.serialization import deserialize_message, serialize_message
-from rosbags.typesys import Stores, get_typestore
-
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseWithCovariance
+from rclpy.serialization import deserialize_message, serialize_message
+from rosbags.typesys import Stores, get_typestore
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Empty, Float64MultiArray, MultiArrayDimension, MultiArrayLayout, String
@@ -18,12 +17,27 @@ MESSAGES = [
     ("sensor_msgs/msg/JointState", JointState(name=["a"] * 7, velocity=[0.5] * 7, effort=[1.0])),
     ("rosgraph_msgs/msg/Clock", Clock()),
     ("std_msgs/msg/Float64MultiArray", Float64MultiArray(data=[1.0, 2.0])),
-    ("std_msgs/msg/Float64MultiArray",
-     Float64MultiArray(layout=MultiArrayLayout(dim=[MultiArrayDimension(label="x", size=1, stride=1)],
-                                               data_offset=3))),
-    ("diagnostic_msgs/msg/DiagnosticArray",
-     DiagnosticArray(status=[DiagnosticStatus(level=DiagnosticStatus.WARN, name="n", message="mm",
-                                              values=[KeyValue(key="k", value="vvv")] * 2)])),
+    (
+        "std_msgs/msg/Float64MultiArray",
+        Float64MultiArray(
+            layout=MultiArrayLayout(
+                dim=[MultiArrayDimension(label="x", size=1, stride=1)], data_offset=3
+            )
+        ),
+    ),
+    (
+        "diagnostic_msgs/msg/DiagnosticArray",
+        DiagnosticArray(
+            status=[
+                DiagnosticStatus(
+                    level=DiagnosticStatus.WARN,
+                    name="n",
+                    message="mm",
+                    values=[KeyValue(key="k", value="vvv")] * 2,
+                )
+            ]
+        ),
+    ),
     ("std_msgs/msg/Empty", Empty()),
     ("std_msgs/msg/String", String(data="hello")),
     ("geometry_msgs/msg/PoseWithCovariance", PoseWithCovariance()),
@@ -42,8 +56,9 @@ def test_length_is_exact(type_name, message):
 
 
 def test_short_or_headerless_bytes_are_refused():
-    length = length_function("sensor_msgs/msg/JointState",
-                             message_type("sensor_msgs/msg/JointState").definition)
+    length = length_function(
+        "sensor_msgs/msg/JointState", message_type("sensor_msgs/msg/JointState").definition
+    )
     raw = serialize_message(JointState(name=["m1", "m2"], position=[1.0, 2.0]))
     with pytest.raises(CdrError, match="ends inside"):
         length(raw[:40])

@@ -15,14 +15,13 @@ from pathlib import Path
 
 import pytest
 from mcap.reader import make_reader
+from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
 from sma_nodes.bag import TruncatedBagError, open_bag, repair_bag
 from sma_nodes.bag.mcapio import check_file
 from sma_nodes.bag.metadata import read_metadata
-
-from rclpy.serialization import serialize_message
 
 from . import joint_state, log_time, messages_per_trial, position
 
@@ -62,10 +61,22 @@ def record_and_kill(tmp_path: Path, mode: str) -> Path:
     script.write_text(CHILD)
     directory = tmp_path / "trials"
     proc = subprocess.Popen(
-        [sys.executable, str(script), str(REPO_ROOT), str(directory), mode, str(SAMPLES),
-         str(FLUSHED), str(UNFLUSHED)],
-        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        cwd=tmp_path)
+        [
+            sys.executable,
+            str(script),
+            str(REPO_ROOT),
+            str(directory),
+            mode,
+            str(SAMPLES),
+            str(FLUSHED),
+            str(UNFLUSHED),
+        ],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        cwd=tmp_path,
+    )
     try:
         for expected in ["trial 0 done", "trial 1 done", "trial 2 done", "trial 3 in progress"]:
             line = proc.stdout.readline().strip()
@@ -96,8 +107,12 @@ def rosbags_counts(directory: Path) -> dict:
 
 def test_sigkill_mid_trial_loses_only_that_trial_and_repair_recovers_it(tmp_path):
     directory = record_and_kill(tmp_path, "partial")
-    assert sorted(p.name for p in directory.glob("*.mcap")) == [f"trials_{i}.mcap" for i in range(4)]
-    assert [f.path for f in read_metadata(directory).files] == [f"trials_{i}.mcap" for i in range(3)]
+    assert sorted(p.name for p in directory.glob("*.mcap")) == [
+        f"trials_{i}.mcap" for i in range(4)
+    ]
+    assert [f.path for f in read_metadata(directory).files] == [
+        f"trials_{i}.mcap" for i in range(3)
+    ]
 
     # Trials 0-2 are whole, for mcap ...
     for trial in range(3):
@@ -116,26 +131,41 @@ def test_sigkill_mid_trial_loses_only_that_trial_and_repair_recovers_it(tmp_path
     assert rosbags_counts(directory)["/rig/sensors"] == 3 * SAMPLES
 
     report = repair_bag(directory)
-    assert [(f.file, f.action) for f in report.files] == \
-        [("trials_0.mcap", "kept"), ("trials_1.mcap", "kept"), ("trials_2.mcap", "kept"),
-         ("trials_3.mcap", "rewritten")]
+    assert [(f.file, f.action) for f in report.files] == [
+        ("trials_0.mcap", "kept"),
+        ("trials_1.mcap", "kept"),
+        ("trials_2.mcap", "kept"),
+        ("trials_3.mcap", "rewritten"),
+    ]
     cut = report.files[3]
-    assert (cut.trial_id, cut.status, cut.message_count) == ("3", "aborted", messages_per_trial(FLUSHED))
+    assert (cut.trial_id, cut.status, cut.message_count) == (
+        "3",
+        "aborted",
+        messages_per_trial(FLUSHED),
+    )
     assert report.metadata_rewritten and report.changed
     assert "trials_3.mcap: rewritten (trial 3, aborted)" in str(report)
 
     # The whole bag now reads with rosbags, the flushed part of trial 3 included.
-    assert rosbags_counts(directory) == {"/rig/sensors": 3 * SAMPLES + FLUSHED,
-                                         "/clock": 3 * SAMPLES + FLUSHED,
-                                         "/rig/command": 3 * SAMPLES + FLUSHED, "/diagnostics": 4}
+    assert rosbags_counts(directory) == {
+        "/rig/sensors": 3 * SAMPLES + FLUSHED,
+        "/clock": 3 * SAMPLES + FLUSHED,
+        "/rig/command": 3 * SAMPLES + FLUSHED,
+        "/diagnostics": 4,
+    }
     bag = open_bag(directory)
     assert bag.unlisted_files == []
-    assert [(t.trial_id, t.status, t.repaired) for t in bag.trials] == \
-        [("0", "ok", False), ("1", "ok", False), ("2", "ok", False), ("3", "aborted", True)]
+    assert [(t.trial_id, t.status, t.repaired) for t in bag.trials] == [
+        ("0", "ok", False),
+        ("1", "ok", False),
+        ("2", "ok", False),
+        ("3", "aborted", True),
+    ]
     assert bag.trials[3].info == {"case": "open_loop"}
     trial3 = [bag.decode(m) for m in bag.messages(topics="/rig/sensors", trials=[3])]
-    assert [list(m.position) for m in trial3] == \
-        [[position(3, k, j) for j in range(3)] for k in range(FLUSHED)]
+    assert [list(m.position) for m in trial3] == [
+        [position(3, k, j) for j in range(3)] for k in range(FLUSHED)
+    ]
 
     again = repair_bag(directory)
     assert not again.changed
@@ -157,6 +187,7 @@ def test_messages_reach_the_file_every_flush_interval(tmp_path, monkeypatch):
     import sma_nodes.bag.writer as writer_module
     from sma_nodes.bag import BagWriter
     from sma_nodes.bag.mcapio import scan_file
+
     from . import CUSTOM, TOPICS, write_sample
 
     class FakeClock:  # wall time under the test's control
@@ -208,7 +239,12 @@ def test_a_resumed_recording_appends_after_the_repaired_trial(tmp_path):
     second.end_trial("ok")
     second.close()
     reopened = open_bag(bag)
-    assert [(t.trial_id, t.status) for t in reopened.trials] == [("a", "ok"), ("b", "ok"), ("c", "aborted"), ("c-again", "ok")]
+    assert [(t.trial_id, t.status) for t in reopened.trials] == [
+        ("a", "ok"),
+        ("b", "ok"),
+        ("c", "aborted"),
+        ("c-again", "ok"),
+    ]
     assert reopened.topics["/rig/sensors"].message_count == 4
     assert reopened.trials[-1].file == "resumed_4.mcap"  # the unrepairable leftover is stepped over
     with pytest.raises(Exception, match="population"):

@@ -22,8 +22,9 @@ def test_writing_reading_and_repairing_do_not_load_rclpy(tmp_path):
         "assert not bad, bad\n"
         "print(bag.decode(next(bag.messages())).clock.sec)\n"
     )
-    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
-                            cwd=tmp_path, timeout=300)
+    result = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, timeout=300
+    )
     assert result.returncode == 0, result.stdout + result.stderr
     assert result.stdout.strip() == "1"
 
@@ -32,7 +33,11 @@ def test_only_smaerror_is_taken_from_the_core():
     imports = []
     for path in sorted(BAG_DIR.glob("*.py")):
         for node in ast.walk(ast.parse(path.read_text())):
-            if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("sma_nodes"):
+            if (
+                isinstance(node, ast.ImportFrom)
+                and node.module
+                and node.module.startswith("sma_nodes")
+            ):
                 imports.append((node.module, tuple(a.name for a in node.names)))
             elif isinstance(node, ast.Import):
                 imports += [(a.name, ()) for a in node.names if a.name.startswith("sma_nodes")]

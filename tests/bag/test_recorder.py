@@ -22,15 +22,30 @@ def _announce(recorder, info, state):
 def _sample(recorder, trial, index, topics_=topics.SAMPLE_TOPICS):
     key = SampleKey("rig", trial, index)
     for topic in topics_:
-        msg = sensor_message(key, index * PERIOD, np.zeros(6)) if topic == topics.SENSORS else force_message(key, index * PERIOD, np.zeros(3))
+        msg = (
+            sensor_message(key, index * PERIOD, np.zeros(6))
+            if topic == topics.SENSORS
+            else force_message(key, index * PERIOD, np.zeros(3))
+        )
         # as a raw subscription takes it: exact bytes (serialize_message pads JointState by 4)
         data = serialize_message(msg)[:-4]
         recorder.record(topic, data, index + 1, (trial, index))
 
 
 def _info(trial):
-    return TrialInfo(rig="rig", trial=trial, population="healthy", index=0, seed=1, samples=SAMPLES, rate_hz=5.0,
-                     label="open_loop/healthy", state="running", dofs=3, start_ns=0)
+    return TrialInfo(
+        rig="rig",
+        trial=trial,
+        population="healthy",
+        index=0,
+        seed=1,
+        samples=SAMPLES,
+        rate_hz=5.0,
+        label="open_loop/healthy",
+        state="running",
+        dofs=3,
+        start_ns=0,
+    )
 
 
 def test_samples_before_their_announcement_are_kept_and_a_whole_trial_is_ok(tmp_path):
@@ -54,7 +69,12 @@ def test_a_file_closed_with_samples_missing_is_invalid_and_says_how_many(tmp_pat
     first, second = _info(7), _info(8)
     _announce(recorder, first, "running")
     for index in range(SAMPLES):
-        _sample(recorder, 7, index, topics.SAMPLE_TOPICS if index != 5 else (topics.SENSORS, topics.ACTUATOR))
+        _sample(
+            recorder,
+            7,
+            index,
+            topics.SAMPLE_TOPICS if index != 5 else (topics.SENSORS, topics.ACTUATOR),
+        )
     _announce(recorder, first, "complete")
     _announce(recorder, second, "running")  # the next trial starts before the first is identified
     _sample(recorder, 7, 5, (topics.EXCITATION,))  # too late for its closed file

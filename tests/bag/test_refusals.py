@@ -5,14 +5,23 @@ import shutil
 
 import pytest
 from mcap.reader import make_reader
-from mcap.stream_reader import StreamReader, breakup_chunk
 from mcap.records import Chunk, Message
+from mcap.stream_reader import StreamReader, breakup_chunk
 from rosbags.highlevel import AnyReader
-from rosbags.rosbag2 import StoragePlugin, Writer as RosbagsWriter
+from rosbags.rosbag2 import StoragePlugin
+from rosbags.rosbag2 import Writer as RosbagsWriter
 from rosbags.typesys import Stores, get_typestore
 
-from sma_nodes.bag import (BagError, BagWriter, CorruptBagError, NotARigBagError, TopicInfo,
-                           TruncatedBagError, open_bag, repair_bag)
+from sma_nodes.bag import (
+    BagError,
+    BagWriter,
+    CorruptBagError,
+    NotARigBagError,
+    TopicInfo,
+    TruncatedBagError,
+    open_bag,
+    repair_bag,
+)
 
 from . import TOPICS, messages_per_trial, write_sample_bag
 
@@ -49,11 +58,15 @@ def messages_in_chunk(path, index) -> int:
 
 def rosbags_count(directory) -> int:
     with AnyReader([directory], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
-        return sum(1 for connection, _, raw in reader.messages()
-                   if reader.deserialize(raw, connection.msgtype) is not None)
+        return sum(
+            1
+            for connection, _, raw in reader.messages()
+            if reader.deserialize(raw, connection.msgtype) is not None
+        )
 
 
 # --- not a bag, not the rig's ---------------------------------------------------
+
 
 def test_a_directory_without_metadata_is_not_a_bag(tmp_path):
     (tmp_path / "notes.txt").write_text("hello")
@@ -94,6 +107,7 @@ def test_a_foreign_bag_is_refused_and_left_alone(tmp_path):
 
 # --- damaged files ----------------------------------------------------------------
 
+
 def test_a_truncated_file_is_refused(bag):
     path = bag / "trials_1.mcap"
     data = path.read_bytes()
@@ -116,7 +130,7 @@ def test_garbage_inside_a_chunk_is_refused(bag):
     path = bag / "trials_0.mcap"
     index = chunk_indexes(path)[2]
     data = bytearray(path.read_bytes())
-    data[index.chunk_start_offset + 80: index.chunk_start_offset + 120] = b"\xa5" * 40
+    data[index.chunk_start_offset + 80 : index.chunk_start_offset + 120] = b"\xa5" * 40
     path.write_bytes(bytes(data))
     with pytest.raises(CorruptBagError, match=r"trials_0.mcap: chunk 2 at byte \d+ is damaged"):
         open_bag(bag)
@@ -132,7 +146,7 @@ def test_garbage_in_the_summary_is_refused(bag):
         start = reader.get_summary().chunk_indexes[-1].chunk_start_offset
     size = path.stat().st_size
     data = bytearray(path.read_bytes())
-    data[size - 200: size - 150] = b"\x00" * 50
+    data[size - 200 : size - 150] = b"\x00" * 50
     path.write_bytes(bytes(data))
     assert start < size - 200
     with pytest.raises(CorruptBagError, match="trials_1.mcap: the MCAP summary is damaged"):
@@ -147,8 +161,11 @@ def test_a_missing_file_and_wrong_counts_are_refused(bag):
     assert ("trials_1.mcap", "missing") in [(f.file, f.action) for f in report.files]
     assert [t.trial_id for t in open_bag(bag).trials] == ["0", "2"]
     meta = bag / "metadata.yaml"
-    meta.write_text(meta.read_text().replace(f"message_count: {messages_per_trial(SAMPLES)}",
-                                             "message_count: 3", 1))
+    meta.write_text(
+        meta.read_text().replace(
+            f"message_count: {messages_per_trial(SAMPLES)}", "message_count: 3", 1
+        )
+    )
     with pytest.raises(CorruptBagError, match="says 3"):
         open_bag(bag)
     repair_bag(bag)
@@ -157,6 +174,7 @@ def test_a_missing_file_and_wrong_counts_are_refused(bag):
 
 # --- repair of damage -------------------------------------------------------------
 
+
 @pytest.mark.parametrize("fraction", [0.05, 0.3, 0.62, 0.97])
 def test_repair_keeps_every_whole_chunk_of_a_cut_file(bag, fraction):
     path = bag / "trials_2.mcap"
@@ -164,8 +182,9 @@ def test_repair_keeps_every_whole_chunk_of_a_cut_file(bag, fraction):
     cut = int(len(data) * fraction)
     indexes = chunk_indexes(path)
     summary_start = indexes[-1].chunk_start_offset + indexes[-1].chunk_length
-    whole = sum(messages_in_chunk(path, i) for i in indexes
-                if i.chunk_start_offset + i.chunk_length <= cut)
+    whole = sum(
+        messages_in_chunk(path, i) for i in indexes if i.chunk_start_offset + i.chunk_length <= cut
+    )
     path.write_bytes(data[:cut])
     report = repair_bag(bag)
     item = report.files[-1]
@@ -208,6 +227,7 @@ def test_a_lost_metadata_yaml_is_rebuilt_from_the_files(bag, pristine):
 
 # --- writer misuse ----------------------------------------------------------------
 
+
 def test_writer_misuse_is_refused(tmp_path):
     with pytest.raises(BagError, match="not of the form pkg/msg/Type"):
         BagWriter(tmp_path / "a", topics=[TopicInfo("/x", "JointState")])
@@ -241,8 +261,11 @@ def test_an_exception_in_a_trial_ends_it_as_aborted(tmp_path):
             writer.start_trial("t0")
             raise RuntimeError("plant diverged")
     (trial,) = open_bag(tmp_path / "c").trials
-    assert (trial.trial_id, trial.status, trial.info["reason"]) == \
-        ("t0", "aborted", "RuntimeError: plant diverged")
+    assert (trial.trial_id, trial.status, trial.info["reason"]) == (
+        "t0",
+        "aborted",
+        "RuntimeError: plant diverged",
+    )
 
 
 def test_repair_refuses_a_bag_that_is_being_recorded(tmp_path):

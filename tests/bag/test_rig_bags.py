@@ -15,20 +15,27 @@ from std_msgs.msg import Float64MultiArray
 
 from sma_msgs_py import topics
 from sma_nodes.bag import open_bag, repair_bag
+from sma_nodes.campaign.launcher import start_node, write_params_file
+from sma_nodes.identifier.offline import identify_bags
+from sma_nodes.identifier.recorder import bag_name
 from sma_nodes.nodes.bag_replay import BagReplay
 from sma_nodes.nodes.identifier import Identifier
 from sma_nodes.nodes.plant_simulator import PlantSimulator
 from sma_nodes.nodes.sma_controller import SmaController
-from sma_nodes.identifier.offline import identify_bags
-from sma_nodes.campaign.launcher import start_node, write_params_file
-from sma_nodes.identifier.recorder import bag_name
 
 from ..graph.harness import SAMPLE_STREAMS, InProcessGraph, Probe, fresh_domain, wait_until
 
 pytestmark = pytest.mark.slow  # multi-node ROS graph
 
 SAMPLES = 1500
-INPUTS = [topics.TRIAL, topics.TRUTH, topics.ACTIVE_GAIN, topics.SENSORS, topics.EXCITATION, topics.CLOCK]
+INPUTS = [
+    topics.TRIAL,
+    topics.TRUTH,
+    topics.ACTIVE_GAIN,
+    topics.SENSORS,
+    topics.EXCITATION,
+    topics.CLOCK,
+]
 PUBLISHED = SAMPLE_STREAMS + [
     (Clock, topics.CLOCK, topics.CLOCK_QOS),
     (DiagnosticArray, topics.TRIAL, topics.EVENT_QOS),
@@ -53,12 +60,23 @@ def recorded(tmp_path_factory):
     probe = graph.add(Probe, subscriptions=PUBLISHED)
     graph.start()
     try:
-        for label, population, damage in (("open_loop/healthy", "healthy", 0.0), ("open_loop/damaged", "damaged", 0.01)):
-            assert probe.set_remote("plant_simulator", label=label, population=population, trial_index=0, **{"damage.fraction": damage}).successful
+        for label, population, damage in (
+            ("open_loop/healthy", "healthy", 0.0),
+            ("open_loop/damaged", "damaged", 0.01),
+        ):
+            assert probe.set_remote(
+                "plant_simulator",
+                label=label,
+                population=population,
+                trial_index=0,
+                **{"damage.fraction": damage},
+            ).successful
             for _ in range(2):
                 assert probe.call(topics.NEW_TRIAL).success
                 wait_until(lambda: plant.info.state != "running", 60, "the trial")
-            wait_until(lambda: len(identifier.populations.get(label, [])) == 2, 60, f"{label} identified")
+            wait_until(
+                lambda: len(identifier.populations.get(label, [])) == 2, 60, f"{label} identified"
+            )
         wait_until(lambda: all(f.done() for f in identifier.pending), 30, "the identifications")
         live = {label: identifier.summary(label) for label in identifier.populations}
         late = identifier.recorder.late
@@ -77,14 +95,28 @@ def test_rosbags_reads_what_was_published(recorded):
     with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
         types = {c.topic: c.msgtype for c in reader.connections}
-        positions = [reader.deserialize(raw, conn.msgtype).position.tolist() for conn, _, raw in reader.messages([c for c in reader.connections if c.topic == topics.SENSORS])]
-    assert types[topics.SENSORS] == "sensor_msgs/msg/JointState" and types[topics.CLOCK] == "rosgraph_msgs/msg/Clock"
+        positions = [
+            reader.deserialize(raw, conn.msgtype).position.tolist()
+            for conn, _, raw in reader.messages(
+                [c for c in reader.connections if c.topic == topics.SENSORS]
+            )
+        ]
+    assert (
+        types[topics.SENSORS] == "sensor_msgs/msg/JointState"
+        and types[topics.CLOCK] == "rosgraph_msgs/msg/Clock"
+    )
     for topic in (topics.SENSORS, topics.EXCITATION, topics.ACTUATOR):
         assert counts[topic] == 2 * SAMPLES, topic
-    assert counts[topics.CLOCK] == 2 * SAMPLES // 50  # sim time advances every 50th sample (clock_every)
+    assert (
+        counts[topics.CLOCK] == 2 * SAMPLES // 50
+    )  # sim time advances every 50th sample (clock_every)
     assert counts[topics.IDENTIFIED] == 2
     healthy_trials = _trial_ids(received)[:2]
-    published = [list(m.position) for _, m in received[topics.SENSORS] if m.header.frame_id.split("/")[1] in healthy_trials]
+    published = [
+        list(m.position)
+        for _, m in received[topics.SENSORS]
+        if m.header.frame_id.split("/")[1] in healthy_trials
+    ]
     assert positions == published
 
 
@@ -95,9 +127,16 @@ def test_mcap_ros2_support_reads_every_trial_file(recorded):
     bag = open_bag(directory / bag_name("test", "open_loop/damaged"))
     efforts = []
     for summary in bag.files:
-        efforts += [list(m.ros_msg.effort) for m in read_ros2_messages(str(summary.path), topics=[topics.EXCITATION])]
+        efforts += [
+            list(m.ros_msg.effort)
+            for m in read_ros2_messages(str(summary.path), topics=[topics.EXCITATION])
+        ]
     damaged_trials = _trial_ids(received)[2:]
-    published = [list(m.effort) for _, m in received[topics.EXCITATION] if m.header.frame_id.split("/")[1] in damaged_trials]
+    published = [
+        list(m.effort)
+        for _, m in received[topics.EXCITATION]
+        if m.header.frame_id.split("/")[1] in damaged_trials
+    ]
     assert efforts == published and len(efforts) == 2 * SAMPLES
     assert [t.status for t in bag.trials] == ["ok", "ok"]
 
@@ -107,8 +146,15 @@ def test_offline_re_identification_equals_live(recorded):
     document = identify_bags([directory])
     for label in ("open_loop/healthy", "open_loop/damaged"):
         case, population = label.split("/")
-        np.testing.assert_allclose(document["cases"][case][population]["K_diag"], live[label]["K_diag"], rtol=0, atol=1e-12)
-        np.testing.assert_allclose(document["cases"][case][population]["K_diag_true"], live[label]["K_diag_true"], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(
+            document["cases"][case][population]["K_diag"], live[label]["K_diag"], rtol=0, atol=1e-12
+        )
+        np.testing.assert_allclose(
+            document["cases"][case][population]["K_diag_true"],
+            live[label]["K_diag_true"],
+            rtol=0,
+            atol=1e-12,
+        )
     assert len(document["cases"]["open_loop"]["T"]) == 3
 
 
@@ -116,15 +162,31 @@ def test_replay_through_the_graph_re_identifies_exactly(recorded):
     directory, _, live, _ = recorded
     graph = InProcessGraph()
     identifier = graph.add(Identifier)
-    replay = graph.add(BagReplay, {"bag": str(directory / bag_name("test", "open_loop/healthy")), "rate": 0.0, "wait_for_subscribers": 1, "topics": INPUTS})
+    replay = graph.add(
+        BagReplay,
+        {
+            "bag": str(directory / bag_name("test", "open_loop/healthy")),
+            "rate": 0.0,
+            "wait_for_subscribers": 1,
+            "topics": INPUTS,
+        },
+    )
     graph.start()
     try:
-        wait_until(lambda: len(identifier.populations.get("open_loop/healthy", [])) == 2, 60, "the replayed trials identified")
+        wait_until(
+            lambda: len(identifier.populations.get("open_loop/healthy", [])) == 2,
+            60,
+            "the replayed trials identified",
+        )
         replayed = identifier.summary("open_loop/healthy")
     finally:
         graph.close()
-    assert replay.published == sum(open_bag(replay.bag.directory).topics[t].message_count for t in INPUTS)
-    np.testing.assert_allclose(replayed["K_diag"], live["open_loop/healthy"]["K_diag"], rtol=0, atol=1e-12)
+    assert replay.published == sum(
+        open_bag(replay.bag.directory).topics[t].message_count for t in INPUTS
+    )
+    np.testing.assert_allclose(
+        replayed["K_diag"], live["open_loop/healthy"]["K_diag"], rtol=0, atol=1e-12
+    )
     for a, b in zip(replayed["trials"], live["open_loop/healthy"]["trials"]):
         np.testing.assert_allclose(a["M"], b["M"], rtol=0, atol=1e-12)
 
@@ -133,10 +195,31 @@ def test_replay_through_the_graph_re_identifies_exactly(recorded):
 def test_a_bag_that_is_not_the_rigs_is_refused_in_one_line(tmp_path, command):
     (tmp_path / "metadata.yaml").write_text("rosbag2_bagfile_information:\n  version: 9\n")
     if command == "replay":
-        args = [sys.executable, "-m", "sma_nodes.nodes.bag_replay", "--ros-args", "-p", f"bag:={tmp_path}"]
+        args = [
+            sys.executable,
+            "-m",
+            "sma_nodes.nodes.bag_replay",
+            "--ros-args",
+            "-p",
+            f"bag:={tmp_path}",
+        ]
     else:
-        args = [sys.executable, "-m", "sma_nodes.cli", "identify", str(tmp_path), "--out", str(tmp_path / "out")]
-    run = subprocess.run(args, capture_output=True, text=True, timeout=60, env={**os.environ, "ROS_DOMAIN_ID": str(fresh_domain())})
+        args = [
+            sys.executable,
+            "-m",
+            "sma_nodes.cli",
+            "identify",
+            str(tmp_path),
+            "--out",
+            str(tmp_path / "out"),
+        ]
+    run = subprocess.run(
+        args,
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env={**os.environ, "ROS_DOMAIN_ID": str(fresh_domain())},
+    )
     assert run.returncode == 2, run.stderr
     assert str(tmp_path) in run.stderr and "Traceback" not in run.stderr
 
@@ -148,24 +231,62 @@ def test_sigkill_of_the_recording_identifier_keeps_completed_trials(tmp_path):
     record = tmp_path / "bags"
     domain = fresh_domain()
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    params = Path(__file__).resolve().parents[2] / "sma_nodes" / "sma_nodes" / "config" / "paper_params.yaml"
-    overrides = write_params_file(tmp_path / "o.yaml", {"trial": {"samples": SAMPLES}, "rig_id": "crash"}, {"identifier": {"record_dir": str(record), "campaign": "crash"}})
-    logs = {name: open(tmp_path / f"{name}.log", "w") for name in ("plant_simulator", "sma_controller", "identifier")}
-    processes = {name: start_node(name, (params, overrides), env=env, log=log) for name, log in logs.items()}
+    params = (
+        Path(__file__).resolve().parents[2]
+        / "sma_nodes"
+        / "sma_nodes"
+        / "config"
+        / "paper_params.yaml"
+    )
+    overrides = write_params_file(
+        tmp_path / "o.yaml",
+        {"trial": {"samples": SAMPLES}, "rig_id": "crash"},
+        {"identifier": {"record_dir": str(record), "campaign": "crash"}},
+    )
+    logs = {
+        name: open(tmp_path / f"{name}.log", "w")
+        for name in ("plant_simulator", "sma_controller", "identifier")
+    }
+    processes = {
+        name: start_node(name, (params, overrides), env=env, log=log) for name, log in logs.items()
+    }
     graph = InProcessGraph(domain)
-    probe = graph.add(Probe, subscriptions=[(Float64MultiArray, topics.IDENTIFIED, topics.REPORT_QOS), (JointState, topics.SENSORS, topics.STREAM_QOS)])
+    probe = graph.add(
+        Probe,
+        subscriptions=[
+            (Float64MultiArray, topics.IDENTIFIED, topics.REPORT_QOS),
+            (JointState, topics.SENSORS, topics.STREAM_QOS),
+        ],
+    )
     graph.start()
     try:
         # the recording identifier reads the commands too
-        probe.wait_connected({"plant_simulator": {"sensors": 3, "trial": 1}, "sma_controller": {"excitation": 1, "commands": 2}, "identifier": {}}, 30)
-        wait_until(lambda: probe.count_publishers(topics.IDENTIFIED) >= 1, 30, "the identifier's result writer")
+        probe.wait_connected(
+            {
+                "plant_simulator": {"sensors": 3, "trial": 1},
+                "sma_controller": {"excitation": 1, "commands": 2},
+                "identifier": {},
+            },
+            30,
+        )
+        wait_until(
+            lambda: probe.count_publishers(topics.IDENTIFIED) >= 1,
+            30,
+            "the identifier's result writer",
+        )
         for done in (1, 2):
             assert probe.call(topics.NEW_TRIAL).success
-            wait_until(lambda: len(probe.received[topics.IDENTIFIED]) == done, 60, f"trial {done} identified")
+            wait_until(
+                lambda: len(probe.received[topics.IDENTIFIED]) == done,
+                60,
+                f"trial {done} identified",
+            )
         # a long third trial: the loop must still be inside it when the kill lands
         assert probe.set_remote("plant_simulator", **{"trial.samples": 100 * SAMPLES}).successful
         assert probe.call(topics.NEW_TRIAL).success
-        wait_until(lambda: len(probe.received[topics.SENSORS]) > 2 * SAMPLES + 300, 60, "trial 3 under way")
+        wait_until(
+            lambda: len(probe.received[topics.SENSORS]) > 2 * SAMPLES + 300, 60, "trial 3 under way"
+        )
         processes["identifier"].popen.send_signal(signal.SIGKILL)
         processes["identifier"].popen.wait()
     finally:

@@ -9,7 +9,7 @@ from mcap.reader import make_reader
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
-from sma_nodes.bag import BagWriter, BagError, TopicInfo, open_bag
+from sma_nodes.bag import BagError, BagWriter, TopicInfo, open_bag
 from sma_nodes.bag.schema import message_type
 
 with warnings.catch_warnings():  # the module's docstring is a deprecation notice for ROS 1
@@ -29,8 +29,12 @@ def bag_dir(tmp_path_factory) -> Path:
 
 
 def expected_counts() -> dict:
-    return {"/rig/sensors": TRIALS * SAMPLES, "/clock": TRIALS * SAMPLES,
-            "/rig/command": TRIALS * SAMPLES, "/diagnostics": TRIALS}
+    return {
+        "/rig/sensors": TRIALS * SAMPLES,
+        "/clock": TRIALS * SAMPLES,
+        "/rig/command": TRIALS * SAMPLES,
+        "/diagnostics": TRIALS,
+    }
 
 
 def test_layout_is_one_file_per_trial(bag_dir):
@@ -48,7 +52,11 @@ def test_rosbags_reads_topics_counts_and_values(bag_dir):
         assert reader.end_time == log_time(TRIALS - 1, SAMPLES - 1) + 1000 + 1
         sensors = [c for c in reader.connections if c.topic == "/rig/sensors"]
         qos = sensors[0].ext.offered_qos_profiles[0]
-        assert (qos.depth, qos.reliability.name, qos.durability.name) == (100, "RELIABLE", "VOLATILE")
+        assert (qos.depth, qos.reliability.name, qos.durability.name) == (
+            100,
+            "RELIABLE",
+            "VOLATILE",
+        )
         diag = [c for c in reader.connections if c.topic == "/diagnostics"][0]
         assert diag.ext.offered_qos_profiles[0].durability.name == "TRANSIENT_LOCAL"
 
@@ -84,8 +92,9 @@ def test_each_mcap_file_reads_with_mcap_ros2_and_has_a_summary(bag_dir, trial):
     decoded = list(read_ros2_messages(str(path)))
     assert len(decoded) == messages_per_trial(SAMPLES)
     sensors = [m for m in decoded if m.channel.topic == "/rig/sensors"]
-    assert [list(m.ros_msg.position) for m in sensors] == \
-        [[position(trial, k, j) for j in range(3)] for k in range(SAMPLES)]
+    assert [list(m.ros_msg.position) for m in sensors] == [
+        [position(trial, k, j) for j in range(3)] for k in range(SAMPLES)
+    ]
     assert [m.log_time_ns for m in sensors] == [log_time(trial, k) for k in range(SAMPLES)]
     commands = [m for m in decoded if m.channel.topic == "/rig/command"]
     assert [m.publish_time_ns for m in commands] == [log_time(trial, k) for k in range(SAMPLES)]
@@ -100,13 +109,16 @@ def test_each_mcap_file_reads_with_mcap_ros2_and_has_a_summary(bag_dir, trial):
         assert summary is not None and summary.statistics is not None
         assert summary.statistics.message_count == messages_per_trial(SAMPLES)
         assert summary.chunk_indexes and summary.metadata_indexes
-        assert {s.name: s.encoding for s in summary.schemas.values()} == \
-            {t: "ros2msg" for t in TYPES.values()}
+        assert {s.name: s.encoding for s in summary.schemas.values()} == {
+            t: "ros2msg" for t in TYPES.values()
+        }
         for schema in summary.schemas.values():
             assert schema.data.decode() == message_type(schema.name).definition
         for channel in summary.channels.values():
             assert channel.message_encoding == "cdr"
-            assert channel.metadata["topic_type_hash"] == message_type(TYPES[channel.topic]).type_hash
+            assert (
+                channel.metadata["topic_type_hash"] == message_type(TYPES[channel.topic]).type_hash
+            )
             profiles = yaml.safe_load(channel.metadata["offered_qos_profiles"])
             assert isinstance(profiles, list) and isinstance(profiles[0], dict)
         records = {}
@@ -131,8 +143,9 @@ def test_open_bag_topics_trials_and_ordered_messages(bag_dir):
     assert bag.topics["/rig/sensors"].qos[0]["depth"] == 100
     assert bag.custom_data == {**CUSTOM, "rig_bag": "1"}
     assert bag.unlisted_files == []
-    assert [(t.trial_id, t.status, t.population, t.message_count) for t in bag.trials] == \
-        [(str(i), "ok", "healthy", messages_per_trial(SAMPLES)) for i in range(TRIALS)]
+    assert [(t.trial_id, t.status, t.population, t.message_count) for t in bag.trials] == [
+        (str(i), "ok", "healthy", messages_per_trial(SAMPLES)) for i in range(TRIALS)
+    ]
     assert bag.trials[1].info == {"case": "open_loop", "seed": "2005", "quality": "good"}
     assert bag.trials[2].first_log_time_ns == log_time(2, 0)
 
@@ -141,7 +154,12 @@ def test_open_bag_topics_trials_and_ordered_messages(bag_dir):
     times = [m.log_time_ns for m in messages]
     assert times == sorted(times)
     topic, type_name, data, t, publish = messages[1]
-    assert (topic, type_name, t, publish) == ("/rig/sensors", TYPES["/rig/sensors"], log_time(0, 0), t)
+    assert (topic, type_name, t, publish) == (
+        "/rig/sensors",
+        TYPES["/rig/sensors"],
+        log_time(0, 0),
+        t,
+    )
     msg = bag.decode(messages[1])
     assert list(msg.position) == [position(0, 0, j) for j in range(3)]
 
@@ -158,6 +176,7 @@ def test_messages_of_overlapping_files_are_merged_in_log_time(tmp_path):
     topic = TopicInfo("/clock", "rosgraph_msgs/msg/Clock")
     from rclpy.serialization import serialize_message
     from rosgraph_msgs.msg import Clock
+
     with BagWriter(directory, topics=[topic], custom_data={}) as writer:
         for trial, times in enumerate([(10, 30, 50), (20, 40, 60)]):
             writer.start_trial(trial)
@@ -171,6 +190,7 @@ def test_messages_of_overlapping_files_are_merged_in_log_time(tmp_path):
 def test_rclpy_padding_is_trimmed_and_bad_bytes_are_refused(tmp_path):
     from rclpy.serialization import serialize_message
     from sensor_msgs.msg import JointState
+
     raw = serialize_message(JointState(name=["a", "b", "c"], position=[1.0, 2.0, 3.0]))
     writer = BagWriter(tmp_path / "b", topics=[TopicInfo("/j", "sensor_msgs/msg/JointState")])
     writer.start_trial(0)
@@ -191,10 +211,12 @@ def test_rclpy_padding_is_trimmed_and_bad_bytes_are_refused(tmp_path):
 def test_out_of_order_log_times_across_chunks_are_sorted(tmp_path):
     from rclpy.serialization import serialize_message
     from rosgraph_msgs.msg import Clock
+
     directory = tmp_path / "shuffled"
     times = [(37 * i) % 101 for i in range(101)]  # every time 0..100 once, shuffled
-    with BagWriter(directory, topics=[TopicInfo("/clock", "rosgraph_msgs/msg/Clock")],
-                   chunk_size=1024) as writer:
+    with BagWriter(
+        directory, topics=[TopicInfo("/clock", "rosgraph_msgs/msg/Clock")], chunk_size=1024
+    ) as writer:
         writer.start_trial(0)
         for t in times:
             writer.write("/clock", serialize_message(Clock()), t)

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from sma_msgs_py import topics
-from sma_msgs_py.labels import identified_trial
 from sma_msgs_py.convert import read_matrices, read_trial
+from sma_msgs_py.labels import identified_trial
 from sma_nodes.bag import open_bag
 from sma_nodes.identifier.offline import find_bags, identify_bags
 
@@ -17,7 +17,11 @@ SHIPPED = find_bags([BAGS])
 
 
 def test_the_three_populations_are_shipped():
-    assert sorted(p.name for p in SHIPPED) == ["samples__design", "samples__full_state_damaged", "samples__full_state_healthy"]
+    assert sorted(p.name for p in SHIPPED) == [
+        "samples__design",
+        "samples__full_state_damaged",
+        "samples__full_state_healthy",
+    ]
 
 
 @pytest.mark.parametrize("bag", SHIPPED, ids=lambda p: p.name)
@@ -29,14 +33,22 @@ def test_rosbags_and_mcap_ros2_agree_on_every_shipped_bag(bag):
     ours = open_bag(bag)
     with AnyReader([bag], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
         counts = {c.topic: c.msgcount for c in reader.connections}
-        assert {c.topic: c.msgtype for c in reader.connections} == {name: t.type for name, t in ours.topics.items()}
+        assert {c.topic: c.msgtype for c in reader.connections} == {
+            name: t.type for name, t in ours.topics.items()
+        }
         sensors = [c for c in reader.connections if c.topic == topics.SENSORS]
-        positions = [reader.deserialize(raw, c.msgtype).position.tolist() for c, _, raw in reader.messages(sensors)]
+        positions = [
+            reader.deserialize(raw, c.msgtype).position.tolist()
+            for c, _, raw in reader.messages(sensors)
+        ]
     assert counts == {name: t.message_count for name, t in ours.topics.items()}
     assert counts[topics.SENSORS] == 3 * 2000
     independent = []
     for summary in ours.files:
-        independent += [list(m.ros_msg.position) for m in read_ros2_messages(str(summary.path), topics=[topics.SENSORS])]
+        independent += [
+            list(m.ros_msg.position)
+            for m in read_ros2_messages(str(summary.path), topics=[topics.SENSORS])
+        ]
     assert positions == independent
 
 
@@ -49,11 +61,16 @@ def test_shipped_bags_re_identify_to_the_stored_result(reidentified):
     expected = json.loads((BAGS / "expected_results.json").read_text())
     document = reidentified
     for population in ("healthy", "damaged"):
-        got, want = document["cases"]["full_state"][population], expected["cases"]["full_state"][population]
+        got, want = (
+            document["cases"]["full_state"][population],
+            expected["cases"]["full_state"][population],
+        )
         np.testing.assert_allclose(got["K_diag"], want["K_diag"], rtol=1e-9)
         np.testing.assert_allclose(got["K_diag_true"], want["K_diag_true"], rtol=1e-9)
         assert got["fallbacks"] == want["fallbacks"]
-    np.testing.assert_allclose(document["cases"]["full_state"]["T"], expected["cases"]["full_state"]["T"], rtol=1e-7)
+    np.testing.assert_allclose(
+        document["cases"]["full_state"]["T"], expected["cases"]["full_state"]["T"], rtol=1e-7
+    )
     np.testing.assert_allclose(document["design"]["K"], expected["design"]["K"], rtol=1e-9)
 
 
@@ -95,7 +112,9 @@ def test_offline_re_identification_gives_the_live_design_model_and_gains_bit_for
         offline = {t["trial"]: t for t in reidentified["cases"]["full_state"][population]["trials"]}
         assert sorted(offline) == sorted(identified) == [0, 1, 2]
         for index, matrices in identified.items():
-            assert all(np.array_equal(np.array(offline[index][n]), matrices[n]) for n in ("M", "D", "K"))
+            assert all(
+                np.array_equal(np.array(offline[index][n]), matrices[n]) for n in ("M", "D", "K")
+            )
         assert len(designed) == 3
         for label, gain in designed:
             assert label == "gain/full_state"

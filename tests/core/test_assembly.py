@@ -31,7 +31,9 @@ def test_a_duplicate_is_refused_and_counted_and_the_first_copy_kept():
     np.testing.assert_array_equal(assembler.array("measured")[2], [1.0, 1.0])
 
 
-@pytest.mark.parametrize("neighbour, stamp", [(1, 1 * PERIOD), (1, 0), (3, 3 * PERIOD), (3, 4 * PERIOD)])
+@pytest.mark.parametrize(
+    "neighbour, stamp", [(1, 1 * PERIOD), (1, 0), (3, 3 * PERIOD), (3, 4 * PERIOD)]
+)
 def test_a_stamp_out_of_order_with_a_neighbour_is_refused_and_leaves_a_gap(neighbour, stamp):
     assembler = _assembler()
     assembler.add("measured", neighbour, [0.0, 0.0], neighbour * PERIOD)
@@ -48,12 +50,15 @@ def test_missing_samples_are_counted_per_stream_and_stay_nan():
     assert np.isnan(assembler.array("measured")[[2, 4]]).all()
 
 
-@pytest.mark.parametrize("stream, index, values, message", [
-    ("velocity", 0, [0.0], "unknown stream 'velocity'"),
-    ("measured", 5, [0.0, 0.0], r"index 5 is outside the trial's 0..4"),
-    ("measured", -1, [0.0, 0.0], r"index -1 is outside"),
-    ("measured", 0, [0.0], r"shape \(1,\), expected \(2,\)"),
-])
+@pytest.mark.parametrize(
+    "stream, index, values, message",
+    [
+        ("velocity", 0, [0.0], "unknown stream 'velocity'"),
+        ("measured", 5, [0.0, 0.0], r"index 5 is outside the trial's 0..4"),
+        ("measured", -1, [0.0, 0.0], r"index -1 is outside"),
+        ("measured", 0, [0.0], r"shape \(1,\), expected \(2,\)"),
+    ],
+)
 def test_bad_samples_raise_a_data_error_naming_the_problem(stream, index, values, message):
     with pytest.raises(DataError, match=message):
         _assembler().add(stream, index, values)

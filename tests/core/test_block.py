@@ -6,8 +6,14 @@ import numpy as np
 import pytest
 
 from sma_nodes.core.block import linear_recursion, run_trial_block, simulate_trial
-from sma_nodes.core.campaign import make_controller, make_plant, noise_levels, run_campaign
-from sma_nodes.core.campaign import run_population_trial, trial_structure
+from sma_nodes.core.campaign import (
+    make_controller,
+    make_plant,
+    noise_levels,
+    run_campaign,
+    run_population_trial,
+    trial_structure,
+)
 from sma_nodes.core.config import CampaignConfig
 from sma_nodes.core.design import design_gain
 from sma_nodes.core.errors import ConfigError, DataError
@@ -63,14 +69,21 @@ def test_block_equals_the_steppers_with_and_without_saturation(dofs, mode):
     peak = np.abs(stepper.command).max()
     # no limit, and a limit the commands never reach: both linear blocks
     for limit in (None, 1.5 * peak):
-        block_plant, block_controller = _steppers(config.replace(control={"force_limit": limit}), mode, gain)
+        block_plant, block_controller = _steppers(
+            config.replace(control={"force_limit": limit}), mode, gain
+        )
         block, simulation = run_trial_block(block_plant, block_controller, SAMPLES)
         assert simulation == "block"
         _assert_same_samples(block, stepper)
-        np.testing.assert_allclose(block_plant.state, plant.state, rtol=0, atol=1e-12 * np.abs(plant.state).max())
+        np.testing.assert_allclose(
+            block_plant.state, plant.state, rtol=0, atol=1e-12 * np.abs(plant.state).max()
+        )
         assert block_plant.sample == plant.sample == SAMPLES
         # the streams advanced as far as the steppers': the next draws agree
-        for mine, theirs in ((block_plant, plant), (block_controller.excitation, controller.excitation)):
+        for mine, theirs in (
+            (block_plant, plant),
+            (block_controller.excitation, controller.excitation),
+        ):
             np.testing.assert_array_equal(_next_draws(mine), _next_draws(theirs))
 
 
@@ -104,11 +117,16 @@ def test_trial_results_agree_and_say_how_they_were_simulated():
 def test_a_campaign_counts_its_stepper_fallbacks():
     small = {"samples": 800, "trials": 2}
     only_open = {"cases": ["open_loop"]}
-    clipped = run_campaign(_config(3, force_limit=1.0).replace(trial=small, control=only_open), simulation="block")
+    clipped = run_campaign(
+        _config(3, force_limit=1.0).replace(trial=small, control=only_open), simulation="block"
+    )
     assert clipped["simulation"] == {"method": "block", "stepper_fallbacks": 6}
     free = run_campaign(_config(3).replace(trial=small, control=only_open), simulation="block")
     assert free["simulation"] == {"method": "block", "stepper_fallbacks": 0}
-    assert run_campaign(_config(3).replace(trial=small, control=only_open))["simulation"]["method"] == "stepper"
+    assert (
+        run_campaign(_config(3).replace(trial=small, control=only_open))["simulation"]["method"]
+        == "stepper"
+    )
 
 
 def test_a_diverging_loop_raises_what_the_steppers_raise():

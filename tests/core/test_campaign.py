@@ -22,18 +22,28 @@ def paper():
 
 @pytest.fixture(scope="module")
 def fixed_structure():
-    return run_campaign(CampaignConfig().replace(structure={"scatter": "fixed"}), jobs=default_jobs(), simulation="block")
+    return run_campaign(
+        CampaignConfig().replace(structure={"scatter": "fixed"}),
+        jobs=default_jobs(),
+        simulation="block",
+    )
 
 
 def _healthy_open_loop_trials(document):
-    trials = document["design"]["population"]["trials"] + document["cases"]["open_loop"]["healthy"]["trials"]
+    trials = (
+        document["design"]["population"]["trials"]
+        + document["cases"]["open_loop"]["healthy"]["trials"]
+    )
     return [t for t in trials if t["quality"] != "failed"]
 
 
 def test_paper_setup_healthy_open_loop_accuracy(paper):
     trials = _healthy_open_loop_trials(paper)
     assert len(trials) == 40
-    errors = [np.linalg.norm(np.subtract(t["K"], t["K_true"])) / np.linalg.norm(t["K_true"]) for t in trials]
+    errors = [
+        np.linalg.norm(np.subtract(t["K"], t["K_true"])) / np.linalg.norm(t["K_true"])
+        for t in trials
+    ]
     assert np.mean(errors) <= 0.003
     masses = np.array([np.diag(t["M"]) for t in trials])
     assert np.all(np.abs(masses - 1.0) <= 0.005)

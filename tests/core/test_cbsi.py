@@ -59,11 +59,15 @@ def test_cbsi_handles_overdamped_real_modes():
 def test_cbsi_needs_as_many_displacement_outputs_as_dofs(paper_structure):
     modal = modal_form(_displacement_model(paper_structure, 0.2))
     partial = ModalModel(modal.eigenvalues, modal.input_shapes, modal.output_shapes[:2], modal.dt)
-    with pytest.raises(IdentificationError, match="as many independent displacement outputs as DOF"):
+    with pytest.raises(
+        IdentificationError, match="as many independent displacement outputs as DOF"
+    ):
         cbsi(partial)
 
 
 def test_a_negative_real_discrete_pole_has_no_continuous_equivalent():
-    modal = ModalModel(np.array([-0.5, 0.9]), np.eye(2, dtype=complex), np.eye(1, 2, dtype=complex), 0.2)
+    modal = ModalModel(
+        np.array([-0.5, 0.9]), np.eye(2, dtype=complex), np.eye(1, 2, dtype=complex), 0.2
+    )
     with pytest.raises(IdentificationError, match="no ZOH continuous equivalent"):
         cbsi(modal)

@@ -58,9 +58,9 @@ def test_normal_mode_cbsi_is_exact_on_overdamped_proportional_modes():
         [1.0, 1.0, 1.0], [10.0, 10.0, 10.0], damping_alpha=3.0, damping_beta=1.5
     )
     modal = _modal(structure)
-    assert (
-        np.sum(np.abs(modal.eigenvalues.imag) < 1e-12) >= 4
-    ), "the test structure must have overdamped modes"
+    assert np.sum(np.abs(modal.eigenvalues.imag) < 1e-12) >= 4, (
+        "the test structure must have overdamped modes"
+    )
     identified = normal_mode_cbsi(modal)
     for name in ("M", "D", "K"):
         assert _relative(getattr(identified, name), getattr(structure, name)) < 1e-6, name

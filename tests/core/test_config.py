@@ -11,9 +11,17 @@ PAPER = Path(__file__).resolve().parents[2] / "sma_nodes" / "sma_nodes" / "confi
 def test_shipped_config_is_the_paper_setup():
     config = load_config(PAPER)
     assert config == CampaignConfig()
-    assert (config.structure.dofs, config.structure.mass, config.structure.stiffness) == (3, 1.0, 10.0)
+    assert (config.structure.dofs, config.structure.mass, config.structure.stiffness) == (
+        3,
+        1.0,
+        10.0,
+    )
     assert (config.sensors.rate_hz, config.trial.samples, config.trial.trials) == (5.0, 10000, 20)
-    assert (config.damage.spring, config.damage.fraction, config.control.target_stiffness_fraction) == (3, 0.01, 0.05)
+    assert (
+        config.damage.spring,
+        config.damage.fraction,
+        config.control.target_stiffness_fraction,
+    ) == (3, 0.01, 0.05)
 
 
 @pytest.mark.parametrize(
@@ -29,8 +37,14 @@ def test_shipped_config_is_the_paper_setup():
         ({"control": {"cases": ["open_loop", "velocity"]}}, r"control.cases: expected one of"),
         ({"trial": {"samples": 100}}, r"trial.samples: 100 is too few"),
         ({"trial": {"trials": True}}, r"trial.trials: expected an integer"),
-        ({"identification": {"validation_orders": [16, 12]}}, r"validation_orders: orders must increase"),
-        ({"identification": {"observer_order": 4}}, r"validation_orders: 16 exceeds the highest order"),
+        (
+            {"identification": {"validation_orders": [16, 12]}},
+            r"validation_orders: orders must increase",
+        ),
+        (
+            {"identification": {"observer_order": 4}},
+            r"validation_orders: 16 exceeds the highest order",
+        ),
         ([1, 2], r"cfg.yaml: expected a mapping"),
     ],
 )
@@ -51,7 +65,9 @@ def test_unreadable_and_invalid_files(tmp_path):
 def test_shipped_node_parameters_match_the_campaign_config():
     import yaml
 
-    params = yaml.safe_load((PAPER.parent / "paper_params.yaml").read_text())["/**"]["ros__parameters"]
+    params = yaml.safe_load((PAPER.parent / "paper_params.yaml").read_text())["/**"][
+        "ros__parameters"
+    ]
     campaign = load_config(PAPER).to_dict()
     for section, values in campaign.items():
         if section == "damage":

@@ -12,7 +12,10 @@ def test_sampled_loop_has_the_assigned_stiffness(paper_structure, mode):
     achieved = effective_structure(sampled_structure(paper_structure, 0.2), design.gain, mode)
     target = 0.05 * paper_structure.K
     # within 1 % of every nonzero element, and of the largest for the zero ones
-    assert np.all(np.abs(achieved.K - target) <= 0.01 * np.maximum(np.abs(target), np.abs(target).max() * 1e-6))
+    assert np.all(
+        np.abs(achieved.K - target)
+        <= 0.01 * np.maximum(np.abs(target), np.abs(target).max() * 1e-6)
+    )
     assert design.stiffness_error() < 1e-9
     assert design.spectral_radius < 1
     if mode == "full_state":
@@ -49,7 +52,11 @@ def test_a_gain_that_overshoots_the_sampled_loop_is_refused(paper_structure):
 
 @pytest.mark.parametrize(
     "mode, fraction, message",
-    [("open_loop", 0.05, "full_state' or 'position"), ("position", 0.0, r"\(0, 1\]"), ("position", 1.5, r"\(0, 1\]")],
+    [
+        ("open_loop", 0.05, "full_state' or 'position"),
+        ("position", 0.0, r"\(0, 1\]"),
+        ("position", 1.5, r"\(0, 1\]"),
+    ],
 )
 def test_bad_design_requests_are_refused(paper_structure, mode, fraction, message):
     with pytest.raises(DesignError, match=message):

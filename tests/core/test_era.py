@@ -15,7 +15,9 @@ def _sorted(values):
 def test_era_recovers_the_eigenvalues(rng):
     system = random_stable_system(rng, states=6, inputs=3, outputs=3)
     models, singular_values = era(system.markov(80), (6,), rows=40, cols=40, dt=system.dt)
-    np.testing.assert_allclose(_sorted(np.linalg.eigvals(models[6].A)), _sorted(np.linalg.eigvals(system.A)), atol=1e-9)
+    np.testing.assert_allclose(
+        _sorted(np.linalg.eigvals(models[6].A)), _sorted(np.linalg.eigvals(system.A)), atol=1e-9
+    )
     assert singular_values[6] < 1e-10 * singular_values[0]
 
 
@@ -29,7 +31,9 @@ def test_robust_era_on_noise_free_data_is_validated_by_rank(rng):
     system = random_stable_system(rng, states=6, inputs=3, outputs=3)
     result = robust_era(system.markov(130), 6, system.dt)
     assert result.quality == "validated"
-    np.testing.assert_allclose(_sorted(result.modal.eigenvalues), _sorted(np.linalg.eigvals(system.A)), atol=1e-9)
+    np.testing.assert_allclose(
+        _sorted(result.modal.eigenvalues), _sorted(np.linalg.eigvals(system.A)), atol=1e-9
+    )
 
 
 def test_robust_era_validates_modes_under_noise_and_flags_a_wrong_order(rng):
@@ -38,7 +42,9 @@ def test_robust_era_validates_modes_under_noise_and_flags_a_wrong_order(rng):
     assert robust_era(noisy, 6, system.dt, EraSettings(method="minimal")).quality == "validated"
     extracted = robust_era(noisy, 6, system.dt, EraSettings(method="extracted"))
     assert extracted.quality == "extracted"
-    np.testing.assert_allclose(_sorted(extracted.modal.eigenvalues), _sorted(np.linalg.eigvals(system.A)), atol=1e-3)
+    np.testing.assert_allclose(
+        _sorted(extracted.modal.eigenvalues), _sorted(np.linalg.eigvals(system.A)), atol=1e-3
+    )
     # a 4-state model of a 6-state system cannot be confirmed at higher orders: never a silent fallback
     wrong = robust_era(noisy, 4, system.dt, EraSettings(method="minimal"))
     assert wrong.quality == "fallback" and wrong.note
@@ -57,6 +63,8 @@ def test_era_refuses_too_few_markov_parameters(rng):
 
 
 def test_a_defective_model_is_refused():
-    jordan = DiscreteModel(A=np.array([[0.9, 1.0], [0.0, 0.9]]), B=np.eye(2), C=np.eye(2), D=np.zeros((2, 2)), dt=0.2)
+    jordan = DiscreteModel(
+        A=np.array([[0.9, 1.0], [0.0, 0.9]]), B=np.eye(2), C=np.eye(2), D=np.zeros((2, 2)), dt=0.2
+    )
     with pytest.raises(IdentificationError, match="singular or defective"):
         modal_form(jordan)

@@ -22,7 +22,9 @@ def test_okid_with_feedthrough(rng):
     system = type(system)(system.A, system.B, system.C, rng.standard_normal((3, 2)), system.dt)
     u = rng.standard_normal((800, 2))
     estimated = okid(u, simulate(system, u), observer_order=3, count=20)
-    np.testing.assert_allclose(estimated, system.markov(20), atol=1e-8 * np.abs(system.markov(20)).max())
+    np.testing.assert_allclose(
+        estimated, system.markov(20), atol=1e-8 * np.abs(system.markov(20)).max()
+    )
 
 
 @pytest.mark.parametrize(

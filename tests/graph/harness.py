@@ -44,7 +44,9 @@ class Probe(RigClient):
         for msg_type, topic, qos in subscriptions:
             self.received[topic] = []
             callback = lambda msg, t=topic: self.received[t].append((time.monotonic(), msg))  # noqa: E731
-            self.subscriptions_by_topic[topic] = self.create_subscription(msg_type, topic, callback, qos)
+            self.subscriptions_by_topic[topic] = self.create_subscription(
+                msg_type, topic, callback, qos
+            )
 
     def matched(self, topic_names) -> bool:
         """Whether each of the probe's subscriptions to ``topic_names`` has matched a writer (reader side)."""

@@ -53,7 +53,9 @@ class TestHosts:
 
     def __init__(self, count: int = 2):
         if os.geteuid() != 0:
-            raise HostsUnavailable("the multi-host tests make network namespaces and need root (CI runs as root)")
+            raise HostsUnavailable(
+                "the multi-host tests make network namespaces and need root (CI runs as root)"
+            )
         if shutil.which("ip") is None:
             raise HostsUnavailable("the multi-host tests need `ip` (apt-get install iproute2)")
         tag = f"sma{os.getpid() % 100000}x{next(self._serial)}"
@@ -74,7 +76,20 @@ class TestHosts:
         for i, (name, address) in enumerate(zip(self.names, self.addresses)):
             _ip("netns", "add", name)
             _ip("-n", name, "link", "set", "lo", "up")
-            _ip("link", "add", "eth0", "netns", name, "type", "veth", "peer", "name", f"port{i}", "netns", self.switch)
+            _ip(
+                "link",
+                "add",
+                "eth0",
+                "netns",
+                name,
+                "type",
+                "veth",
+                "peer",
+                "name",
+                f"port{i}",
+                "netns",
+                self.switch,
+            )
             _ip("-n", self.switch, "link", "set", f"port{i}", "master", "br0", "up")
             _ip("-n", name, "addr", "add", f"{address}/24", "dev", "eth0")
             self.set_link(i, up=True)
@@ -88,7 +103,9 @@ class TestHosts:
 
     def popen(self, host: int, args, env=None, **kwargs) -> subprocess.Popen:
         """Start ``args`` on host ``host``; it is killed and reaped by :meth:`close` if still running."""
-        process = subprocess.Popen(["ip", "netns", "exec", self.names[host], *map(str, args)], env=env, **kwargs)
+        process = subprocess.Popen(
+            ["ip", "netns", "exec", self.names[host], *map(str, args)], env=env, **kwargs
+        )
         self.processes.append(process)
         return process
 

@@ -21,18 +21,46 @@ SMALL = "trial: {samples: 1500, trials: 3, seed: 9}\ncontrol: {cases: [open_loop
 
 def _campaign(config, out, **popen):
     env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    args = [sys.executable, "-m", "sma_nodes.cli", "campaign", "--graph", "--config", str(config), "--out", str(out), "--domain-id", str(fresh_domain())]
-    return subprocess.Popen(args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **popen)
+    args = [
+        sys.executable,
+        "-m",
+        "sma_nodes.cli",
+        "campaign",
+        "--graph",
+        "--config",
+        str(config),
+        "--out",
+        str(out),
+        "--domain-id",
+        str(fresh_domain()),
+    ]
+    return subprocess.Popen(
+        args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **popen
+    )
 
 
 def _assert_equal_to_offline(document, offline):
     np.testing.assert_array_equal(document["design"]["K"], offline["design"]["K"])
-    np.testing.assert_array_equal(document["design"]["gains"]["position"], offline["design"]["gains"]["position"])
+    np.testing.assert_array_equal(
+        document["design"]["gains"]["position"], offline["design"]["gains"]["position"]
+    )
     for case in offline["cases"]:
         for population in ("healthy", "damaged"):
-            np.testing.assert_allclose(document["cases"][case][population]["K_diag"], offline["cases"][case][population]["K_diag"], rtol=0, atol=1e-12)
-            np.testing.assert_allclose(document["cases"][case][population]["K_diag_true"], offline["cases"][case][population]["K_diag_true"], rtol=0, atol=1e-12)
-        np.testing.assert_allclose(document["cases"][case]["T"], offline["cases"][case]["T"], rtol=0, atol=1e-10)
+            np.testing.assert_allclose(
+                document["cases"][case][population]["K_diag"],
+                offline["cases"][case][population]["K_diag"],
+                rtol=0,
+                atol=1e-12,
+            )
+            np.testing.assert_allclose(
+                document["cases"][case][population]["K_diag_true"],
+                offline["cases"][case][population]["K_diag_true"],
+                rtol=0,
+                atol=1e-12,
+            )
+        np.testing.assert_allclose(
+            document["cases"][case]["T"], offline["cases"][case]["T"], rtol=0, atol=1e-10
+        )
 
 
 def test_graph_campaign_equals_offline_and_resumes_after_an_interrupt(tmp_path):
@@ -45,7 +73,11 @@ def test_graph_campaign_equals_offline_and_resumes_after_an_interrupt(tmp_path):
     design = out / "trials" / "design"
     with _campaign(config, out) as first:
         try:
-            wait_until(lambda: first.poll() is None and len(list(design.glob("trial_*.json"))) == 3, 180, "the design population")
+            wait_until(
+                lambda: first.poll() is None and len(list(design.glob("trial_*.json"))) == 3,
+                180,
+                "the design population",
+            )
         finally:
             first.send_signal(signal.SIGINT)
             first.communicate(timeout=60)
@@ -67,6 +99,12 @@ def test_graph_campaign_equals_offline_and_resumes_after_an_interrupt(tmp_path):
     # every population has its bag, every trial a closed file
     from sma_nodes.bag import open_bag
 
-    for label in ("design", "open_loop_healthy", "open_loop_damaged", "position_healthy", "position_damaged"):
+    for label in (
+        "design",
+        "open_loop_healthy",
+        "open_loop_damaged",
+        "position_healthy",
+        "position_damaged",
+    ):
         bag = open_bag(out / "bags" / f"paper__{label}")
         assert [t.status for t in bag.trials].count("ok") == 3, label

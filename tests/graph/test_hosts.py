@@ -14,9 +14,9 @@ from rosbags.highlevel import AnyReader
 
 from sma_msgs_py import topics
 from sma_nodes.bag import open_bag
+from sma_nodes.campaign.launcher import installed_executable, write_params_file
 from sma_nodes.core.campaign import run_campaign
 from sma_nodes.core.config import load_config
-from sma_nodes.campaign.launcher import installed_executable, write_params_file
 
 from .harness import fresh_domain, wait_until
 from .hosts import HostsUnavailable, TestHosts, discovery_env
@@ -24,7 +24,9 @@ from .test_campaign_graph import _assert_equal_to_offline
 
 pytestmark = pytest.mark.slow
 
-PARAMS = Path(__file__).resolve().parents[2] / "sma_nodes" / "sma_nodes" / "config" / "paper_params.yaml"
+PARAMS = (
+    Path(__file__).resolve().parents[2] / "sma_nodes" / "sma_nodes" / "config" / "paper_params.yaml"
+)
 SMALL = "trial: {samples: 1500, trials: 3, seed: 9}\ncontrol: {cases: [open_loop, position]}\n"
 PLANT_HOST, LAB_HOST = 0, 1
 
@@ -38,28 +40,77 @@ class SplitRig:
         except HostsUnavailable as exc:
             pytest.fail(str(exc))
         self.tmp = tmp_path
-        peers = {PLANT_HOST: [self.hosts.addresses[LAB_HOST]], LAB_HOST: [self.hosts.addresses[PLANT_HOST]]}
-        base = {k: v for k, v in os.environ.items() if not k.startswith(("ROS_AUTOMATIC_DISCOVERY", "ROS_STATIC"))}
+        peers = {
+            PLANT_HOST: [self.hosts.addresses[LAB_HOST]],
+            LAB_HOST: [self.hosts.addresses[PLANT_HOST]],
+        }
+        base = {
+            k: v
+            for k, v in os.environ.items()
+            if not k.startswith(("ROS_AUTOMATIC_DISCOVERY", "ROS_STATIC"))
+        }
         base["ROS_DOMAIN_ID"] = str(fresh_domain())
-        self.env = {host: {**base, **discovery_env(discovery, peers[host])} for host in (PLANT_HOST, LAB_HOST)}
+        self.env = {
+            host: {**base, **discovery_env(discovery, peers[host])}
+            for host in (PLANT_HOST, LAB_HOST)
+        }
         station = tmp_path / "identifier_host"
-        own = write_params_file(tmp_path / "own.yaml", per_node={
-            "identifier": {"record_dir": str(station / "bags"), "results_dir": str(station / "trials"), "campaign": "split"},
-            "plant_simulator": {"command_timeout_s": 15.0},
-        })
+        own = write_params_file(
+            tmp_path / "own.yaml",
+            per_node={
+                "identifier": {
+                    "record_dir": str(station / "bags"),
+                    "results_dir": str(station / "trials"),
+                    "campaign": "split",
+                },
+                "plant_simulator": {"command_timeout_s": 15.0},
+            },
+        )
         self.bags = station / "bags"
         self.logs = {}
-        for name, host in (("plant_simulator", PLANT_HOST), ("sma_controller", LAB_HOST), ("identifier", LAB_HOST)):
+        for name, host in (
+            ("plant_simulator", PLANT_HOST),
+            ("sma_controller", LAB_HOST),
+            ("identifier", LAB_HOST),
+        ):
             self.logs[name] = open(tmp_path / f"{name}.log", "w")
-            args = [installed_executable(name), "--ros-args", "--params-file", PARAMS, "--params-file", own]
-            self.hosts.popen(host, args, env=self.env[host], stdout=self.logs[name], stderr=self.logs[name], stdin=None)
+            args = [
+                installed_executable(name),
+                "--ros-args",
+                "--params-file",
+                PARAMS,
+                "--params-file",
+                own,
+            ]
+            self.hosts.popen(
+                host,
+                args,
+                env=self.env[host],
+                stdout=self.logs[name],
+                stderr=self.logs[name],
+                stdin=None,
+            )
 
     def campaign(self, config, out, wait_s=60):
         """The attached driver on the lab host (a process there, as a user would run it)."""
-        args = [sys.executable, "-m", "sma_nodes.cli", "campaign", "--graph", "--attach", "--config", config,
-                "--out", out, "--wait-s", str(wait_s)]
+        args = [
+            sys.executable,
+            "-m",
+            "sma_nodes.cli",
+            "campaign",
+            "--graph",
+            "--attach",
+            "--config",
+            config,
+            "--out",
+            out,
+            "--wait-s",
+            str(wait_s),
+        ]
         self.driver_log = open(self.tmp / "driver.log", "w")
-        return self.hosts.popen(LAB_HOST, args, env=self.env[LAB_HOST], stdout=self.driver_log, stderr=self.driver_log)
+        return self.hosts.popen(
+            LAB_HOST, args, env=self.env[LAB_HOST], stdout=self.driver_log, stderr=self.driver_log
+        )
 
     def close(self):
         self.hosts.close()
@@ -95,7 +146,12 @@ def _assert_bags_whole(bags: Path):
         for summary in bag.files:
             if summary.trial is not None and summary.trial.status == "ok":
                 for topic in topics.SAMPLE_TOPICS:
-                    assert summary.topic_counts.get(topic) == 1500, (directory.name, summary.path.name, topic, summary.topic_counts)
+                    assert summary.topic_counts.get(topic) == 1500, (
+                        directory.name,
+                        summary.path.name,
+                        topic,
+                        summary.topic_counts,
+                    )
 
 
 @pytest.mark.parametrize("discovery", ["default", "static_peers"])
@@ -117,7 +173,14 @@ def test_split_rig_survives_a_3_s_link_cut(tmp_path, split_rig, fault_tally):
     out = tmp_path / "driver"
     driver = rig.campaign(config, out)
     # mid-campaign: the design population done, a trial of the next one running
-    wait_until(lambda: driver.poll() is not None or len(list((out / "trials").glob("open_loop_healthy/trial_*.json"))) >= 1, 300, "the first healthy trial")
+    wait_until(
+        lambda: (
+            driver.poll() is not None
+            or len(list((out / "trials").glob("open_loop_healthy/trial_*.json"))) >= 1
+        ),
+        300,
+        "the first healthy trial",
+    )
     assert driver.poll() is None, (tmp_path / "driver.log").read_text()[-3000:]
     cut_ns = time.time_ns()
     rig.hosts.set_link(PLANT_HOST, up=False)
@@ -131,10 +194,16 @@ def test_split_rig_survives_a_3_s_link_cut(tmp_path, split_rig, fault_tally):
 
     # the cut hit a trial: its samples stalled for the cut, as the identifier recorded them
     stall = _longest_sensor_stall(rig.bags)
-    assert stall is not None and stall[0] <= restored_ns and stall[1] >= cut_ns, (stall, cut_ns, restored_ns)
-    print(f"link down {(restored_ns - cut_ns) / 1e9:.1f} s; samples stalled {(stall[1] - stall[0]) / 1e9:.2f} s; "
-          f"first sample {(stall[1] - restored_ns) / 1e9:.2f} s after link-up; trials run again: "
-          f"{(tmp_path / 'driver.log').read_text().count('lost (')}")
+    assert stall is not None and stall[0] <= restored_ns and stall[1] >= cut_ns, (
+        stall,
+        cut_ns,
+        restored_ns,
+    )
+    print(
+        f"link down {(restored_ns - cut_ns) / 1e9:.1f} s; samples stalled {(stall[1] - stall[0]) / 1e9:.2f} s; "
+        f"first sample {(stall[1] - restored_ns) / 1e9:.2f} s after link-up; trials run again: "
+        f"{(tmp_path / 'driver.log').read_text().count('lost (')}"
+    )
     fault_tally["faults survived"] += 1
 
 

@@ -7,11 +7,11 @@ from diagnostic_msgs.msg import DiagnosticArray
 from sma_msgs_py import topics
 from sma_msgs_py.convert import read_damage_report, read_force, read_sensor
 from sma_nodes.core.campaign import run_population_trial
-from sma_nodes.core.results import population_summary
-from sma_nodes.core.trial import noise_levels
 from sma_nodes.core.config import CampaignConfig
 from sma_nodes.core.design import design_gain
+from sma_nodes.core.results import population_summary
 from sma_nodes.core.structure import Structure
+from sma_nodes.core.trial import noise_levels
 from sma_nodes.nodes.identifier import Identifier
 from sma_nodes.nodes.plant_simulator import PlantSimulator
 from sma_nodes.nodes.sma_controller import SmaController
@@ -33,7 +33,8 @@ def rig():
     graph.identifier = graph.add(Identifier)
     graph.probe = graph.add(
         Probe,
-        subscriptions=SAMPLE_STREAMS + [
+        subscriptions=SAMPLE_STREAMS
+        + [
             (DiagnosticArray, topics.DAMAGE_REPORT, topics.REPORT_QOS),
         ],
     )
@@ -45,26 +46,37 @@ def rig():
 def _run(rig, label, population, indices, **plant):
     """Run trials through the graph and wait until the identifier has them all."""
     before = len(rig.identifier.populations.get(label, []))
-    result = rig.probe.set_remote("plant_simulator", label=label, population=population, trial_index=indices[0], **plant)
+    result = rig.probe.set_remote(
+        "plant_simulator", label=label, population=population, trial_index=indices[0], **plant
+    )
     assert result.successful, result.reason
     for _ in indices:
         response = rig.probe.call(topics.NEW_TRIAL)
         assert response.success, response.message
         wait_until(lambda: rig.plant.info.state != "running", 60, "the trial to complete")
         assert rig.plant.info.state == "complete"
-    wait_until(lambda: len(rig.identifier.populations.get(label, [])) == before + len(indices), 60, f"{label} identified")
+    wait_until(
+        lambda: len(rig.identifier.populations.get(label, [])) == before + len(indices),
+        60,
+        f"{label} identified",
+    )
     return rig.identifier.summary(label)
 
 
 def _offline(mode, gain, population, indices, config=CONFIG):
     noise = noise_levels(config, mode, gain)
-    return population_summary([run_population_trial(config, mode, gain, population, i, noise) for i in indices])
+    return population_summary(
+        [run_population_trial(config, mode, gain, population, i, noise) for i in indices]
+    )
 
 
 def test_lockstep_open_loop_graph_equals_offline_core(rig):
     healthy = _run(rig, "open_loop/healthy", "healthy", [0, 1])
     damaged = _run(rig, "open_loop/damaged", "damaged", [0, 1], **{"damage.fraction": 0.01})
-    for graph, offline in ((healthy, _offline("open_loop", None, "healthy", [0, 1])), (damaged, _offline("open_loop", None, "damaged", [0, 1]))):
+    for graph, offline in (
+        (healthy, _offline("open_loop", None, "healthy", [0, 1])),
+        (damaged, _offline("open_loop", None, "damaged", [0, 1])),
+    ):
         np.testing.assert_allclose(graph["K_diag"], offline["K_diag"], rtol=0, atol=1e-12)
         np.testing.assert_allclose(graph["K_diag_true"], offline["K_diag_true"], rtol=0, atol=1e-12)
         for g, o in zip(graph["trials"], offline["trials"]):
@@ -81,7 +93,9 @@ def test_lockstep_open_loop_graph_equals_offline_core(rig):
     report = read_damage_report(rig.probe.received[topics.DAMAGE_REPORT][-1][1])
     assert [e.name for e in report] == ["K11", "K22", "K33"]
     assert (report[2].n_healthy, report[2].n_present) == (2, 2)
-    np.testing.assert_allclose(report[2].mean_healthy, np.mean(np.array(healthy["K_diag"])[:, 2]), rtol=1e-14)
+    np.testing.assert_allclose(
+        report[2].mean_healthy, np.mean(np.array(healthy["K_diag"])[:, 2]), rtol=1e-14
+    )
 
 
 def test_designed_gain_closes_the_loop_exactly_as_offline(rig):
@@ -89,21 +103,44 @@ def test_designed_gain_closes_the_loop_exactly_as_offline(rig):
     response = rig.probe.call(topics.DESIGN_GAIN)
     assert response.success, response.message
     good = [t for t in design["trials"] if t["quality"] != "failed"]
-    model = Structure(*(np.mean([t[n] for t in good], axis=0) for n in ("M", "D", "K")), B=np.eye(3))
+    model = Structure(
+        *(np.mean([t[n] for t in good], axis=0) for n in ("M", "D", "K")), B=np.eye(3)
+    )
     expected = design_gain(model, 0.2, "full_state", 0.05).gain
     np.testing.assert_array_equal(rig.identifier.design.gain, expected)
 
-    wait_until(lambda: rig.controller._designed is not None, 10, "the controller to receive the designed gain")
+    wait_until(
+        lambda: rig.controller._designed is not None,
+        10,
+        "the controller to receive the designed gain",
+    )
     result = rig.probe.set_remote("sma_controller", mode="full_state", gain_source="topic")
     assert result.successful, result.reason
     closed = _run(rig, "full_state/healthy", "healthy", [0])
-    np.testing.assert_allclose(closed["K_diag"], _offline("full_state", expected, "healthy", [0])["K_diag"], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(
+        closed["K_diag"],
+        _offline("full_state", expected, "healthy", [0])["K_diag"],
+        rtol=0,
+        atol=1e-12,
+    )
 
     # the control law on the messages actually received, for the closed-loop trial
     last_trial = rig.plant.trial_id
-    y = {s.key.index: s.values for s in (read_sensor(m, 3) for _, m in rig.probe.received[topics.SENSORS]) if s.key.trial == last_trial}
-    u_c = {s.key.index: s.values for s in (read_force(m, 3) for _, m in rig.probe.received[topics.EXCITATION]) if s.key.trial == last_trial}
-    u = {s.key.index: s.values for s in (read_force(m, 3) for _, m in rig.probe.received[topics.ACTUATOR]) if s.key.trial == last_trial}
+    y = {
+        s.key.index: s.values
+        for s in (read_sensor(m, 3) for _, m in rig.probe.received[topics.SENSORS])
+        if s.key.trial == last_trial
+    }
+    u_c = {
+        s.key.index: s.values
+        for s in (read_force(m, 3) for _, m in rig.probe.received[topics.EXCITATION])
+        if s.key.trial == last_trial
+    }
+    u = {
+        s.key.index: s.values
+        for s in (read_force(m, 3) for _, m in rig.probe.received[topics.ACTUATOR])
+        if s.key.trial == last_trial
+    }
     assert len(y) == len(u_c) == len(u) == SAMPLES
     for k in range(SAMPLES):
         np.testing.assert_allclose(u[k], u_c[k] - expected @ y[k], rtol=0, atol=1e-12)
@@ -111,8 +148,16 @@ def test_designed_gain_closes_the_loop_exactly_as_offline(rig):
 
 def test_bad_parameters_are_refused_and_the_old_value_kept(rig):
     cases = [
-        ("plant_simulator", {"damage.fraction": 1.5}, "damage.fraction out of range"),  # the descriptor's range
-        ("plant_simulator", {"damage.fraction": 1.0}, "damage.fraction: must be < 1"),  # the schema's open bound
+        (
+            "plant_simulator",
+            {"damage.fraction": 1.5},
+            "damage.fraction out of range",
+        ),  # the descriptor's range
+        (
+            "plant_simulator",
+            {"damage.fraction": 1.0},
+            "damage.fraction: must be < 1",
+        ),  # the schema's open bound
         ("plant_simulator", {"sensors.rate_hz": "fast"}, "Wrong parameter type"),
         ("plant_simulator", {"damage.spring": 7}, "damage.spring: must be in 1..3"),
         ("plant_simulator", {"structure.stiffness": -10.0}, "structure.stiffness: must be > 0"),

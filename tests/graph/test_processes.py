@@ -11,16 +11,18 @@ from std_msgs.msg import Float64MultiArray
 
 from sma_msgs_py import topics
 from sma_msgs_py.convert import read_damage_report, read_force, read_matrices, read_sensor
-from sma_nodes.core.campaign import run_population_trial
-from sma_nodes.core.trial import noise_levels
-from sma_nodes.core.config import CampaignConfig
 from sma_nodes.campaign.launcher import dead_report, start_node, write_params_file
+from sma_nodes.core.campaign import run_population_trial
+from sma_nodes.core.config import CampaignConfig
+from sma_nodes.core.trial import noise_levels
 
 from .harness import SAMPLE_STREAMS, InProcessGraph, Probe, fresh_domain, wait_until
 
 pytestmark = pytest.mark.slow  # multi-node ROS graph
 
-PARAMS = Path(__file__).resolve().parents[2] / "sma_nodes" / "sma_nodes" / "config" / "paper_params.yaml"
+PARAMS = (
+    Path(__file__).resolve().parents[2] / "sma_nodes" / "sma_nodes" / "config" / "paper_params.yaml"
+)
 NODES = ("plant_simulator", "sma_controller", "identifier")
 
 
@@ -30,11 +32,18 @@ class Rig:
     def __init__(self, tmp_path, **parameters):
         self.domain = fresh_domain()
         self.rig_id = f"test-{uuid.uuid4().hex[:8]}"
-        env = {**os.environ, "ROS_DOMAIN_ID": str(self.domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+        env = {
+            **os.environ,
+            "ROS_DOMAIN_ID": str(self.domain),
+            "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+        }
         self.logs = {name: open(tmp_path / f"{name}.log", "w") for name in NODES}
         common = {"rig_id": self.rig_id, **parameters.pop("common", {})}
         overrides = write_params_file(tmp_path / "overrides.yaml", common, parameters)
-        self.processes = {name: start_node(name, (PARAMS, overrides), env=env, log=self.logs[name]) for name in NODES}
+        self.processes = {
+            name: start_node(name, (PARAMS, overrides), env=env, log=self.logs[name])
+            for name in NODES
+        }
         self.graph = InProcessGraph(self.domain)
         self.codes = None
         try:
@@ -46,18 +55,31 @@ class Rig:
     def _connect(self):
         self.probe = self.graph.add(
             Probe,
-            subscriptions=SAMPLE_STREAMS + [
+            subscriptions=SAMPLE_STREAMS
+            + [
                 (Float64MultiArray, topics.IDENTIFIED, topics.REPORT_QOS),
                 (DiagnosticArray, topics.DAMAGE_REPORT, topics.REPORT_QOS),
             ],
         )
         self.graph.start()
         # connected as the nodes' own writers see it (the probe counts as a reader), not after a fixed time
-        wanted = {"plant_simulator": {"sensors": 3}, "sma_controller": {"excitation": 2, "commands": 2}, "identifier": {}}
+        wanted = {
+            "plant_simulator": {"sensors": 3},
+            "sma_controller": {"excitation": 2, "commands": 2},
+            "identifier": {},
+        }
         self.probe.wait_connected(wanted, 30, self._all_alive)
         # and as the probe's readers see it: a writer can match a reader before the reader matches it
-        wait_until(lambda: self.probe.matched(topics.SAMPLE_TOPICS), 30, "the probe's sample readers to match")
-        wait_until(lambda: self.probe.count_publishers(topics.DAMAGE_REPORT) >= 1, 30, "the identifier's report writer")
+        wait_until(
+            lambda: self.probe.matched(topics.SAMPLE_TOPICS),
+            30,
+            "the probe's sample readers to match",
+        )
+        wait_until(
+            lambda: self.probe.count_publishers(topics.DAMAGE_REPORT) >= 1,
+            30,
+            "the identifier's report writer",
+        )
 
     def run(self, count, **plant):
         if plant:
@@ -67,7 +89,11 @@ class Rig:
             before = len(self.probe.received[topics.IDENTIFIED])
             response = self.probe.call(topics.NEW_TRIAL)
             assert response.success, response.message
-            wait_until(lambda: len(self.probe.received[topics.IDENTIFIED]) > before, 120, "the trial to be identified")
+            wait_until(
+                lambda: len(self.probe.received[topics.IDENTIFIED]) > before,
+                120,
+                "the trial to be identified",
+            )
 
     def _all_alive(self):
         dead = dead_report(self.processes.values())
@@ -86,7 +112,11 @@ class Rig:
                         return elements
             return None
 
-        wait_until(lambda: latest() is not None, 30, f"a damage report with {n_present} {present_label} trials")
+        wait_until(
+            lambda: latest() is not None,
+            30,
+            f"a damage report with {n_present} {present_label} trials",
+        )
         return latest()
 
     def identified(self, label):
@@ -125,21 +155,33 @@ SAMPLES = 1500
 
 
 def test_processes_reproduce_the_offline_core_and_report_injected_damage(make_rig):
-    rig = make_rig(common={"trial.samples": SAMPLES, "trial.seed": 5, "structure.scatter": "fixed"},
-                   identifier={"present_population": "open_loop/present"})
+    rig = make_rig(
+        common={"trial.samples": SAMPLES, "trial.seed": 5, "structure.scatter": "fixed"},
+        identifier={"present_population": "open_loop/present"},
+    )
     rig.run(3, label="open_loop/healthy", population="healthy", trial_index=0)
     rig.run(3, label="open_loop/present", population="damaged", trial_index=0)
     undamaged = rig.report("open_loop/present", 3)
     assert [e.verdict for e in undamaged] == ["unchanged"] * 3, [(e.T, e.p) for e in undamaged]
 
     assert rig.probe.set_remote("identifier", present_population="open_loop/damaged").successful
-    rig.run(3, label="open_loop/damaged", population="damaged", trial_index=3, **{"damage.fraction": 0.05})
+    rig.run(
+        3,
+        label="open_loop/damaged",
+        population="damaged",
+        trial_index=3,
+        **{"damage.fraction": 0.05},
+    )
     damaged = rig.report("open_loop/damaged", 3)
-    assert [e.verdict for e in damaged] == ["unchanged", "changed", "changed"], [(e.T, e.p) for e in damaged]
+    assert [e.verdict for e in damaged] == ["unchanged", "changed", "changed"], [
+        (e.T, e.p) for e in damaged
+    ]
     assert damaged[2].mean_present < damaged[2].mean_healthy - 0.4  # 5 % of k3 = 0.5 N/m
 
     # the identifier process found exactly what the offline core finds for the same seeds
-    config = CampaignConfig().replace(trial={"samples": SAMPLES, "seed": 5}, structure={"scatter": "fixed"})
+    config = CampaignConfig().replace(
+        trial={"samples": SAMPLES, "seed": 5}, structure={"scatter": "fixed"}
+    )
     noise = noise_levels(config, "open_loop", None)
     for i, graph in enumerate(rig.identified("open_loop/healthy")):
         offline = run_population_trial(config, "open_loop", None, "healthy", i, noise)
@@ -155,13 +197,29 @@ def test_processes_reproduce_the_offline_core_and_report_injected_damage(make_ri
 
 def test_the_control_law_holds_on_the_messages_actually_received(make_rig):
     F = -0.5 * np.array([[20.0, -10.0, 0.0], [-10.0, 20.0, -10.0], [0.0, -10.0, 10.0]])
-    rig = make_rig(common={"trial.samples": 400}, sma_controller={"mode": "position", "gain": F.ravel().tolist()})
+    rig = make_rig(
+        common={"trial.samples": 400},
+        sma_controller={"mode": "position", "gain": F.ravel().tolist()},
+    )
     rig.run(1, label="position/healthy")
     # the probe may still be reading the trial when the identifier has identified it
-    wait_until(lambda: all(len(rig.probe.received[t]) >= 400 for t in topics.SAMPLE_TOPICS), 30, "the probe to receive the trial")
-    y = {s.key.index: s.values for s in (read_sensor(m, 3) for _, m in rig.probe.received[topics.SENSORS])}
-    u_c = {s.key.index: s.values for s in (read_force(m, 3) for _, m in rig.probe.received[topics.EXCITATION])}
-    u = {s.key.index: s.values for s in (read_force(m, 3) for _, m in rig.probe.received[topics.ACTUATOR])}
+    wait_until(
+        lambda: all(len(rig.probe.received[t]) >= 400 for t in topics.SAMPLE_TOPICS),
+        30,
+        "the probe to receive the trial",
+    )
+    y = {
+        s.key.index: s.values
+        for s in (read_sensor(m, 3) for _, m in rig.probe.received[topics.SENSORS])
+    }
+    u_c = {
+        s.key.index: s.values
+        for s in (read_force(m, 3) for _, m in rig.probe.received[topics.EXCITATION])
+    }
+    u = {
+        s.key.index: s.values
+        for s in (read_force(m, 3) for _, m in rig.probe.received[topics.ACTUATOR])
+    }
     assert len(y) == len(u_c) == len(u) == 400
     for k in range(400):
         np.testing.assert_allclose(u[k], u_c[k] - F @ y[k][:3], rtol=0, atol=1e-12)

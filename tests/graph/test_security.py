@@ -22,14 +22,26 @@ EXECUTABLES = ("plant_simulator", "sma_controller", "identifier", "bag_replay", 
 @pytest.mark.parametrize("strategy", ["", "Permissive", "Enforce"])
 @pytest.mark.parametrize("name", EXECUTABLES)
 def test_security_requested_but_unavailable_refuses_to_start(tmp_path, name, strategy):
-    env = {**os.environ, "ROS_DOMAIN_ID": str(fresh_domain()), "ROS_SECURITY_ENABLE": "true",
-           "ROS_SECURITY_KEYSTORE": str(tmp_path / "no_keystore")}
+    env = {
+        **os.environ,
+        "ROS_DOMAIN_ID": str(fresh_domain()),
+        "ROS_SECURITY_ENABLE": "true",
+        "ROS_SECURITY_KEYSTORE": str(tmp_path / "no_keystore"),
+    }
     env.pop("ROS_SECURITY_STRATEGY", None)
     if strategy:
         env["ROS_SECURITY_STRATEGY"] = strategy
-    run = subprocess.run([str(installed_executable(name)), "--ros-args", "-p", "bag:=bags/samples__design"],
-                         env=env, capture_output=True, text=True, timeout=30, stdin=subprocess.DEVNULL)
+    run = subprocess.run(
+        [str(installed_executable(name)), "--ros-args", "-p", "bag:=bags/samples__design"],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=30,
+        stdin=subprocess.DEVNULL,
+    )
     assert run.returncode == 2, (run.returncode, run.stdout, run.stderr)
     lines = [line for line in run.stderr.splitlines() if line.strip()]
-    assert len(lines) == 1 and "security" in lines[0] and "never runs unsecured" in lines[0], run.stderr
+    assert len(lines) == 1 and "security" in lines[0] and "never runs unsecured" in lines[0], (
+        run.stderr
+    )
     assert "Traceback" not in run.stdout + run.stderr

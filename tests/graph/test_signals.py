@@ -46,14 +46,27 @@ def sensors_received(rig):
 
 
 # (signal, what the rig is doing when it arrives)
-MOMENTS = [(signal.SIGINT, 50), (signal.SIGINT, 700), (signal.SIGINT, "identifying"), (signal.SIGINT, 1800),
-           (signal.SIGINT, "idle"), (signal.SIGTERM, 400), (signal.SIGTERM, "identifying")]
+MOMENTS = [
+    (signal.SIGINT, 50),
+    (signal.SIGINT, 700),
+    (signal.SIGINT, "identifying"),
+    (signal.SIGINT, 1800),
+    (signal.SIGINT, "idle"),
+    (signal.SIGTERM, 400),
+    (signal.SIGTERM, "identifying"),
+]
 
 
-@pytest.mark.parametrize("number,moment", MOMENTS, ids=[f"{signal.Signals(n).name}-{m}" for n, m in MOMENTS])
+@pytest.mark.parametrize(
+    "number,moment", MOMENTS, ids=[f"{signal.Signals(n).name}-{m}" for n, m in MOMENTS]
+)
 def test_rig_nodes_exit_cleanly_on_a_signal(tmp_path, number, moment):
     bags = tmp_path / "bags"
-    rig = Rig(tmp_path, common={"trial.samples": 2500}, identifier={"record_dir": str(bags), "campaign": "signals"})
+    rig = Rig(
+        tmp_path,
+        common={"trial.samples": 2500},
+        identifier={"record_dir": str(bags), "campaign": "signals"},
+    )
     try:
         if moment != "idle":
             response = rig.probe.call(topics.NEW_TRIAL)
@@ -93,9 +106,23 @@ def test_bag_replay_exits_cleanly_on_sigint_mid_replay(tmp_path):
             log_path = tmp_path / f"bag_replay_{round_}.log"
             before = len(probe.received[topics.SENSORS])
             with open(log_path, "w") as log:
-                process = start_node("bag_replay", parameters={"bag": SAMPLE_BAG, "rate": 1.0 + round_, "wait_for_subscribers": 1, "topics": [topics.SENSORS]}, env=env, log=log)
+                process = start_node(
+                    "bag_replay",
+                    parameters={
+                        "bag": SAMPLE_BAG,
+                        "rate": 1.0 + round_,
+                        "wait_for_subscribers": 1,
+                        "topics": [topics.SENSORS],
+                    },
+                    env=env,
+                    log=log,
+                )
                 try:
-                    wait_until(lambda: len(probe.received[topics.SENSORS]) > before + 10 * (round_ + 1), 60, "replayed samples")
+                    wait_until(
+                        lambda: len(probe.received[topics.SENSORS]) > before + 10 * (round_ + 1),
+                        60,
+                        "replayed samples",
+                    )
                     process.popen.send_signal(signal.SIGINT)
                     code = process.popen.wait(20)
                 finally:
@@ -107,21 +134,49 @@ def test_bag_replay_exits_cleanly_on_sigint_mid_replay(tmp_path):
 
 def test_campaign_node_exits_cleanly_on_ctrl_c_and_resumes(tmp_path):
     out = tmp_path / "campaign"
-    overrides = write_params_file(tmp_path / "campaign.yaml", {"trial.samples": 300, "trial.trials": 2, "control.cases": ["open_loop"]})
-    env = {**os.environ, "ROS_DOMAIN_ID": str(fresh_domain()), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    overrides = write_params_file(
+        tmp_path / "campaign.yaml",
+        {"trial.samples": 300, "trial.trials": 2, "control.cases": ["open_loop"]},
+    )
+    env = {
+        **os.environ,
+        "ROS_DOMAIN_ID": str(fresh_domain()),
+        "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+    }
     stored = []
     for round_ in range(ROUNDS):
         log_path = tmp_path / f"campaign_{round_}.log"
         with open(log_path, "w") as log:
-            args = [str(installed_executable("campaign")), "--ros-args",
-                    "--params-file", str(PARAMS), "--params-file", str(overrides), "-p", f"out:={out}"]
+            args = [
+                str(installed_executable("campaign")),
+                "--ros-args",
+                "--params-file",
+                str(PARAMS),
+                "--params-file",
+                str(overrides),
+                "-p",
+                f"out:={out}",
+            ]
             # its own process group, as a terminal's foreground job: Ctrl-C reaches the nodes it started too
-            popen = subprocess.Popen(args, env=env, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
-                                     start_new_session=True)
+            popen = subprocess.Popen(
+                args,
+                env=env,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                stdin=subprocess.DEVNULL,
+                start_new_session=True,
+            )
             before = len(list((out / "trials").rglob("*.json"))) if (out / "trials").is_dir() else 0
             try:
-                wait_until(lambda: popen.poll() is not None or (out / "trials").is_dir()
-                           and len(list((out / "trials").rglob("*.json"))) > before, 120, "one more stored trial")
+                wait_until(
+                    lambda: (
+                        popen.poll() is not None
+                        or (out / "trials").is_dir()
+                        and len(list((out / "trials").rglob("*.json"))) > before
+                    ),
+                    120,
+                    "one more stored trial",
+                )
                 if popen.poll() is None:
                     os.killpg(popen.pid, signal.SIGINT)
                 code = popen.wait(60)

@@ -21,7 +21,20 @@ from .repair import FileRepair, RepairReport, repair_bag
 from .writer import BagWriter, TopicInfo
 
 __all__ = [
-    "Bag", "BagError", "BagMessage", "BagWriter", "CorruptBagError", "FileRepair", "FileSummary",
-    "NotARigBagError", "RepairReport", "TopicInfo", "TopicSummary", "TrialRecord", "TruncatedBagError",
-    "decode", "open_bag", "repair_bag",
+    "Bag",
+    "BagError",
+    "BagMessage",
+    "BagWriter",
+    "CorruptBagError",
+    "FileRepair",
+    "FileSummary",
+    "NotARigBagError",
+    "RepairReport",
+    "TopicInfo",
+    "TopicSummary",
+    "TrialRecord",
+    "TruncatedBagError",
+    "decode",
+    "open_bag",
+    "repair_bag",
 ]

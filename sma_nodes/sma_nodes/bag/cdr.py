@@ -25,15 +25,28 @@ taken as given).
 
 import re
 import struct
-from typing import Callable, Optional
+from collections.abc import Callable
 
 __all__ = ["CdrError", "cdr_length", "length_function", "parse_definition"]
 
 _SEPARATOR = re.compile(r"^={80}\s*\n(?:MSG|IDL): *(\S+) *\n", re.M)
 _FIELD = re.compile(r"\s*([A-Za-z][\w/]*(?:<=\d+)?(?:\[(?:<=)?\d*\])?)\s+([A-Za-z]\w*)\s*(=)?")
 _TYPE = re.compile(r"([A-Za-z][\w/]*)(?:<=\d+)?(?:\[(<=)?(\d*)\])?\Z")
-_SIZES = {"bool": 1, "byte": 1, "char": 1, "int8": 1, "uint8": 1, "int16": 2, "uint16": 2,
-          "int32": 4, "uint32": 4, "float32": 4, "int64": 8, "uint64": 8, "float64": 8}
+_SIZES = {
+    "bool": 1,
+    "byte": 1,
+    "char": 1,
+    "int8": 1,
+    "uint8": 1,
+    "int16": 2,
+    "uint16": 2,
+    "int32": 4,
+    "uint32": 4,
+    "float32": 4,
+    "int64": 8,
+    "uint64": 8,
+    "float64": 8,
+}
 
 
 class CdrError(ValueError):
@@ -141,9 +154,10 @@ def _compile(types: dict, name: str, order: str, cache: dict) -> Callable:
     return walk
 
 
-def _fixed_size(types: dict, root: str) -> Optional[int]:
+def _fixed_size(types: dict, root: str) -> int | None:
     """Serialized size of a type without strings or sequences (alignment from 0), else None."""
-    def walk(name: str, pos: int) -> Optional[int]:
+
+    def walk(name: str, pos: int) -> int | None:
         for spec, package in types[name] or [("uint8", "")]:
             match = _TYPE.match(spec)
             base, bounded, count = match.group(1), match.group(2), match.group(3)
@@ -165,7 +179,7 @@ def _fixed_size(types: dict, root: str) -> Optional[int]:
     return walk(root, 0)
 
 
-def length_function(type_name: str, definition: str) -> Optional[Callable]:
+def length_function(type_name: str, definition: str) -> Callable | None:
     """A function ``bytes -> exact length`` for messages of ``type_name``, or None if not walkable."""
     try:
         types = parse_definition(type_name, definition)

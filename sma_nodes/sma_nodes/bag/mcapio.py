@@ -18,33 +18,64 @@ import struct
 import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Optional
 
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
-from mcap.records import (Channel, Chunk, ChunkIndex, Footer, Header, Message, Metadata,
-                          MetadataIndex, Schema, Statistics)
+from mcap.records import (
+    Channel,
+    Chunk,
+    ChunkIndex,
+    Footer,
+    Header,
+    Message,
+    Metadata,
+    MetadataIndex,
+    Schema,
+    Statistics,
+)
 from mcap.stream_reader import CRCValidationError, breakup_chunk, get_chunk_data_stream
 from mcap.summary import Summary
 from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, IndexType, Writer
 
 from .errors import CorruptBagError, TruncatedBagError
 
-__all__ = ["FileCheck", "LIBRARY", "MAGIC", "ScanResult", "check_file", "make_writer",
-           "read_metadata_records", "scan_file", "verify_chunks"]
+__all__ = [
+    "FileCheck",
+    "LIBRARY",
+    "MAGIC",
+    "ScanResult",
+    "check_file",
+    "make_writer",
+    "read_metadata_records",
+    "scan_file",
+    "verify_chunks",
+]
 
 MAGIC = b"\x89MCAP0\r\n"
 PROFILE = "ros2"
 LIBRARY = f"sma_nodes.bag/1 {LIBRARY_IDENTIFIER}"
 CHUNK_SIZE = 768 * 1024  # rosbag2_storage_mcap's default chunk size
 _FOOTER_RECORD = 1 + 8 + 20
-_COMPRESSION = {"none": CompressionType.NONE, "zstd": CompressionType.ZSTD,
-                "lz4": CompressionType.LZ4}
+_COMPRESSION = {
+    "none": CompressionType.NONE,
+    "zstd": CompressionType.ZSTD,
+    "lz4": CompressionType.LZ4,
+}
 # Anything the mcap parsers raise on bytes that are not what they should be.
-PARSE_ERRORS = (McapError, CRCValidationError, struct.error, ValueError, UnicodeDecodeError,
-                KeyError, IndexError, EOFError, OSError, MemoryError)
+PARSE_ERRORS = (
+    McapError,
+    CRCValidationError,
+    struct.error,
+    ValueError,
+    UnicodeDecodeError,
+    KeyError,
+    IndexError,
+    EOFError,
+    OSError,
+    MemoryError,
+)
 
 
 def compression_type(name: str) -> CompressionType:
@@ -56,10 +87,19 @@ def compression_type(name: str) -> CompressionType:
 
 def make_writer(stream, chunk_size: int = CHUNK_SIZE, compression: str = "none") -> Writer:
     """An MCAP writer with every index, statistics, summary offsets and chunk CRCs."""
-    return Writer(stream, chunk_size=chunk_size, compression=compression_type(compression),
-                  index_types=IndexType.ALL, repeat_channels=True, repeat_schemas=True,
-                  use_chunking=True, use_statistics=True, use_summary_offsets=True,
-                  enable_crcs=True, enable_data_crcs=False)
+    return Writer(
+        stream,
+        chunk_size=chunk_size,
+        compression=compression_type(compression),
+        index_types=IndexType.ALL,
+        repeat_channels=True,
+        repeat_schemas=True,
+        use_chunking=True,
+        use_statistics=True,
+        use_summary_offsets=True,
+        enable_crcs=True,
+        enable_data_crcs=False,
+    )
 
 
 _RECORD_READERS = {
@@ -128,15 +168,20 @@ def check_file(path: Path) -> FileCheck:
         head = stream.read(len(MAGIC))
         if head != MAGIC:
             if MAGIC.startswith(head):
-                raise TruncatedBagError(f"{where} is truncated: {size} bytes, not even the MCAP magic")
-            raise CorruptBagError(f"{where} is not an MCAP file (its first bytes are not the MCAP magic)")
+                raise TruncatedBagError(
+                    f"{where} is truncated: {size} bytes, not even the MCAP magic"
+                )
+            raise CorruptBagError(
+                f"{where} is not an MCAP file (its first bytes are not the MCAP magic)"
+            )
         footer_at = size - len(MAGIC) - _FOOTER_RECORD
         if footer_at < len(MAGIC):
             raise TruncatedBagError(f"{where} is truncated: {size} bytes, no MCAP footer")
         stream.seek(size - len(MAGIC))
         if stream.read(len(MAGIC)) != MAGIC:
-            raise TruncatedBagError(f"{where} is truncated: it ends without the MCAP footer "
-                                    "(a recording cut short)")
+            raise TruncatedBagError(
+                f"{where} is truncated: it ends without the MCAP footer (a recording cut short)"
+            )
         stream.seek(footer_at)
         raw_footer = stream.read(_FOOTER_RECORD)
         opcode, length = struct.unpack_from("<BQ", raw_footer)
@@ -167,13 +212,24 @@ def check_file(path: Path) -> FileCheck:
         if header.profile != PROFILE:
             raise CorruptBagError(f"{where}: MCAP profile is {header.profile!r}, not {PROFILE!r}")
         for chunk in summary.chunk_indexes:
-            if not len(MAGIC) < chunk.chunk_start_offset < chunk.chunk_start_offset + chunk.chunk_length <= summary_start:
+            if (
+                not len(MAGIC)
+                < chunk.chunk_start_offset
+                < chunk.chunk_start_offset + chunk.chunk_length
+                <= summary_start
+            ):
                 raise CorruptBagError(f"{where}: a chunk index points outside the data section")
         for channel in summary.channels.values():
             if channel.schema_id not in summary.schemas:
                 raise CorruptBagError(f"{where}: channel {channel.topic!r} has no schema")
-    return FileCheck(path=path, size=size, header=header, summary=summary,
-                     statistics=statistics, metadata=metadata)
+    return FileCheck(
+        path=path,
+        size=size,
+        header=header,
+        summary=summary,
+        statistics=statistics,
+        metadata=metadata,
+    )
 
 
 def verify_chunks(check: FileCheck) -> None:
@@ -181,15 +237,20 @@ def verify_chunks(check: FileCheck) -> None:
     where = str(check.path)
     with open(check.path, "rb") as stream:
         for n, index in enumerate(check.summary.chunk_indexes):
-            opcode, body = _read_record_at(stream, index.chunk_start_offset,
-                                           index.chunk_start_offset + index.chunk_length, where)
+            opcode, body = _read_record_at(
+                stream,
+                index.chunk_start_offset,
+                index.chunk_start_offset + index.chunk_length,
+                where,
+            )
             try:
                 if opcode != Opcode.CHUNK:
                     raise McapError("not a chunk record")
                 get_chunk_data_stream(_parse(opcode, body), validate_crc=True)
             except PARSE_ERRORS as exc:
-                raise CorruptBagError(f"{where}: chunk {n} at byte {index.chunk_start_offset} is "
-                                      f"damaged ({exc})") from None
+                raise CorruptBagError(
+                    f"{where}: chunk {n} at byte {index.chunk_start_offset} is damaged ({exc})"
+                ) from None
 
 
 def read_metadata_records(path: Path) -> list:
@@ -201,7 +262,7 @@ def read_metadata_records(path: Path) -> list:
 class ScanResult:
     """Everything still readable in an MCAP file, read front to back."""
 
-    header: Optional[Header] = None
+    header: Header | None = None
     schemas: dict = field(default_factory=dict)  # id -> Schema
     channels: dict = field(default_factory=dict)  # id -> Channel
     messages: list = field(default_factory=list)  # Message, in file order
@@ -232,7 +293,9 @@ def scan_file(path: Path) -> ScanResult:
     pending: list = []
     while True:
         if pos + 9 > len(data):
-            result.problem = "cut inside a record header" if pos < len(data) else "cut after a record"
+            result.problem = (
+                "cut inside a record header" if pos < len(data) else "cut after a record"
+            )
             break
         opcode, length = struct.unpack_from("<BQ", data, pos)
         end = pos + 9 + length
@@ -244,7 +307,7 @@ def scan_file(path: Path) -> ScanResult:
             pos = end
             break
         try:
-            record = _parse(opcode, bytes(view[pos + 9:end]))
+            record = _parse(opcode, bytes(view[pos + 9 : end]))
             if isinstance(record, Chunk):
                 try:
                     records = breakup_chunk(record, validate_crc=True)

@@ -45,7 +45,7 @@ The same mapping without the ``rosbag2_bagfile_information`` key is the
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any
 
 try:
     import fcntl
@@ -55,8 +55,16 @@ except ImportError:  # not POSIX: no locking
 from . import yamlfmt
 from .errors import CorruptBagError, NotARigBagError
 
-__all__ = ["METADATA_FILE", "BagMetadata", "DirectoryLock", "FileEntry", "TopicEntry",
-           "read_metadata", "write_atomic", "write_metadata"]
+__all__ = [
+    "METADATA_FILE",
+    "BagMetadata",
+    "DirectoryLock",
+    "FileEntry",
+    "TopicEntry",
+    "read_metadata",
+    "write_atomic",
+    "write_metadata",
+]
 
 METADATA_FILE = "metadata.yaml"
 VERSION = 9
@@ -74,10 +82,12 @@ class FileEntry:
     message_count: int
 
     def to_dict(self) -> dict:
-        return {"path": self.path,
-                "starting_time": {"nanoseconds_since_epoch": self.starting_time_ns},
-                "duration": {"nanoseconds": self.duration_ns},
-                "message_count": self.message_count}
+        return {
+            "path": self.path,
+            "starting_time": {"nanoseconds_since_epoch": self.starting_time_ns},
+            "duration": {"nanoseconds": self.duration_ns},
+            "message_count": self.message_count,
+        }
 
 
 @dataclass
@@ -92,12 +102,16 @@ class TopicEntry:
     serialization_format: str = "cdr"
 
     def to_dict(self) -> dict:
-        return {"topic_metadata": {"name": self.name,
-                                   "type": self.type,
-                                   "serialization_format": self.serialization_format,
-                                   "offered_qos_profiles": self.offered_qos_profiles,
-                                   "type_description_hash": self.type_description_hash},
-                "message_count": self.message_count}
+        return {
+            "topic_metadata": {
+                "name": self.name,
+                "type": self.type,
+                "serialization_format": self.serialization_format,
+                "offered_qos_profiles": self.offered_qos_profiles,
+                "type_description_hash": self.type_description_hash,
+            },
+            "message_count": self.message_count,
+        }
 
 
 @dataclass
@@ -129,18 +143,20 @@ class BagMetadata:
 
     def to_dict(self) -> dict:
         """The ``rosbag2_bagfile_information`` mapping, keys in rosbag2's order."""
-        return {"version": self.version,
-                "storage_identifier": self.storage_identifier,
-                "duration": {"nanoseconds": self.duration_ns},
-                "starting_time": {"nanoseconds_since_epoch": self.starting_time_ns},
-                "message_count": self.message_count,
-                "topics_with_message_count": [t.to_dict() for t in self.topics],
-                "compression_format": "",
-                "compression_mode": "",
-                "relative_file_paths": [f.path for f in self.files],
-                "files": [f.to_dict() for f in self.files],
-                "custom_data": dict(sorted(self.custom_data.items())) or None,
-                "ros_distro": self.ros_distro}
+        return {
+            "version": self.version,
+            "storage_identifier": self.storage_identifier,
+            "duration": {"nanoseconds": self.duration_ns},
+            "starting_time": {"nanoseconds_since_epoch": self.starting_time_ns},
+            "message_count": self.message_count,
+            "topics_with_message_count": [t.to_dict() for t in self.topics],
+            "compression_format": "",
+            "compression_mode": "",
+            "relative_file_paths": [f.path for f in self.files],
+            "files": [f.to_dict() for f in self.files],
+            "custom_data": dict(sorted(self.custom_data.items())) or None,
+            "ros_distro": self.ros_distro,
+        }
 
     def serialized(self) -> str:
         """``serialized_metadata`` of the MCAP ``rosbag2`` record (yaml-cpp ``Dump`` of the node)."""
@@ -153,13 +169,19 @@ class BagMetadata:
     @classmethod
     def from_dict(cls, info: Any, where: str) -> "BagMetadata":
         """Parse a ``rosbag2_bagfile_information`` mapping; :class:`CorruptBagError` names ``where``."""
+
         def fail(problem: str):
             raise CorruptBagError(f"{where}: {problem}")
 
         if not isinstance(info, dict):
             fail("rosbag2_bagfile_information is not a mapping")
-        for key in ("version", "storage_identifier", "relative_file_paths",
-                    "topics_with_message_count", "files"):
+        for key in (
+            "version",
+            "storage_identifier",
+            "relative_file_paths",
+            "topics_with_message_count",
+            "files",
+        ):
             if key not in info:
                 fail(f"has no '{key}'")
         version = info["version"]
@@ -177,12 +199,19 @@ class BagMetadata:
                 if isinstance(qos, str):  # version <= 8: a YAML string
                     qos = (yamlfmt.load(qos) or []) if qos.strip() else []
                 if not isinstance(qos, list) or not all(isinstance(q, dict) for q in qos):
-                    fail(f"topic {meta.get('name')!r}: offered_qos_profiles is not a list of mappings")
-                topics.append(TopicEntry(name=str(meta["name"]), type=str(meta["type"]),
-                                         offered_qos_profiles=qos,
-                                         type_description_hash=str(meta.get("type_description_hash", "")),
-                                         message_count=int(item["message_count"]),
-                                         serialization_format=str(meta["serialization_format"])))
+                    fail(
+                        f"topic {meta.get('name')!r}: offered_qos_profiles is not a list of mappings"
+                    )
+                topics.append(
+                    TopicEntry(
+                        name=str(meta["name"]),
+                        type=str(meta["type"]),
+                        offered_qos_profiles=qos,
+                        type_description_hash=str(meta.get("type_description_hash", "")),
+                        message_count=int(item["message_count"]),
+                        serialization_format=str(meta["serialization_format"]),
+                    )
+                )
             except (KeyError, TypeError, ValueError, AttributeError):
                 fail(f"topics_with_message_count[{i}] is not a topic entry")
         paths = info["relative_file_paths"] or []
@@ -191,21 +220,31 @@ class BagMetadata:
         files = []
         for i, item in enumerate(info["files"] or []):
             try:
-                files.append(FileEntry(path=str(item["path"]),
-                                       starting_time_ns=int(item["starting_time"]["nanoseconds_since_epoch"]),
-                                       duration_ns=int(item["duration"]["nanoseconds"]),
-                                       message_count=int(item["message_count"])))
+                files.append(
+                    FileEntry(
+                        path=str(item["path"]),
+                        starting_time_ns=int(item["starting_time"]["nanoseconds_since_epoch"]),
+                        duration_ns=int(item["duration"]["nanoseconds"]),
+                        message_count=int(item["message_count"]),
+                    )
+                )
             except (KeyError, TypeError, ValueError):
-                fail(f"files[{i}] is not a file entry (path, starting_time, duration, message_count)")
+                fail(
+                    f"files[{i}] is not a file entry (path, starting_time, duration, message_count)"
+                )
         if [f.path for f in files] != paths:
             fail("files and relative_file_paths do not list the same files")
         custom = info.get("custom_data") or {}
         if not isinstance(custom, dict):
             fail("custom_data is not a mapping")
-        return cls(topics=topics, files=files,
-                   custom_data={str(k): "" if v is None else str(v) for k, v in custom.items()},
-                   ros_distro=str(info.get("ros_distro") or ""),
-                   storage_identifier="mcap", version=version)
+        return cls(
+            topics=topics,
+            files=files,
+            custom_data={str(k): "" if v is None else str(v) for k, v in custom.items()},
+            ros_distro=str(info.get("ros_distro") or ""),
+            storage_identifier="mcap",
+            version=version,
+        )
 
 
 def read_metadata(directory: Path) -> BagMetadata:
@@ -240,7 +279,7 @@ class DirectoryLock:
 
     def __init__(self, directory: Path):
         self.directory = Path(directory)
-        self._fd: Optional[int] = None
+        self._fd: int | None = None
 
     def acquire(self, blocking: bool = False) -> bool:
         if fcntl is None or self._fd is not None:

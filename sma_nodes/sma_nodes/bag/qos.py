@@ -35,7 +35,14 @@ profile given to the writer must be refused with a reason naming the topic.
 from collections.abc import Mapping
 from typing import Any
 
-from rosbags.interfaces import Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime
+from rosbags.interfaces import (
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
 from rosbags.rosbag2.metadata import dump_qos_v9
 
 from .errors import BagError
@@ -46,17 +53,39 @@ QosLike = Any  # Mapping[str, Any] | rclpy.qos.QoSProfile | list of those | None
 
 # rmw_qos_*_policy_t values (version 8 integers) -> rmw_qos_*_policy_to_str names; Jazzy's rmw
 # has no name for the deprecated manual_by_node liveliness.
-_ENUMS = {"history": QosHistory, "reliability": QosReliability, "durability": QosDurability,
-          "liveliness": QosLiveliness}
-_POLICIES = {kind: {m.value: m.name.lower() for m in enum if m.name != "MANUAL_BY_NODE"}
-             for kind, enum in _ENUMS.items()}
+_ENUMS = {
+    "history": QosHistory,
+    "reliability": QosReliability,
+    "durability": QosDurability,
+    "liveliness": QosLiveliness,
+}
+_POLICIES = {
+    kind: {m.value: m.name.lower() for m in enum if m.name != "MANUAL_BY_NODE"}
+    for kind, enum in _ENUMS.items()
+}
 _DURATIONS = ("deadline", "lifespan", "liveliness_lease_duration")
-_KEYS = ("history", "depth", "reliability", "durability", "deadline", "lifespan",
-         "liveliness", "liveliness_lease_duration", "avoid_ros_namespace_conventions")
-_DEFAULT = {"history": "keep_last", "depth": 10, "reliability": "reliable",
-            "durability": "volatile", "deadline": 0, "lifespan": 0,
-            "liveliness": "system_default", "liveliness_lease_duration": 0,
-            "avoid_ros_namespace_conventions": False}
+_KEYS = (
+    "history",
+    "depth",
+    "reliability",
+    "durability",
+    "deadline",
+    "lifespan",
+    "liveliness",
+    "liveliness_lease_duration",
+    "avoid_ros_namespace_conventions",
+)
+_DEFAULT = {
+    "history": "keep_last",
+    "depth": 10,
+    "reliability": "reliable",
+    "durability": "volatile",
+    "deadline": 0,
+    "lifespan": 0,
+    "liveliness": "system_default",
+    "liveliness_lease_duration": 0,
+    "avoid_ros_namespace_conventions": False,
+}
 
 
 def _policy(kind: str, value: Any, where: str) -> str:
@@ -72,8 +101,9 @@ def _policy(kind: str, value: Any, where: str) -> str:
     if isinstance(value, str):
         name = value.strip().lower()
         if name not in names.values():
-            raise BagError(f"{where}: QoS {kind} {value!r} is not one of "
-                           f"{', '.join(sorted(names.values()))}")
+            raise BagError(
+                f"{where}: QoS {kind} {value!r} is not one of {', '.join(sorted(names.values()))}"
+            )
         return name
     raise BagError(f"{where}: QoS {kind} {value!r} is not a policy name or value")
 
@@ -85,7 +115,9 @@ def _duration(key: str, value: Any, where: str) -> dict:
         try:
             sec, nsec = int(value["sec"]), int(value["nsec"])
         except (KeyError, TypeError, ValueError):
-            raise BagError(f"{where}: QoS {key} {dict(value)!r} needs integer sec and nsec") from None
+            raise BagError(
+                f"{where}: QoS {key} {dict(value)!r} needs integer sec and nsec"
+            ) from None
         if sec < 0 or not 0 <= nsec:
             raise BagError(f"{where}: QoS {key} {dict(value)!r} is negative")
         return {"sec": sec, "nsec": nsec}
@@ -101,8 +133,10 @@ def normalize_qos(profile: Any, where: str = "topic") -> dict:
     elif isinstance(profile, Mapping):
         unknown = sorted(set(profile) - set(_KEYS))
         if unknown:
-            raise BagError(f"{where}: unknown QoS key(s) {', '.join(map(str, unknown))}; "
-                           f"known: {', '.join(_KEYS)}")
+            raise BagError(
+                f"{where}: unknown QoS key(s) {', '.join(map(str, unknown))}; "
+                f"known: {', '.join(_KEYS)}"
+            )
         source = dict(profile)
     elif all(hasattr(profile, k) for k in ("history", "depth", "reliability", "durability")):
         source = {k: getattr(profile, k) for k in _KEYS}  # rclpy.qos.QoSProfile

@@ -19,9 +19,10 @@ ones; they are reported in :attr:`Bag.unlisted_files` and
 import functools
 import heapq
 import importlib
+from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Iterable, Iterator, NamedTuple, Optional
+from typing import NamedTuple
 
 from mcap.data_stream import ReadDataStream
 from mcap.reader import SeekingReader
@@ -35,8 +36,15 @@ from .metadata import METADATA_FILE, BagMetadata, read_metadata
 from .records import RIG_TRIAL, TrialRecord, trial_from_records
 from .schema import split_type
 
-__all__ = ["Bag", "BagMessage", "FileSummary", "TopicSummary", "decode", "message_class",
-           "open_bag"]
+__all__ = [
+    "Bag",
+    "BagMessage",
+    "FileSummary",
+    "TopicSummary",
+    "decode",
+    "message_class",
+    "open_bag",
+]
 
 
 class BagMessage(NamedTuple):
@@ -68,7 +76,7 @@ class FileSummary:
     message_count: int
     starting_time_ns: int
     duration_ns: int
-    trial: Optional[TrialRecord]
+    trial: TrialRecord | None
     topic_counts: dict  # topic -> messages in this file
     chunk_indexes: tuple = field(default=(), repr=False)
     channels: dict = field(default_factory=dict, repr=False)  # channel id -> (topic, type)
@@ -78,9 +86,10 @@ def is_rig_bag(metadata: BagMetadata) -> bool:
     return bool(metadata.custom_data.get("rig_bag"))
 
 
-def _file_trial(check: FileCheck, index: int) -> Optional[TrialRecord]:
-    return trial_from_records(check.records(RIG_TRIAL), check.path.name, index,
-                              check.statistics.message_count)
+def _file_trial(check: FileCheck, index: int) -> TrialRecord | None:
+    return trial_from_records(
+        check.records(RIG_TRIAL), check.path.name, index, check.statistics.message_count
+    )
 
 
 def _topic_counts(check: FileCheck) -> dict:
@@ -101,9 +110,16 @@ class Bag:
         self.files = files
         self.unlisted_files = unlisted
         self.custom_data = dict(metadata.custom_data)
-        self.topics = {t.name: TopicSummary(t.name, t.type, t.message_count, list(t.offered_qos_profiles),
-                                            t.type_description_hash)
-                       for t in metadata.topics}
+        self.topics = {
+            t.name: TopicSummary(
+                t.name,
+                t.type,
+                t.message_count,
+                list(t.offered_qos_profiles),
+                t.type_description_hash,
+            )
+            for t in metadata.topics
+        }
         self.trials = [f.trial for f in files if f.trial is not None]
 
     @property
@@ -118,8 +134,9 @@ class Bag:
     def duration_ns(self) -> int:
         return self.metadata.duration_ns
 
-    def messages(self, topics: Optional[Iterable[str]] = None,
-                 trials: Optional[Iterable] = None) -> Iterator[BagMessage]:
+    def messages(
+        self, topics: Iterable[str] | None = None, trials: Iterable | None = None
+    ) -> Iterator[BagMessage]:
         """Messages in log-time order across files, optionally of some topics and trial ids only.
 
         Chunk CRCs are checked as chunks are read; a damaged one raises
@@ -130,14 +147,18 @@ class Bag:
             wanted = [topics] if isinstance(topics, str) else list(topics)
             unknown = sorted(set(wanted) - set(self.topics))
             if unknown:
-                raise BagError(f"{self.directory}: no topic {', '.join(unknown)} in the bag "
-                               f"(topics: {', '.join(self.topics)})")
+                raise BagError(
+                    f"{self.directory}: no topic {', '.join(unknown)} in the bag "
+                    f"(topics: {', '.join(self.topics)})"
+                )
         files = [f for f in self.files if f.message_count]
         if trials is not None:
             ids = {str(t) for t in ([trials] if isinstance(trials, (str, int)) else trials)}
             known = {t.trial_id for t in self.trials}
             if ids - known:
-                raise BagError(f"{self.directory}: no trial {', '.join(sorted(ids - known))} in the bag")
+                raise BagError(
+                    f"{self.directory}: no trial {', '.join(sorted(ids - known))} in the bag"
+                )
             files = [f for f in files if f.trial is not None and f.trial.trial_id in ids]
         if wanted is not None:
             files = [f for f in files if any(f.topic_counts.get(t) for t in wanted)]
@@ -166,8 +187,10 @@ class Bag:
         return decode(message.type, message.data)
 
     def __repr__(self) -> str:
-        return (f"Bag({str(self.directory)!r}, {len(self.files)} file(s), {len(self.trials)} trial(s), "
-                f"{self.message_count} messages)")
+        return (
+            f"Bag({str(self.directory)!r}, {len(self.files)} file(s), {len(self.trials)} trial(s), "
+            f"{self.message_count} messages)"
+        )
 
 
 def _iter_file(summary: FileSummary, wanted) -> Iterator[BagMessage]:
@@ -179,7 +202,9 @@ def _iter_file(summary: FileSummary, wanted) -> Iterator[BagMessage]:
     Otherwise let ``mcap``'s reader do the general merge.
     """
     path = summary.path
-    chunks = sorted(summary.chunk_indexes, key=lambda c: (c.message_start_time, c.chunk_start_offset))
+    chunks = sorted(
+        summary.chunk_indexes, key=lambda c: (c.message_start_time, c.chunk_start_offset)
+    )
     ordered = all(a.message_end_time <= b.message_start_time for a, b in zip(chunks, chunks[1:]))
     channels = summary.channels
     ids = None if wanted is None else {i for i, (topic, _) in channels.items() if topic in wanted}
@@ -187,23 +212,38 @@ def _iter_file(summary: FileSummary, wanted) -> Iterator[BagMessage]:
         with open(path, "rb") as stream:
             if not ordered or not channels:
                 reader = SeekingReader(stream, validate_crcs=True)
-                for schema, channel, message in reader.iter_messages(topics=wanted, log_time_order=True):
-                    yield BagMessage(channel.topic, schema.name if schema else "", message.data,
-                                     message.log_time, message.publish_time)
+                for schema, channel, message in reader.iter_messages(
+                    topics=wanted, log_time_order=True
+                ):
+                    yield BagMessage(
+                        channel.topic,
+                        schema.name if schema else "",
+                        message.data,
+                        message.log_time,
+                        message.publish_time,
+                    )
                 return
             for index in chunks:
-                if ids is not None and index.message_index_offsets and not ids & set(index.message_index_offsets):
+                if (
+                    ids is not None
+                    and index.message_index_offsets
+                    and not ids & set(index.message_index_offsets)
+                ):
                     continue
                 stream.seek(index.chunk_start_offset + 9)
                 chunk = Chunk.read(ReadDataStream(stream))
-                messages = [r for r in breakup_chunk(chunk, validate_crc=True) if isinstance(r, Message)]
+                messages = [
+                    r for r in breakup_chunk(chunk, validate_crc=True) if isinstance(r, Message)
+                ]
                 messages.sort(key=_log_time)
                 for message in messages:
                     channel_id = message.channel_id
                     if ids is not None and channel_id not in ids:
                         continue
                     topic, type_name = channels[channel_id]
-                    yield BagMessage(topic, type_name, message.data, message.log_time, message.publish_time)
+                    yield BagMessage(
+                        topic, type_name, message.data, message.log_time, message.publish_time
+                    )
     except PARSE_ERRORS as exc:
         raise CorruptBagError(f"{path}: message data is damaged ({exc})") from None
 
@@ -223,8 +263,9 @@ def open_bag(directory, *, verify: bool = True) -> Bag:
     metadata = read_metadata(directory)
     meta_path = directory / METADATA_FILE
     if not is_rig_bag(metadata):
-        raise NotARigBagError(f"{meta_path}: a rosbag2 bag, but not the rig's "
-                              "(custom_data has no rig_bag key)")
+        raise NotARigBagError(
+            f"{meta_path}: a rosbag2 bag, but not the rig's (custom_data has no rig_bag key)"
+        )
     topics = {t.name: t for t in metadata.topics}
     files = []
     totals = {name: 0 for name in topics}
@@ -237,46 +278,64 @@ def open_bag(directory, *, verify: bool = True) -> Bag:
             if verify:
                 verify_chunks(check)
         except CorruptBagError as exc:
-            raise type(exc)(f"{exc}; `sma-rig bag repair {directory}` recovers what is left") from None
+            raise type(exc)(
+                f"{exc}; `sma-rig bag repair {directory}` recovers what is left"
+            ) from None
         stats = check.statistics
         if stats.message_count != entry.message_count:
-            raise CorruptBagError(f"{path}: holds {stats.message_count} messages, {METADATA_FILE} "
-                                  f"says {entry.message_count} (run `sma-rig bag repair`)")
+            raise CorruptBagError(
+                f"{path}: holds {stats.message_count} messages, {METADATA_FILE} "
+                f"says {entry.message_count} (run `sma-rig bag repair`)"
+            )
         for channel in check.summary.channels.values():
             known = topics.get(channel.topic)
             schema = check.summary.schemas[channel.schema_id]
             if known is None:
                 raise CorruptBagError(f"{path}: topic {channel.topic} is not in {METADATA_FILE}")
             if schema.name != known.type:
-                raise CorruptBagError(f"{path}: topic {channel.topic} has type {schema.name}, "
-                                      f"{METADATA_FILE} says {known.type}")
+                raise CorruptBagError(
+                    f"{path}: topic {channel.topic} has type {schema.name}, "
+                    f"{METADATA_FILE} says {known.type}"
+                )
         counts = _topic_counts(check)
         for name, count in counts.items():
             totals[name] += count
-        files.append(FileSummary(path=path, message_count=entry.message_count,
-                                 starting_time_ns=entry.starting_time_ns,
-                                 duration_ns=entry.duration_ns,
-                                 trial=_file_trial(check, index), topic_counts=counts,
-                                 chunk_indexes=tuple(check.summary.chunk_indexes),
-                                 channels={c.id: (c.topic, check.summary.schemas[c.schema_id].name)
-                                           for c in check.summary.channels.values()}))
+        files.append(
+            FileSummary(
+                path=path,
+                message_count=entry.message_count,
+                starting_time_ns=entry.starting_time_ns,
+                duration_ns=entry.duration_ns,
+                trial=_file_trial(check, index),
+                topic_counts=counts,
+                chunk_indexes=tuple(check.summary.chunk_indexes),
+                channels={
+                    c.id: (c.topic, check.summary.schemas[c.schema_id].name)
+                    for c in check.summary.channels.values()
+                },
+            )
+        )
     for name, topic in topics.items():
         if totals[name] != topic.message_count:
-            raise CorruptBagError(f"{meta_path}: topic {name} has {topic.message_count} messages, "
-                                  f"the files hold {totals[name]} (run `sma-rig bag repair`)")
+            raise CorruptBagError(
+                f"{meta_path}: topic {name} has {topic.message_count} messages, "
+                f"the files hold {totals[name]} (run `sma-rig bag repair`)"
+            )
     listed = {Path(f.path).name for f in metadata.files}
     unlisted = sorted(p for p in directory.glob("*.mcap") if p.name not in listed)
     return Bag(directory, metadata, files, unlisted)
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def message_class(type_name: str):
     """The rclpy message class of ``pkg/msg/Type`` (imported from the installed package)."""
     pkg, ns, base = split_type(type_name)
     try:
         return getattr(importlib.import_module(f"{pkg}.{ns}"), base)
     except (ImportError, AttributeError):
-        raise BagError(f"message type {type_name} is not installed (no {pkg}.{ns}.{base})") from None
+        raise BagError(
+            f"message type {type_name} is not installed (no {pkg}.{ns}.{base})"
+        ) from None
 
 
 def decode(type_name: str, data) -> object:

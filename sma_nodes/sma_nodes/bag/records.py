@@ -33,7 +33,6 @@ finish.
 """
 
 from dataclasses import dataclass, field
-from typing import Optional
 
 __all__ = ["RIG_BAG", "RIG_TRIAL", "ROSBAG2", "TrialRecord", "trial_from_records"]
 
@@ -43,9 +42,21 @@ RIG_TRIAL = "rig_trial"
 RIG_BAG_FORMAT = "1"
 
 # Keys of rig_trial records that are not free-form trial info.
-RESERVED_TRIAL_KEYS = frozenset({
-    "event", "trial_id", "population", "file_index", "status", "wall_time_ns",
-    "message_count", "first_log_time_ns", "last_log_time_ns", "repaired", "repair_note"})
+RESERVED_TRIAL_KEYS = frozenset(
+    {
+        "event",
+        "trial_id",
+        "population",
+        "file_index",
+        "status",
+        "wall_time_ns",
+        "message_count",
+        "first_log_time_ns",
+        "last_log_time_ns",
+        "repaired",
+        "repair_note",
+    }
+)
 
 
 @dataclass
@@ -58,8 +69,8 @@ class TrialRecord:
     file: str  # file name inside the bag directory
     file_index: int
     message_count: int
-    first_log_time_ns: Optional[int] = None
-    last_log_time_ns: Optional[int] = None
+    first_log_time_ns: int | None = None
+    last_log_time_ns: int | None = None
     repaired: bool = False
     info: dict = field(default_factory=dict)  # start_trial / end_trial keyword arguments
 
@@ -69,7 +80,7 @@ class TrialRecord:
         return self.status != "recording"
 
 
-def _int(value: Optional[str]) -> Optional[int]:
+def _int(value: str | None) -> int | None:
     try:
         return int(value) if value not in (None, "") else None
     except ValueError:
@@ -86,8 +97,9 @@ def stringify(values: dict, where: str) -> dict:
     return out
 
 
-def trial_from_records(records: list, file: str, file_index: int,
-                       message_count: int) -> Optional[TrialRecord]:
+def trial_from_records(
+    records: list, file: str, file_index: int, message_count: int
+) -> TrialRecord | None:
     """The trial of one file from its ``rig_trial`` records (dicts, in file order); None if none."""
     starts = [r for r in records if r.get("event") == "start"]
     ends = [r for r in records if r.get("event") == "end"]
@@ -103,7 +115,9 @@ def trial_from_records(records: list, file: str, file_index: int,
         population=both.get("population", ""),
         status=end.get("status", "recording") if end else "recording",
         file=file,
-        file_index=_int(both.get("file_index")) if _int(both.get("file_index")) is not None else file_index,
+        file_index=_int(both.get("file_index"))
+        if _int(both.get("file_index")) is not None
+        else file_index,
         message_count=message_count,
         first_log_time_ns=_int(end.get("first_log_time_ns")),
         last_log_time_ns=_int(end.get("last_log_time_ns")),

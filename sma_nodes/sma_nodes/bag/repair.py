@@ -39,13 +39,29 @@ import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Optional
 
 from .errors import BagError, CorruptBagError, NotARigBagError
-from .mcapio import (CHUNK_SIZE, LIBRARY, PROFILE, ScanResult, check_file, make_writer, scan_file,
-                     verify_chunks)
-from .metadata import (METADATA_FILE, ROS_DISTRO, BagMetadata, DirectoryLock, FileEntry,
-                       TopicEntry, _fsync_dir, read_metadata, write_metadata)
+from .mcapio import (
+    CHUNK_SIZE,
+    LIBRARY,
+    PROFILE,
+    ScanResult,
+    check_file,
+    make_writer,
+    scan_file,
+    verify_chunks,
+)
+from .metadata import (
+    METADATA_FILE,
+    ROS_DISTRO,
+    BagMetadata,
+    DirectoryLock,
+    FileEntry,
+    TopicEntry,
+    _fsync_dir,
+    read_metadata,
+    write_metadata,
+)
 from .reader import parse_qos_text
 from .records import RIG_BAG, RIG_TRIAL, ROSBAG2
 
@@ -101,9 +117,11 @@ class RepairReport:
         return [f for f in self.files if f.action == action]
 
     def lines(self) -> list:
-        head = (f"{self.directory}: " +
-                ("repaired" if self.changed else "nothing to repair") +
-                f"; {self.trial_count} file(s), {self.message_count} messages listed in {METADATA_FILE}")
+        head = (
+            f"{self.directory}: "
+            + ("repaired" if self.changed else "nothing to repair")
+            + f"; {self.trial_count} file(s), {self.message_count} messages listed in {METADATA_FILE}"
+        )
         out = [head]
         out += ["  " + f.line() for f in self.files if f.action != "kept" or not self.changed]
         if self.metadata_rewritten:
@@ -122,8 +140,8 @@ class _Kept:
     schemas: dict  # id -> Schema
     channel_counts: dict  # channel id -> count
     metadata: list  # (name, dict)
-    scan: Optional[ScanResult] = None  # set for files to rewrite
-    repair: Optional[FileRepair] = None
+    scan: ScanResult | None = None  # set for files to rewrite
+    repair: FileRepair | None = None
 
 
 def _sort_key(path: Path):
@@ -145,7 +163,9 @@ def _custom_from_files(kept: list) -> dict:
     for item in kept:
         for name, data in item.metadata:
             if name == RIG_BAG and data.get("rig_bag"):
-                return {k: v for k, v in data.items() if k not in ("rig_bag_name", "rig_file_index")}
+                return {
+                    k: v for k, v in data.items() if k not in ("rig_bag_name", "rig_file_index")
+                }
     return {}
 
 
@@ -159,7 +179,7 @@ def repair_bag(directory) -> RepairReport:
     if not directory.is_dir():
         raise NotARigBagError(f"{directory}: no such bag directory")
     meta_path = directory / METADATA_FILE
-    old: Optional[BagMetadata] = None
+    old: BagMetadata | None = None
     old_text = None
     try:
         old = read_metadata(directory)
@@ -170,20 +190,24 @@ def repair_bag(directory) -> RepairReport:
     except CorruptBagError:
         old = None  # rebuilt from the files
     if old is not None and not old.custom_data.get("rig_bag"):
-        raise NotARigBagError(f"{meta_path}: a rosbag2 bag, but not the rig's "
-                              "(custom_data has no rig_bag key); not repairing it")
+        raise NotARigBagError(
+            f"{meta_path}: a rosbag2 bag, but not the rig's "
+            "(custom_data has no rig_bag key); not repairing it"
+        )
 
     lock = DirectoryLock(directory)
     if not lock.acquire():
-        raise BagError(f"{directory} is being recorded (its writer holds the bag's lock); "
-                       "repair it once the recording has stopped")
+        raise BagError(
+            f"{directory} is being recorded (its writer holds the bag's lock); "
+            "repair it once the recording has stopped"
+        )
     try:
         return _repair(directory, old, old_text)
     finally:
         lock.release()
 
 
-def _repair(directory: Path, old: Optional[BagMetadata], old_text: Optional[str]) -> RepairReport:
+def _repair(directory: Path, old: BagMetadata | None, old_text: str | None) -> RepairReport:
     report = RepairReport(directory)
     # Temporary files of an atomic write that was itself interrupted: never data.
     for stale in [*directory.glob(".*.mcap.repair"), directory / f".{METADATA_FILE}.tmp"]:
@@ -196,8 +220,9 @@ def _repair(directory: Path, old: Optional[BagMetadata], old_text: Optional[str]
             candidates.append(directory / name)
         else:
             report.files.append(FileRepair(name, "missing", "listed but not on disk; unlisted"))
-    candidates += sorted((p for p in directory.glob("*.mcap") if p.name not in listed and p.is_file()),
-                         key=_sort_key)
+    candidates += sorted(
+        (p for p in directory.glob("*.mcap") if p.name not in listed and p.is_file()), key=_sort_key
+    )
 
     kept: list = []
     dropped_trials: list = []
@@ -209,7 +234,7 @@ def _repair(directory: Path, old: Optional[BagMetadata], old_text: Optional[str]
         except CorruptBagError as exc:  # TruncatedBagError included
             problem = str(exc)
             if problem.startswith(str(path)):
-                problem = problem[len(str(path)):].lstrip(": ")
+                problem = problem[len(str(path)) :].lstrip(": ")
             item = _salvage(path, problem, is_listed, report, dropped_trials)
             if item is not None:
                 kept.append(item)
@@ -218,38 +243,65 @@ def _repair(directory: Path, old: Optional[BagMetadata], old_text: Optional[str]
             report.files.append(FileRepair(path.name, "ignored", "not a file of a rig bag"))
             continue
         stats = check.statistics
-        entry = FileEntry(path.name, stats.message_start_time if stats.message_count else 0,
-                          (stats.message_end_time - stats.message_start_time) if stats.message_count else 0,
-                          stats.message_count)
+        entry = FileEntry(
+            path.name,
+            stats.message_start_time if stats.message_count else 0,
+            (stats.message_end_time - stats.message_start_time) if stats.message_count else 0,
+            stats.message_count,
+        )
         start, end = _trial_records(check.metadata)
-        repair = FileRepair(path.name, "kept" if is_listed else "relisted",
-                            "" if is_listed else f"not listed in {METADATA_FILE}",
-                            message_count=stats.message_count,
-                            trial_id=(start or end or {}).get("trial_id", ""),
-                            status=(end or {}).get("status", "recording" if start else ""))
+        repair = FileRepair(
+            path.name,
+            "kept" if is_listed else "relisted",
+            "" if is_listed else f"not listed in {METADATA_FILE}",
+            message_count=stats.message_count,
+            trial_id=(start or end or {}).get("trial_id", ""),
+            status=(end or {}).get("status", "recording" if start else ""),
+        )
         report.files.append(repair)
-        kept.append(_Kept(path, entry, list(check.summary.channels.values()), dict(check.summary.schemas),
-                          dict(stats.channel_message_counts), check.metadata, repair=repair))
+        kept.append(
+            _Kept(
+                path,
+                entry,
+                list(check.summary.channels.values()),
+                dict(check.summary.schemas),
+                dict(stats.channel_message_counts),
+                check.metadata,
+                repair=repair,
+            )
+        )
 
     custom = dict(old.custom_data) if old is not None else _custom_from_files(kept)
     if not custom.get("rig_bag"):
         if not kept and not dropped_trials:
-            raise NotARigBagError(f"{directory} is not a bag: it has no {METADATA_FILE} "
-                                  "and no MCAP files of a rig bag")
+            raise NotARigBagError(
+                f"{directory} is not a bag: it has no {METADATA_FILE} "
+                "and no MCAP files of a rig bag"
+            )
         custom["rig_bag"] = "1"
     if dropped_trials:
         before = [t for t in custom.get("rig_dropped_trials", "").split(",") if t]
-        custom["rig_dropped_trials"] = ",".join(before + [t for t in dropped_trials if t not in before])
+        custom["rig_dropped_trials"] = ",".join(
+            before + [t for t in dropped_trials if t not in before]
+        )
 
     topics = _topics(old, kept)
     files = [item.entry for item in kept]
-    metadata = BagMetadata(topics=topics, files=files, custom_data=custom,
-                           ros_distro=(old.ros_distro if old is not None and old.ros_distro else ROS_DISTRO))
+    metadata = BagMetadata(
+        topics=topics,
+        files=files,
+        custom_data=custom,
+        ros_distro=(old.ros_distro if old is not None and old.ros_distro else ROS_DISTRO),
+    )
 
     for n, item in enumerate(kept):
         if item.scan is not None:
-            partial = BagMetadata(topics=topics, files=files[:n + 1], custom_data=custom,
-                                  ros_distro=metadata.ros_distro)
+            partial = BagMetadata(
+                topics=topics,
+                files=files[: n + 1],
+                custom_data=custom,
+                ros_distro=metadata.ros_distro,
+            )
             _rewrite(item, partial)
 
     text = metadata.to_yaml()
@@ -261,15 +313,17 @@ def _repair(directory: Path, old: Optional[BagMetadata], old_text: Optional[str]
     return report
 
 
-def _salvage(path: Path, problem: str, is_listed: bool, report: RepairReport,
-             dropped_trials: list) -> Optional[_Kept]:
+def _salvage(
+    path: Path, problem: str, is_listed: bool, report: RepairReport, dropped_trials: list
+) -> _Kept | None:
     scan = scan_file(path)
     if scan.header is None:
         report.files.append(FileRepair(path.name, "ignored", f"{problem}; left alone"))
         return None
     if not is_listed and not _is_rig_file(scan.metadata):
-        report.files.append(FileRepair(path.name, "ignored",
-                                       f"{problem}; not a file of a rig bag, left alone"))
+        report.files.append(
+            FileRepair(path.name, "ignored", f"{problem}; not a file of a rig bag, left alone")
+        )
         return None
     start, end = _trial_records(scan.metadata)
     trial_id = (start or end or {}).get("trial_id", "")
@@ -277,9 +331,17 @@ def _salvage(path: Path, problem: str, is_listed: bool, report: RepairReport,
     if not scan.messages:
         path.unlink()
         _fsync_dir(path.parent)
-        report.files.append(FileRepair(path.name, "dropped", f"{problem}; no complete message in it",
-                                       chunks_damaged=scan.chunks_damaged, bytes_discarded=discarded,
-                                       trial_id=trial_id, status="aborted"))
+        report.files.append(
+            FileRepair(
+                path.name,
+                "dropped",
+                f"{problem}; no complete message in it",
+                chunks_damaged=scan.chunks_damaged,
+                bytes_discarded=discarded,
+                trial_id=trial_id,
+                status="aborted",
+            )
+        )
         dropped_trials.append(trial_id or path.name)
         return None
     if end is None:
@@ -293,29 +355,55 @@ def _salvage(path: Path, problem: str, is_listed: bool, report: RepairReport,
     counts: dict = {}
     for message in scan.messages:
         counts[message.channel_id] = counts.get(message.channel_id, 0) + 1
-    repair = FileRepair(path.name, "rewritten", problem, message_count=len(scan.messages),
-                        chunks_damaged=scan.chunks_damaged, bytes_discarded=discarded,
-                        trial_id=trial_id, status=status)
+    repair = FileRepair(
+        path.name,
+        "rewritten",
+        problem,
+        message_count=len(scan.messages),
+        chunks_damaged=scan.chunks_damaged,
+        bytes_discarded=discarded,
+        trial_id=trial_id,
+        status=status,
+    )
     report.files.append(repair)
-    return _Kept(path, entry, [scan.channels[c] for c in sorted(scan.channels)], dict(scan.schemas),
-                 counts, scan.metadata, scan=scan, repair=repair)
+    return _Kept(
+        path,
+        entry,
+        [scan.channels[c] for c in sorted(scan.channels)],
+        dict(scan.schemas),
+        counts,
+        scan.metadata,
+        scan=scan,
+        repair=repair,
+    )
 
 
-def _topics(old: Optional[BagMetadata], kept: list) -> list:
+def _topics(old: BagMetadata | None, kept: list) -> list:
     topics: dict = {}
     if old is not None:
         for t in old.topics:
-            topics[t.name] = TopicEntry(t.name, t.type, t.offered_qos_profiles, t.type_description_hash,
-                                        0, t.serialization_format)
+            topics[t.name] = TopicEntry(
+                t.name,
+                t.type,
+                t.offered_qos_profiles,
+                t.type_description_hash,
+                0,
+                t.serialization_format,
+            )
     for item in kept:
         for channel in item.channels:
             if channel.topic not in topics:
                 schema = item.schemas.get(channel.schema_id)
                 topics[channel.topic] = TopicEntry(
-                    name=channel.topic, type=schema.name if schema is not None else "",
-                    offered_qos_profiles=parse_qos_text(channel.metadata.get("offered_qos_profiles", "")),
+                    name=channel.topic,
+                    type=schema.name if schema is not None else "",
+                    offered_qos_profiles=parse_qos_text(
+                        channel.metadata.get("offered_qos_profiles", "")
+                    ),
                     type_description_hash=channel.metadata.get("topic_type_hash", ""),
-                    message_count=0, serialization_format=channel.message_encoding)
+                    message_count=0,
+                    serialization_format=channel.message_encoding,
+                )
             topics[channel.topic].message_count += item.channel_counts.get(channel.id, 0)
     return list(topics.values())
 
@@ -329,8 +417,9 @@ def _rewrite(item: _Kept, metadata: BagMetadata) -> None:
     with open(tmp, "wb") as stream:
         writer = make_writer(stream, CHUNK_SIZE)
         library = scan.header.library or LIBRARY
-        writer.start(profile=scan.header.profile or PROFILE,
-                     library=f"{library} (repaired by {LIBRARY})")
+        writer.start(
+            profile=scan.header.profile or PROFILE, library=f"{library} (repaired by {LIBRARY})"
+        )
         schema_ids = {}
         for sid in sorted(scan.schemas):
             schema = scan.schemas[sid]
@@ -338,30 +427,48 @@ def _rewrite(item: _Kept, metadata: BagMetadata) -> None:
         channel_ids = {}
         for channel in item.channels:
             channel_ids[channel.id] = writer.register_channel(
-                channel.topic, channel.message_encoding, schema_ids.get(channel.schema_id, 0),
-                dict(channel.metadata))
+                channel.topic,
+                channel.message_encoding,
+                schema_ids.get(channel.schema_id, 0),
+                dict(channel.metadata),
+            )
         for name, data in scan.metadata:
             if name != ROSBAG2:
                 writer.add_metadata(name, data)
         for message in scan.messages:
-            writer.add_message(channel_ids[message.channel_id], message.log_time, message.data,
-                               message.publish_time, message.sequence)
+            writer.add_message(
+                channel_ids[message.channel_id],
+                message.log_time,
+                message.data,
+                message.publish_time,
+                message.sequence,
+            )
         writer.flush()
         note = repair.problem
         if scan.chunks_damaged:
             note += f"; {scan.chunks_damaged} damaged chunk(s) left out"
         identity = start or end or {}
-        writer.add_metadata(RIG_TRIAL, {
-            **(end or {}),
-            "event": "end", "trial_id": identity.get("trial_id", ""),
-            "population": identity.get("population", ""),
-            "file_index": identity.get("file_index", ""),
-            "status": repair.status, "message_count": str(item.entry.message_count),
-            "first_log_time_ns": str(item.entry.starting_time_ns),
-            "last_log_time_ns": str(item.entry.starting_time_ns + item.entry.duration_ns),
-            "wall_time_ns": str(time.time_ns()), "repaired": "1", "repair_note": note})
-        writer.add_metadata(ROSBAG2, {"serialized_metadata": metadata.serialized(),
-                                      "ROS_DISTRO": metadata.ros_distro})
+        writer.add_metadata(
+            RIG_TRIAL,
+            {
+                **(end or {}),
+                "event": "end",
+                "trial_id": identity.get("trial_id", ""),
+                "population": identity.get("population", ""),
+                "file_index": identity.get("file_index", ""),
+                "status": repair.status,
+                "message_count": str(item.entry.message_count),
+                "first_log_time_ns": str(item.entry.starting_time_ns),
+                "last_log_time_ns": str(item.entry.starting_time_ns + item.entry.duration_ns),
+                "wall_time_ns": str(time.time_ns()),
+                "repaired": "1",
+                "repair_note": note,
+            },
+        )
+        writer.add_metadata(
+            ROSBAG2,
+            {"serialized_metadata": metadata.serialized(), "ROS_DISTRO": metadata.ros_distro},
+        )
         writer.finish()
         stream.flush()
         os.fsync(stream.fileno())
@@ -370,5 +477,7 @@ def _rewrite(item: _Kept, metadata: BagMetadata) -> None:
     check = check_file(path)  # what was written must read back as sound
     verify_chunks(check)
     if check.statistics.message_count != item.entry.message_count:
-        raise BagError(f"{path}: repair wrote {check.statistics.message_count} messages, "
-                       f"expected {item.entry.message_count}")
+        raise BagError(
+            f"{path}: repair wrote {check.statistics.message_count} messages, "
+            f"expected {item.entry.message_count}"
+        )

@@ -43,8 +43,24 @@ SEPARATOR = "=" * 80 + "\n"
 _NAME = r"[a-zA-Z][a-zA-Z0-9_]*"
 _TYPE = re.compile(rf"({_NAME})/(?:({_NAME})/)?({_NAME})\Z")
 _FIELD_TYPE = re.compile(r"(?:^|\n)\s*([a-zA-Z0-9_/]+)(?:\[[^\]]*\])?\s+")
-_PRIMITIVES = frozenset({"bool", "byte", "char", "float32", "float64", "int8", "uint8",
-                         "int16", "uint16", "int32", "uint32", "int64", "uint64", "string"})
+_PRIMITIVES = frozenset(
+    {
+        "bool",
+        "byte",
+        "char",
+        "float32",
+        "float64",
+        "int8",
+        "uint8",
+        "int16",
+        "uint16",
+        "int32",
+        "uint32",
+        "int64",
+        "uint64",
+        "string",
+    }
+)
 _HASH = re.compile(r"RIHS01_[0-9a-f]{64}\Z")
 
 
@@ -84,8 +100,10 @@ def _interface_file(pkg: str, ns: str, name: str, ext: str) -> Path:
         path = share / pkg / ns / f"{name}{ext}"
         if path.is_file():
             return path
-    raise BagError(f"no {pkg}/{ns}/{name}{ext} under {', '.join(map(str, share_dirs()))}: "
-                   f"is the package of {pkg}/{ns}/{name} installed?")
+    raise BagError(
+        f"no {pkg}/{ns}/{name}{ext} under {', '.join(map(str, share_dirs()))}: "
+        f"is the package of {pkg}/{ns}/{name} installed?"
+    )
 
 
 def _dependencies(text: str, package: str) -> list:
@@ -145,7 +163,7 @@ def type_hash(type_name: str) -> str:
     return value
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def message_type(type_name: str) -> MessageType:
     """Schema text and type hash of an installed message type (cached)."""
     pkg, ns, base = split_type(type_name)

@@ -36,23 +36,38 @@ bag directory while open, so ``repair_bag`` refuses a bag being recorded.
 
 import os
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, Optional
 
 from . import yamlfmt
 from .cdr import CdrError, length_function
 from .errors import BagError
 from .mcapio import CHUNK_SIZE, LIBRARY, PROFILE, make_writer
-from .metadata import METADATA_FILE, ROS_DISTRO, BagMetadata, DirectoryLock, FileEntry, TopicEntry, write_metadata
+from .metadata import (
+    METADATA_FILE,
+    ROS_DISTRO,
+    BagMetadata,
+    DirectoryLock,
+    FileEntry,
+    TopicEntry,
+    write_metadata,
+)
 from .qos import QosLike, qos_list
-from .records import (RESERVED_TRIAL_KEYS, RIG_BAG, RIG_BAG_FORMAT, RIG_TRIAL, ROSBAG2,
-                      TrialRecord, stringify)
+from .records import (
+    RESERVED_TRIAL_KEYS,
+    RIG_BAG,
+    RIG_BAG_FORMAT,
+    RIG_TRIAL,
+    ROSBAG2,
+    TrialRecord,
+    stringify,
+)
 from .schema import check_type_hash, message_type, split_type
 
 __all__ = ["BagWriter", "TopicInfo"]
 
-_BAD_NAME_CHARS = set('/\\\0')
+_BAD_NAME_CHARS = set("/\\\0")
 
 
 @dataclass(frozen=True)
@@ -69,8 +84,8 @@ class TopicInfo:
     name: str
     type: str
     qos: QosLike = None
-    definition: Optional[str] = None
-    type_hash: Optional[str] = None
+    definition: str | None = None
+    type_hash: str | None = None
 
 
 @dataclass
@@ -79,12 +94,25 @@ class _Topic:
     encoding: str
     definition: str
     qos_text: str
-    length: Optional[Callable]  # exact CDR length of a message, None if not walkable
+    length: Callable | None  # exact CDR length of a message, None if not walkable
 
 
 class _Trial:
-    __slots__ = ("trial_id", "population", "index", "path", "stream", "mcap", "add",
-                 "counts", "first", "last", "count", "last_flush", "start_info")
+    __slots__ = (
+        "trial_id",
+        "population",
+        "index",
+        "path",
+        "stream",
+        "mcap",
+        "add",
+        "counts",
+        "first",
+        "last",
+        "count",
+        "last_flush",
+        "start_info",
+    )
 
     def __init__(self, trial_id, population, index, path, stream, mcap, ntopics, start_info):
         self.trial_id = trial_id
@@ -144,9 +172,19 @@ class BagWriter:
         trailing garbage that rosbags rejects). About 3 us per JointState.
     """
 
-    def __init__(self, directory, name: Optional[str] = None, topics=(), custom_data=None, *,
-                 flush_interval_s: Optional[float] = 1.0, chunk_size: int = CHUNK_SIZE,
-                 compression: str = "none", trim_cdr: bool = True, append: bool = False):
+    def __init__(
+        self,
+        directory,
+        name: str | None = None,
+        topics=(),
+        custom_data=None,
+        *,
+        flush_interval_s: float | None = 1.0,
+        chunk_size: int = CHUNK_SIZE,
+        compression: str = "none",
+        trim_cdr: bool = True,
+        append: bool = False,
+    ):
         self._dir = Path(directory)
         self._name = self._dir.name if name is None else name
         if not self._name or set(self._name) & _BAD_NAME_CHARS:
@@ -179,7 +217,7 @@ class BagWriter:
         self._sequence = [0] * len(self._topics)
         self._files: list = []
         self._trials: list = []
-        self._trial: Optional[_Trial] = None
+        self._trial: _Trial | None = None
         self._closed = False
         if self._dir.exists():
             if not self._dir.is_dir():
@@ -187,8 +225,10 @@ class BagWriter:
             if append and (self._dir / METADATA_FILE).is_file():
                 self._resume()
             elif any(self._dir.iterdir()):
-                raise BagError(f"{self._dir} already exists and is not empty; "
-                               "a bag is never written over another")
+                raise BagError(
+                    f"{self._dir} already exists and is not empty; "
+                    "a bag is never written over another"
+                )
         self._dir.mkdir(parents=True, exist_ok=True)
         self._lock = DirectoryLock(self._dir)
         if not self._lock.acquire():
@@ -207,8 +247,10 @@ class BagWriter:
         repair_bag(self._dir)
         bag = open_bag(self._dir)
         if bag.custom_data.get("population", "") != self._custom.get("population", ""):
-            raise BagError(f"{self._dir} holds population {bag.custom_data.get('population')!r}, "
-                           f"not {self._custom.get('population')!r}")
+            raise BagError(
+                f"{self._dir} holds population {bag.custom_data.get('population')!r}, "
+                f"not {self._custom.get('population')!r}"
+            )
         counts = {name: t.message_count for name, t in bag.topics.items()}
         if set(counts) != set(self._index):
             raise BagError(f"{self._dir} records other topics than this writer")
@@ -235,22 +277,36 @@ class BagWriter:
         else:
             known = message_type(type_name)
             definition, encoding = known.definition, known.encoding
-            type_hash = known.type_hash if topic.type_hash is None else check_type_hash(topic.type_hash, where)
+            type_hash = (
+                known.type_hash
+                if topic.type_hash is None
+                else check_type_hash(topic.type_hash, where)
+            )
             if topic.definition is not None:
                 definition = topic.definition
         qos = qos_list(topic.qos, where)
         self._index[topic.name] = len(self._topics)
-        self._topics.append(_Topic(
-            entry=TopicEntry(name=topic.name, type=type_name, offered_qos_profiles=qos,
-                             type_description_hash=type_hash),
-            encoding=encoding, definition=definition, qos_text=yamlfmt.dump(qos),
-            length=length_function(type_name, definition) if encoding == "ros2msg" else None))
+        self._topics.append(
+            _Topic(
+                entry=TopicEntry(
+                    name=topic.name,
+                    type=type_name,
+                    offered_qos_profiles=qos,
+                    type_description_hash=type_hash,
+                ),
+                encoding=encoding,
+                definition=definition,
+                qos_text=yamlfmt.dump(qos),
+                length=length_function(type_name, definition) if encoding == "ros2msg" else None,
+            )
+        )
 
-    def _metadata(self, extra: Optional[FileEntry] = None) -> BagMetadata:
+    def _metadata(self, extra: FileEntry | None = None) -> BagMetadata:
         files = list(self._files) + ([extra] if extra is not None else [])
         topics = [TopicEntry(**vars(t.entry)) for t in self._topics]
-        return BagMetadata(topics=topics, files=files, custom_data=dict(self._custom),
-                           ros_distro=ROS_DISTRO)
+        return BagMetadata(
+            topics=topics, files=files, custom_data=dict(self._custom), ros_distro=ROS_DISTRO
+        )
 
     # --- public API -------------------------------------------------------------
 
@@ -275,8 +331,10 @@ class BagWriter:
         """
         self._check_open()
         if self._trial is not None:
-            raise BagError(f"{self._dir}: trial {self._trial.trial_id} is still in progress; "
-                           "end_trial() it first")
+            raise BagError(
+                f"{self._dir}: trial {self._trial.trial_id} is still in progress; "
+                "end_trial() it first"
+            )
         population = str(info.pop("population", self._custom.get("population", "")))
         extra = _trial_record_info(info, "start_trial")
         index = len(self._files)
@@ -293,35 +351,57 @@ class BagWriter:
                 entry = topic.entry
                 if entry.type not in schema_ids:
                     schema_ids[entry.type] = mcap.register_schema(
-                        name=entry.type, encoding=topic.encoding,
-                        data=topic.definition.encode("utf-8"))
+                        name=entry.type,
+                        encoding=topic.encoding,
+                        data=topic.definition.encode("utf-8"),
+                    )
                 channel_id = mcap.register_channel(
-                    topic=entry.name, message_encoding=entry.serialization_format,
+                    topic=entry.name,
+                    message_encoding=entry.serialization_format,
                     schema_id=schema_ids[entry.type],
-                    metadata={"offered_qos_profiles": topic.qos_text,
-                              "topic_type_hash": entry.type_description_hash})
+                    metadata={
+                        "offered_qos_profiles": topic.qos_text,
+                        "topic_type_hash": entry.type_description_hash,
+                    },
+                )
                 assert channel_id == number
             trial_id_text = str(trial_id)
             opening = FileEntry(path.name, 0, 0, 0)
             # Small records first: a file cut short keeps the trial's identity.
-            mcap.add_metadata(RIG_TRIAL, {"event": "start", "trial_id": trial_id_text,
-                                          "population": population, "file_index": str(index),
-                                          "status": "recording",
-                                          "wall_time_ns": str(time.time_ns()), **extra})
-            mcap.add_metadata(RIG_BAG, {**self._custom, "rig_bag_name": self._name,
-                                        "rig_file_index": str(index)})
+            mcap.add_metadata(
+                RIG_TRIAL,
+                {
+                    "event": "start",
+                    "trial_id": trial_id_text,
+                    "population": population,
+                    "file_index": str(index),
+                    "status": "recording",
+                    "wall_time_ns": str(time.time_ns()),
+                    **extra,
+                },
+            )
+            mcap.add_metadata(
+                RIG_BAG, {**self._custom, "rig_bag_name": self._name, "rig_file_index": str(index)}
+            )
             mcap.add_metadata(ROSBAG2, self._rosbag2_record(self._metadata(opening)))
             stream.flush()
         except BaseException:
             stream.close()
             path.unlink(missing_ok=True)
             raise
-        self._trial = _Trial(trial_id_text, population, index, path, stream, mcap,
-                             len(self._topics), extra)
+        self._trial = _Trial(
+            trial_id_text, population, index, path, stream, mcap, len(self._topics), extra
+        )
         return path
 
-    def write(self, topic: str, data, log_time_ns: int, publish_time_ns: Optional[int] = None,
-              exact_length: bool = False) -> None:
+    def write(
+        self,
+        topic: str,
+        data,
+        log_time_ns: int,
+        publish_time_ns: int | None = None,
+        exact_length: bool = False,
+    ) -> None:
         """Append one serialized (CDR) message of ``topic`` to the trial in progress.
 
         ``exact_length``: ``data`` is exactly one message as DDS delivered it (a
@@ -330,21 +410,28 @@ class BagWriter:
         trial = self._trial
         if trial is None:
             self._check_open()
-            raise BagError(f"{self._dir}: write({topic!r}) outside a trial; call start_trial() first")
+            raise BagError(
+                f"{self._dir}: write({topic!r}) outside a trial; call start_trial() first"
+            )
         index = self._index.get(topic)
         if index is None:
-            raise BagError(f"{self._dir}: topic {topic!r} was not declared "
-                           f"(declared: {', '.join(self._index)})")
+            raise BagError(
+                f"{self._dir}: topic {topic!r} was not declared "
+                f"(declared: {', '.join(self._index)})"
+            )
         if not isinstance(data, (bytes, bytearray, memoryview)):
-            raise BagError(f"{self._dir}: message data of {topic!r} must be bytes, "
-                           f"not {type(data).__name__}")
+            raise BagError(
+                f"{self._dir}: message data of {topic!r} must be bytes, not {type(data).__name__}"
+            )
         length = None if exact_length else self._lengths[index]
         if length is not None:
             try:
                 end = length(data)
             except CdrError as exc:
-                raise BagError(f"{self._dir}: a message of {topic!r} is not a CDR "
-                               f"{self._topics[index].entry.type} ({exc})") from None
+                raise BagError(
+                    f"{self._dir}: a message of {topic!r} is not a CDR "
+                    f"{self._topics[index].entry.type} ({exc})"
+                ) from None
             if end < len(data):
                 data = bytes(data[:end])
         log_time_ns = int(log_time_ns)
@@ -386,12 +473,18 @@ class BagWriter:
         entry = FileEntry(trial.path.name, first, last - first, trial.count)
         try:
             trial.mcap.flush()
-            end_record = {"event": "end", "trial_id": trial.trial_id,
-                          "population": trial.population, "file_index": str(trial.index),
-                          "status": status, "message_count": str(trial.count),
-                          "first_log_time_ns": "" if trial.first is None else str(first),
-                          "last_log_time_ns": "" if trial.last is None else str(last),
-                          "wall_time_ns": str(time.time_ns()), **extra}
+            end_record = {
+                "event": "end",
+                "trial_id": trial.trial_id,
+                "population": trial.population,
+                "file_index": str(trial.index),
+                "status": status,
+                "message_count": str(trial.count),
+                "first_log_time_ns": "" if trial.first is None else str(first),
+                "last_log_time_ns": "" if trial.last is None else str(last),
+                "wall_time_ns": str(time.time_ns()),
+                **extra,
+            }
             trial.mcap.add_metadata(RIG_TRIAL, end_record)
             for topic, count in zip(self._topics, trial.counts):
                 topic.entry.message_count += count
@@ -404,10 +497,17 @@ class BagWriter:
             self._trial = None
         self._files.append(entry)
         write_metadata(self._dir, self._metadata())
-        done = TrialRecord(trial_id=trial.trial_id, population=trial.population, status=status,
-                           file=trial.path.name, file_index=trial.index, message_count=trial.count,
-                           first_log_time_ns=trial.first, last_log_time_ns=trial.last,
-                           info={**trial.start_info, **extra})
+        done = TrialRecord(
+            trial_id=trial.trial_id,
+            population=trial.population,
+            status=status,
+            file=trial.path.name,
+            file_index=trial.index,
+            message_count=trial.count,
+            first_log_time_ns=trial.first,
+            last_log_time_ns=trial.last,
+            info={**trial.start_info, **extra},
+        )
         self._trials.append(done)
         return done
 
@@ -447,5 +547,9 @@ class BagWriter:
         return {"serialized_metadata": metadata.serialized(), "ROS_DISTRO": metadata.ros_distro}
 
     def __repr__(self) -> str:
-        state = "closed" if self._closed else (f"in trial {self._trial.trial_id}" if self._trial else "open")
+        state = (
+            "closed"
+            if self._closed
+            else (f"in trial {self._trial.trial_id}" if self._trial else "open")
+        )
         return f"BagWriter({str(self._dir)!r}, {len(self._files)} file(s), {state})"

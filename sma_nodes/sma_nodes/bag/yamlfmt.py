@@ -60,6 +60,13 @@ _Dumper.add_representer(tuple, _Dumper.represent_list)
 
 def dump(value: Any) -> str:
     """Write ``value`` (dicts, lists, str, int, bool, None) as block YAML, no final newline."""
-    text = yaml.dump(value, Dumper=_Dumper, default_flow_style=False, sort_keys=False, indent=2,
-                     width=2**31 - 1, allow_unicode=False)
-    return text[:-len("\n...\n")] if text.endswith("\n...\n") else text.rstrip("\n")
+    text = yaml.dump(
+        value,
+        Dumper=_Dumper,
+        default_flow_style=False,
+        sort_keys=False,
+        indent=2,
+        width=2**31 - 1,
+        allow_unicode=False,
+    )
+    return text[: -len("\n...\n")] if text.endswith("\n...\n") else text.rstrip("\n")

@@ -11,11 +11,16 @@ import time
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.srv import (
+    DescribeParameters,
+    GetParameters,
+    ListParameters,
+    SetParametersAtomically,
+)
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
-from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters, SetParametersAtomically
 from std_srvs.srv import Trigger
 
 from ..nodes.common import init_rclpy
@@ -55,7 +60,11 @@ class RigClient(Node):
         alive = alive or (lambda: True)
         client = self.create_client(srv_type, service)
         try:
-            wait_until(lambda: alive() and client.service_is_ready(), timeout, f"service {service} to appear")
+            wait_until(
+                lambda: alive() and client.service_is_ready(),
+                timeout,
+                f"service {service} to appear",
+            )
             future = client.call_async(request or srv_type.Request())
             wait_until(lambda: alive() and future.done(), timeout, f"a response from {service}")
             return future.result()
@@ -67,21 +76,47 @@ class RigClient(Node):
 
         Returns the ``SetParametersResult`` (successful, reason).
         """
-        request = SetParametersAtomically.Request(parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()])
-        return self.call(f"/{node_name}/set_parameters_atomically", SetParametersAtomically, request, timeout, alive).result
+        request = SetParametersAtomically.Request(
+            parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
+        )
+        return self.call(
+            f"/{node_name}/set_parameters_atomically",
+            SetParametersAtomically,
+            request,
+            timeout,
+            alive,
+        ).result
 
     def get_remote(self, node_name, timeout=30.0, alive=None) -> dict:
         """Every parameter of another node: ``{name: value}``."""
-        listed = self.call(f"/{node_name}/list_parameters", ListParameters, ListParameters.Request(), timeout, alive)
+        listed = self.call(
+            f"/{node_name}/list_parameters",
+            ListParameters,
+            ListParameters.Request(),
+            timeout,
+            alive,
+        )
         names = list(listed.result.names)
-        values = self.call(f"/{node_name}/get_parameters", GetParameters, GetParameters.Request(names=names), timeout, alive)
+        values = self.call(
+            f"/{node_name}/get_parameters",
+            GetParameters,
+            GetParameters.Request(names=names),
+            timeout,
+            alive,
+        )
         return {name: parameter_value_to_python(value) for name, value in zip(names, values.values)}
 
     def read_only_remote(self, node_name, names, timeout=30.0, alive=None) -> dict:
         """``{name: read_only}`` of another node's parameters ``names``."""
         if not names:
             return {}
-        response = self.call(f"/{node_name}/describe_parameters", DescribeParameters, DescribeParameters.Request(names=list(names)), timeout, alive)
+        response = self.call(
+            f"/{node_name}/describe_parameters",
+            DescribeParameters,
+            DescribeParameters.Request(names=list(names)),
+            timeout,
+            alive,
+        )
         return {d.name: d.read_only for d in response.descriptors}
 
     def _on_diagnostics(self, msg):
@@ -89,7 +124,9 @@ class RigClient(Node):
             if status.name.startswith("rig/"):
                 now = time.monotonic()
                 self.heard[status.name[4:]] = (now, {kv.key: kv.value for kv in status.values})
-                first, _ = self._instances.setdefault(status.name[4:], {}).get(status.hardware_id, (now, now))
+                first, _ = self._instances.setdefault(status.name[4:], {}).get(
+                    status.hardware_id, (now, now)
+                )
                 self._instances[status.name[4:]][status.hardware_id] = (first, now)
 
     def duplicates(self, node_name, overlap=2.5) -> list:
@@ -113,7 +150,9 @@ class RigClient(Node):
         heard, values = self.heard.get(node_name, (0.0, {}))
         if heard <= since or values.get("unmatched_inputs") != "0":
             return False
-        return all(int(values.get(f"readers_{output}", 0)) >= count for output, count in readers.items())
+        return all(
+            int(values.get(f"readers_{output}", 0)) >= count for output, count in readers.items()
+        )
 
     def wait_connected(self, wanted: dict, timeout=60.0, alive=lambda: True) -> None:
         """Wait until :meth:`connected` holds for every ``{node name: {output: readers}}``.
@@ -121,7 +160,11 @@ class RigClient(Node):
         ``alive()`` is polled too: it may raise to stop waiting for a dead node.
         """
         for name, readers in wanted.items():
-            wait_until(lambda: alive() and self.connected(name, **readers), timeout, f"{name} to connect (its /diagnostics heartbeat)")
+            wait_until(
+                lambda: alive() and self.connected(name, **readers),
+                timeout,
+                f"{name} to connect (its /diagnostics heartbeat)",
+            )
 
 
 class InProcessGraph:
@@ -136,7 +179,11 @@ class InProcessGraph:
 
     def add(self, node_class, parameters=None, **kwargs):
         overrides = [Parameter(k, value=v) for k, v in (parameters or {}).items()]
-        node = node_class(context=self.context, parameter_overrides=overrides, **kwargs) if overrides else node_class(context=self.context, **kwargs)
+        node = (
+            node_class(context=self.context, parameter_overrides=overrides, **kwargs)
+            if overrides
+            else node_class(context=self.context, **kwargs)
+        )
         self.nodes.append(node)
         self.executor.add_node(node)
         return node

@@ -33,20 +33,19 @@ import time
 from pathlib import Path
 
 import numpy as np
-
 from std_msgs.msg import String
 
 from sma_msgs_py import topics
 from sma_msgs_py.convert import MessageError, read_record
 
-from ..core.results import build_document, case_entry
-from ..core.trial import campaign_damage, noise_levels
 from ..core.config import CampaignConfig
 from ..core.errors import SmaError
+from ..core.results import build_document, case_entry
+from ..core.trial import campaign_damage, noise_levels
+from ..identifier.store import ResultStore
 from ..nodes.common import StopSignals
 from .client import InProcessGraph, RigClient, wait_until
 from .launcher import dead_report, start_node, write_params_file
-from ..identifier.store import ResultStore
 
 __all__ = ["GraphCampaign", "node_parameters"]
 
@@ -71,18 +70,33 @@ def node_parameters(config: CampaignConfig, out: Path, campaign: str):
     of it is ``DIR/trials``.
     """
     data = config.to_dict()
-    common = {f"{section}.{key}": (0.0 if value is None else value) for section, values in data.items() if section != "damage" for key, value in values.items()}
+    common = {
+        f"{section}.{key}": (0.0 if value is None else value)
+        for section, values in data.items()
+        if section != "damage"
+        for key, value in values.items()
+    }
     per_node = {
         "plant_simulator": {"damage.spring": config.damage.spring, "damage.fraction": 0.0},
         "sma_controller": {"use_sim_time": True},
-        "identifier": {"use_sim_time": True, "record_dir": str(out / "bags"), "results_dir": str(out / "identifier"), "campaign": campaign},
+        "identifier": {
+            "use_sim_time": True,
+            "record_dir": str(out / "bags"),
+            "results_dir": str(out / "identifier"),
+            "campaign": campaign,
+        },
     }
     return common, per_node
 
 
 def _same(a, b) -> bool:
     if isinstance(a, (list, tuple)) or isinstance(b, (list, tuple)):
-        return isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)) and len(a) == len(b) and all(map(_same, a, b))
+        return (
+            isinstance(a, (list, tuple))
+            and isinstance(b, (list, tuple))
+            and len(a) == len(b)
+            and all(map(_same, a, b))
+        )
     return a == b
 
 
@@ -90,7 +104,12 @@ def _like(current, wanted):
     """``wanted`` in the ROS type of ``current`` (a double parameter refuses an integer)."""
     if isinstance(current, float) and isinstance(wanted, int) and not isinstance(wanted, bool):
         return float(wanted)
-    if isinstance(current, (list, tuple)) and current and isinstance(current[0], float) and isinstance(wanted, (list, tuple)):
+    if (
+        isinstance(current, (list, tuple))
+        and current
+        and isinstance(current[0], float)
+        and isinstance(wanted, (list, tuple))
+    ):
         return [float(v) for v in wanted]
     return wanted
 
@@ -121,14 +140,30 @@ class GraphCampaign:
         has a gap) before the campaign stops; dead nodes are restarted.
     """
 
-    def __init__(self, config: CampaignConfig, out, progress=None, start_nodes=True, domain_id=None, trial_timeout=600.0, campaign="paper", attempts=5, node_overrides=None, wait_s=30.0):
+    def __init__(
+        self,
+        config: CampaignConfig,
+        out,
+        progress=None,
+        start_nodes=True,
+        domain_id=None,
+        trial_timeout=600.0,
+        campaign="paper",
+        attempts=5,
+        node_overrides=None,
+        wait_s=30.0,
+    ):
         self.config = config
         self.out = Path(out)
         self.progress = progress
         self.start_nodes = start_nodes
         self.wait_s = wait_s
         default_domain = 100 + os.getpid() % 100 if start_nodes else 0
-        self.domain_id = domain_id if domain_id is not None else int(os.environ.get("ROS_DOMAIN_ID", default_domain))
+        self.domain_id = (
+            domain_id
+            if domain_id is not None
+            else int(os.environ.get("ROS_DOMAIN_ID", default_domain))
+        )
         self.trial_timeout = trial_timeout
         self.campaign = campaign
         self.store = ResultStore(self.out / "trials")
@@ -152,7 +187,9 @@ class GraphCampaign:
         self._env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         for name in NODES:
             self._logs[name] = open(self.out / "logs" / f"{name}.log", "a")
-            self.processes[name] = start_node(name, (self._params,), env=self._env, log=self._logs[name])
+            self.processes[name] = start_node(
+                name, (self._params,), env=self._env, log=self._logs[name]
+            )
 
     def _check_alive(self):
         self._check_interrupted()
@@ -168,14 +205,18 @@ class GraphCampaign:
         for name in NODES:
             twins = self.client.duplicates(name)
             if twins:
-                raise SmaError(f"two {name} nodes speak on ROS_DOMAIN_ID {self.domain_id} ({' and '.join(twins)}): "
-                               "stop one, or give each rig its own domain")
+                raise SmaError(
+                    f"two {name} nodes speak on ROS_DOMAIN_ID {self.domain_id} ({' and '.join(twins)}): "
+                    "stop one, or give each rig its own domain"
+                )
         return True
 
     def _lost_nodes(self) -> list:
         """Attached nodes whose last heartbeat is older than :data:`LOST_AFTER_S`."""
         now = time.monotonic()
-        return [name for name in NODES if now - self.client.heard.get(name, (0.0, {}))[0] > LOST_AFTER_S]
+        return [
+            name for name in NODES if now - self.client.heard.get(name, (0.0, {}))[0] > LOST_AFTER_S
+        ]
 
     def stop(self) -> dict:
         codes = {name: p.stop() for name, p in self.processes.items()}
@@ -192,7 +233,9 @@ class GraphCampaign:
         every node. Attached, a node missing after ``wait_s`` stops the
         campaign with a message that says which.
         """
-        commands = 2 if self._identifier_records else 1  # the plant, and the identifier recording them
+        commands = (
+            2 if self._identifier_records else 1
+        )  # the plant, and the identifier recording them
         wanted = {
             "plant_simulator": {"sensors": 2, "trial": 2},
             "sma_controller": {"excitation": 1, "commands": commands},
@@ -204,21 +247,37 @@ class GraphCampaign:
         try:
             self.client.wait_connected(wanted, self.wait_s, self._check_alive)
         except TimeoutError:
-            raise self._missing("connected", [name for name, readers in wanted.items() if not self.client.connected(name, **readers)]) from None
+            raise self._missing(
+                "connected",
+                [
+                    name
+                    for name, readers in wanted.items()
+                    if not self.client.connected(name, **readers)
+                ],
+            ) from None
 
     def _wait_for_heartbeats(self):
         """Every node heard from at least once (attached: within ``wait_s``, else a message that says which)."""
         try:
-            wait_until(lambda: self._check_alive() and all(name in self.client.heard for name in NODES),
-                       60.0 if self.start_nodes else self.wait_s, "the nodes' heartbeats")
+            wait_until(
+                lambda: self._check_alive() and all(name in self.client.heard for name in NODES),
+                60.0 if self.start_nodes else self.wait_s,
+                "the nodes' heartbeats",
+            )
         except TimeoutError:
             if self.start_nodes:
                 raise
-            raise self._missing("", [name for name in NODES if name not in self.client.heard]) from None
+            raise self._missing(
+                "", [name for name in NODES if name not in self.client.heard]
+            ) from None
         if not self.start_nodes:
             # a few heartbeats each, so that two nodes of one name show as two instances
             listened = time.monotonic() + UNIQUE_AFTER_S
-            wait_until(lambda: self._check_alive() and time.monotonic() > listened, UNIQUE_AFTER_S + 5, "more heartbeats")
+            wait_until(
+                lambda: self._check_alive() and time.monotonic() > listened,
+                UNIQUE_AFTER_S + 5,
+                "more heartbeats",
+            )
 
     def _missing(self, what: str, names) -> SmaError:
         return SmaError(
@@ -239,18 +298,26 @@ class GraphCampaign:
             if not self.start_nodes and name == "identifier":
                 wanted = {k: v for k, v in wanted.items() if k not in IDENTIFIER_STORAGE}
             current = self.client.get_remote(name, alive=self._check_alive)
-            wanted = {k: _like(current[k], v) for k, v in wanted.items() if k in current and not _same(current[k], v)}
+            wanted = {
+                k: _like(current[k], v)
+                for k, v in wanted.items()
+                if k in current and not _same(current[k], v)
+            }
             read_only = self.client.read_only_remote(name, list(wanted), alive=self._check_alive)
             for key, value in wanted.items():
                 if read_only[key]:
-                    raise SmaError(f"{name}: read-only parameter {key} is {current[key]!r} there but {value!r} in the config; "
-                                   f"restart {name} with {key}:={value}")
+                    raise SmaError(
+                        f"{name}: read-only parameter {key} is {current[key]!r} there but {value!r} in the config; "
+                        f"restart {name} with {key}:={value}"
+                    )
             if wanted:
                 self._set(name, **wanted)
         storage = self.client.get_remote("identifier", alive=self._check_alive)
         if not storage["results_dir"]:
-            raise SmaError("identifier: results_dir is empty, so it stores and publishes no results; "
-                           "set results_dir (and record_dir for bags) on the identifier's host")
+            raise SmaError(
+                "identifier: results_dir is empty, so it stores and publishes no results; "
+                "set results_dir (and record_dir for bags) on the identifier's host"
+            )
         self._bags = storage["record_dir"]
         self._identifier_records = bool(storage["record_dir"])
 
@@ -264,6 +331,7 @@ class GraphCampaign:
 
     def _wait_for_records(self):
         """Until the copy in ``DIR/trials`` holds every record the identifier has published."""
+
         def caught_up():
             self._check_alive()
             heard = self.client.heard.get("identifier", (0.0, {}))[1]
@@ -287,12 +355,22 @@ class GraphCampaign:
         response = self.client.call(topics.DESIGN_GAIN, alive=self._check_alive)
         if not response.success:
             raise SmaError(f"the identifier could not design the {mode} gain: {response.message}")
-        wait_until(lambda: self._check_alive() and self.store.load_design(mode) is not None, 30, f"the identifier's {mode} design record")
+        wait_until(
+            lambda: self._check_alive() and self.store.load_design(mode) is not None,
+            30,
+            f"the identifier's {mode} design record",
+        )
 
         def switched():
-            return self.client.set_remote("sma_controller", alive=self._check_alive, mode=mode, gain_source="topic").successful
+            return self.client.set_remote(
+                "sma_controller", alive=self._check_alive, mode=mode, gain_source="topic"
+            ).successful
 
-        wait_until(lambda: self._check_alive() and switched(), 30, f"the controller to take the designed {mode} gain")
+        wait_until(
+            lambda: self._check_alive() and switched(),
+            30,
+            f"the controller to take the designed {mode} gain",
+        )
         return np.asarray(self.store.load_design(mode)["gain"])
 
     def _run_population(self, mode, gain, population, label):
@@ -317,14 +395,21 @@ class GraphCampaign:
                 if reason is None:
                     break
                 self.retried.append((label, index, reason))
-                self._say(f"{label} trial {index} attempt {attempt} lost ({reason}); " + ("retrying" if attempt < self.attempts else "giving up"))
+                self._say(
+                    f"{label} trial {index} attempt {attempt} lost ({reason}); "
+                    + ("retrying" if attempt < self.attempts else "giving up")
+                )
                 self._recover()
                 # DDS discovery of a restarted node finishes at the writers a little later than at its
                 # readers, which is all a heartbeat shows: back off before the next attempt
                 time.sleep(min(2.0 ** (attempt - 1), 8.0))
-                self._set("plant_simulator", **plant_setup)  # a restarted plant starts from its params file
+                self._set(
+                    "plant_simulator", **plant_setup
+                )  # a restarted plant starts from its params file
             else:
-                raise SmaError(f"{label} trial {index} failed {self.attempts} times; last: {reason}")
+                raise SmaError(
+                    f"{label} trial {index} failed {self.attempts} times; last: {reason}"
+                )
             self._tick(mode, label, index, trials)
 
     def _run_trial(self, label, index):
@@ -379,21 +464,35 @@ class GraphCampaign:
             if not process.alive():
                 self._say(f"restarting {name} (exit code {process.popen.returncode})")
                 restarted = time.monotonic()
-                self.processes[name] = start_node(name, (self._params,), env=self._env, log=self._logs[name])
+                self.processes[name] = start_node(
+                    name, (self._params,), env=self._env, log=self._logs[name]
+                )
                 # a killed node stays in DDS discovery for a while: wait for the new one to speak
-                wait_until(lambda: self._check_alive() and self.client.connected(name, since=restarted), 60, f"the restarted {name} to connect")
+                wait_until(
+                    lambda: self._check_alive() and self.client.connected(name, since=restarted),
+                    60,
+                    f"the restarted {name} to connect",
+                )
         self._wait_for_graph()
 
     def _wait_for_return(self):
         """Attached: wait for every lost node to speak again (a supervisor restarts it), then set it up again."""
         lost = {name: self.client.heard.get(name, (0.0, {}))[0] for name in self._lost_nodes()}
         for name, last in lost.items():
-            self._say(f"{name} is lost; waiting up to {self.wait_s:g} s for it to come back (it cannot be restarted from here)")
+            self._say(
+                f"{name} is lost; waiting up to {self.wait_s:g} s for it to come back (it cannot be restarted from here)"
+            )
             try:
-                wait_until(lambda: self._check_alive() and self.client.connected(name, since=last), self.wait_s, f"{name} to come back")
+                wait_until(
+                    lambda: self._check_alive() and self.client.connected(name, since=last),
+                    self.wait_s,
+                    f"{name} to come back",
+                )
             except TimeoutError:
-                raise SmaError(f"{name} did not come back within {self.wait_s:g} s; the stored trials are kept: "
-                               "run the same command again to resume") from None
+                raise SmaError(
+                    f"{name} did not come back within {self.wait_s:g} s; the stored trials are kept: "
+                    "run the same command again to resume"
+                ) from None
         self._push_settings()  # a restarted node starts from its own parameters
         self._wait_for_graph()
 
@@ -409,7 +508,16 @@ class GraphCampaign:
             elapsed = max(time.monotonic() - self._start, 1e-9)
             rate = self._done_samples / elapsed
             eta = (self._total - self._finished) * (elapsed / self._ran if self._ran else 0.0)
-            self.progress(case, label.split("/")[-1], index + 1, trials, rate, eta, self._finished, self._total)
+            self.progress(
+                case,
+                label.split("/")[-1],
+                index + 1,
+                trials,
+                rate,
+                eta,
+                self._finished,
+                self._total,
+            )
 
     def run(self) -> dict:
         """Run (or resume) the campaign; returns the ``results.json`` document.
@@ -433,7 +541,9 @@ class GraphCampaign:
         self.graph = InProcessGraph(self.domain_id)
         self.client = self.graph.add(RigClient, name="campaign_driver")
         self._records_received = 0
-        self.client.create_subscription(String, topics.RESULT_RECORDS, self._on_record, topics.RECORDS_QOS)
+        self.client.create_subscription(
+            String, topics.RESULT_RECORDS, self._on_record, topics.RECORDS_QOS
+        )
         self.graph.start()
         try:
             self._wait_for_heartbeats()
@@ -460,9 +570,15 @@ class GraphCampaign:
 
         designs = {mode: self.store.load_design(mode) for mode in gains if mode != "open_loop"}
         cases = {
-            mode: case_entry(self.config, mode, gain, results(f"{mode}/healthy"), results(f"{mode}/damaged"))
+            mode: case_entry(
+                self.config, mode, gain, results(f"{mode}/healthy"), results(f"{mode}/damaged")
+            )
             for mode, gain in gains.items()
         }
         document = build_document(self.config, results("design"), designs, cases)
-        document["graph"] = {"bags": self._bags, "domain_id": self.domain_id, "attached": not self.start_nodes}
+        document["graph"] = {
+            "bags": self._bags,
+            "domain_id": self.domain_id,
+            "attached": not self.start_nodes,
+        }
         return document

@@ -24,13 +24,17 @@ def installed_executable(name: str) -> Path:
         If the workspace is not built (run ``make venv``).
     """
     candidates = []
-    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) + [str(_REPO / "ros2_ws" / "install" / "sma_nodes")]:
+    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) + [
+        str(_REPO / "ros2_ws" / "install" / "sma_nodes")
+    ]:
         if prefix:
             candidates.append(Path(prefix) / "lib" / "sma_nodes" / name)
     for path in candidates:
         if path.is_file() and os.access(path, os.X_OK):
             return path
-    raise FileNotFoundError(f"executable {name!r} not found in {[str(c.parent) for c in candidates]}: run `make venv`")
+    raise FileNotFoundError(
+        f"executable {name!r} not found in {[str(c.parent) for c in candidates]}: run `make venv`"
+    )
 
 
 class NodeProcess:
@@ -120,9 +124,21 @@ def start_node(name: str, params_files=(), parameters=None, env=None, log=None) 
     for params_file in params_files:
         args += ["--params-file", str(params_file)]
     for key, value in (parameters or {}).items():
-        text = "[" + ", ".join(map(str, value)) + "]" if isinstance(value, (list, tuple)) else str(value).lower() if isinstance(value, bool) else str(value)
+        text = (
+            "[" + ", ".join(map(str, value)) + "]"
+            if isinstance(value, (list, tuple))
+            else str(value).lower()
+            if isinstance(value, bool)
+            else str(value)
+        )
         args += ["-p", f"{key}:={text}"]
-    popen = subprocess.Popen(args, env=env, stdout=log, stderr=subprocess.STDOUT if log is not None else None, stdin=subprocess.DEVNULL)
+    popen = subprocess.Popen(
+        args,
+        env=env,
+        stdout=log,
+        stderr=subprocess.STDOUT if log is not None else None,
+        stdin=subprocess.DEVNULL,
+    )
     return NodeProcess(name, popen, log)
 
 

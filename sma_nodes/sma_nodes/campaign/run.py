@@ -23,8 +23,10 @@ def _progress_printer(stream):
 
     def show(case, population, trial, trials, rate, eta, done, total):
         filled = round(20 * done / total)
-        text = (f"[{'#' * filled}{'.' * (20 - filled)}] {done:>3}/{total} | {case:>10} {population:<8} "
-                f"trial {trial:>3}/{trials:<3} | {rate:6.0f} samples/s | ETA {eta // 60:3.0f} min {eta % 60:02.0f} s")
+        text = (
+            f"[{'#' * filled}{'.' * (20 - filled)}] {done:>3}/{total} | {case:>10} {population:<8} "
+            f"trial {trial:>3}/{trials:<3} | {rate:6.0f} samples/s | ETA {eta // 60:3.0f} min {eta % 60:02.0f} s"
+        )
         if interactive:
             stream.write("\r" + text)
             if trial == trials:
@@ -37,15 +39,28 @@ def _progress_printer(stream):
     return show
 
 
-def run_and_report(config, out: Path, graph: bool, jobs: int = 1, domain_id=None, start_nodes: bool = True,
-                   wait_s: float = 30.0) -> int:
+def run_and_report(
+    config,
+    out: Path,
+    graph: bool,
+    jobs: int = 1,
+    domain_id=None,
+    start_nodes: bool = True,
+    wait_s: float = 30.0,
+) -> int:
     """Run a campaign (offline or through the graph), write results.json and the report, print the table."""
     start = time.monotonic()
     if graph:
         from .driver import GraphCampaign
 
-        driver = GraphCampaign(config, out, progress=_progress_printer(sys.stderr), domain_id=domain_id,
-                               start_nodes=start_nodes, wait_s=wait_s)
+        driver = GraphCampaign(
+            config,
+            out,
+            progress=_progress_printer(sys.stderr),
+            domain_id=domain_id,
+            start_nodes=start_nodes,
+            wait_s=wait_s,
+        )
         try:
             document = driver.run()
         finally:
@@ -53,7 +68,9 @@ def run_and_report(config, out: Path, graph: bool, jobs: int = 1, domain_id=None
         if any(codes.values()):
             print(f"sma-rig: warning: node exit codes {codes}", file=sys.stderr)
     else:
-        document = run_campaign(config, progress=_progress_printer(sys.stderr), jobs=jobs, simulation="block")
+        document = run_campaign(
+            config, progress=_progress_printer(sys.stderr), jobs=jobs, simulation="block"
+        )
     document["wall_time_s"] = time.monotonic() - start
     path = out / "results.json"
     write_json(path, document)

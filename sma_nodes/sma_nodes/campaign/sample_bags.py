@@ -18,11 +18,11 @@ from pathlib import Path
 
 from sma_msgs_py import topics
 
-from .client import InProcessGraph, RigClient, wait_until
+from ..identifier.offline import identify_bags
 from ..nodes.identifier import Identifier
 from ..nodes.plant_simulator import PlantSimulator
 from ..nodes.sma_controller import SmaController
-from ..identifier.offline import identify_bags
+from .client import InProcessGraph, RigClient, wait_until
 
 __all__ = ["CAMPAIGN", "record_samples", "main"]
 
@@ -30,14 +30,24 @@ CAMPAIGN = "samples"
 
 
 def _population(client, plant, identifier, label, population, trials, damage):
-    result = client.set_remote("plant_simulator", label=label, population=population, trial_index=0, **{"damage.fraction": damage})
+    result = client.set_remote(
+        "plant_simulator",
+        label=label,
+        population=population,
+        trial_index=0,
+        **{"damage.fraction": damage},
+    )
     if not result.successful:
         raise RuntimeError(result.reason)
     for trial in range(trials):
         response = client.call(topics.NEW_TRIAL)
         if not response.success:
             raise RuntimeError(response.message)
-        wait_until(lambda: len(identifier.populations.get(label, [])) == trial + 1, 120, f"{label} trial {trial} identified")
+        wait_until(
+            lambda: len(identifier.populations.get(label, [])) == trial + 1,
+            120,
+            f"{label} trial {trial} identified",
+        )
         print(f"  {label}: trial {trial + 1}/{trials} recorded", file=sys.stderr)
 
 
@@ -58,7 +68,9 @@ def record_samples(out: Path, samples: int = 2000, trials: int = 3) -> dict:
         response = client.call(topics.DESIGN_GAIN)
         if not response.success:
             raise RuntimeError(response.message)
-        wait_until(lambda: controller._designed is not None, 30, "the controller to receive the gain")
+        wait_until(
+            lambda: controller._designed is not None, 30, "the controller to receive the gain"
+        )
         result = client.set_remote("sma_controller", mode="full_state", gain_source="topic")
         if not result.successful:
             raise RuntimeError(result.reason)
@@ -79,7 +91,9 @@ def main(argv=None) -> int:
     parser.add_argument("--trials", type=int, default=3)
     args = parser.parse_args(argv)
     expected = record_samples(Path(args.out), args.samples, args.trials)
-    print(f"recorded {', '.join(expected['bags'])} into {args.out}; T (full state) = {expected['cases']['full_state'].get('T')}")
+    print(
+        f"recorded {', '.join(expected['bags'])} into {args.out}; T (full state) = {expected['cases']['full_state'].get('T')}"
+    )
     return 0
 
 

@@ -166,7 +166,9 @@ def run_sweep(sweep: Sweep, out, jobs: int = 1, scheduler: str = None, progress=
     records = {index: store.load(c[3]) for index, c in enumerate(campaigns)}
     pending = [(index, campaigns[index][2]) for index, record in records.items() if record is None]
     loaded = len(campaigns) - len(pending)
-    engine = () if not pending else _dask(pending, scheduler) if scheduler else _local(pending, jobs)
+    engine = (
+        () if not pending else _dask(pending, scheduler) if scheduler else _local(pending, jobs)
+    )
     for computed, (index, record) in enumerate(engine, start=1):
         settings, repeat, _, key = campaigns[index]
         records[index] = {"settings": settings, "repeat": repeat, **record}

@@ -51,7 +51,9 @@ class TrialAssembler:
             raise DataError(f"sample index {index} is outside the trial's 0..{self.samples - 1}")
         row = np.asarray(values, dtype=float)
         if row.shape != self._data[stream].shape[1:]:
-            raise DataError(f"{stream} sample has shape {row.shape}, expected {self._data[stream].shape[1:]}")
+            raise DataError(
+                f"{stream} sample has shape {row.shape}, expected {self._data[stream].shape[1:]}"
+            )
         seen, stamps = self._seen[stream], self._stamps[stream]
         if seen[index]:
             self.duplicates += 1
@@ -59,9 +61,13 @@ class TrialAssembler:
         if stamp_ns is not None:
             lower, higher = self._neighbours(stream, index)
             if lower is not None and stamp_ns <= stamps[lower]:
-                raise SampleOrderError(f"{stream} sample {index} is stamped {stamp_ns} ns, not after sample {lower} ({stamps[lower]} ns)")
+                raise SampleOrderError(
+                    f"{stream} sample {index} is stamped {stamp_ns} ns, not after sample {lower} ({stamps[lower]} ns)"
+                )
             if higher is not None and stamp_ns >= stamps[higher]:
-                raise SampleOrderError(f"{stream} sample {index} is stamped {stamp_ns} ns, not before sample {higher} ({stamps[higher]} ns)")
+                raise SampleOrderError(
+                    f"{stream} sample {index} is stamped {stamp_ns} ns, not before sample {higher} ({stamps[higher]} ns)"
+                )
             stamps[index] = stamp_ns
             self._stamped[stream][index] = True
             self._highest[stream] = max(self._highest[stream], index)

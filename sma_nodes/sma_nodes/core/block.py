@@ -99,7 +99,9 @@ def run_trial_block(plant: PlantStepper, controller: ControllerStepper, samples:
     return TrialRecord(excitation=excitation, measured=measured, command=command), "block"
 
 
-def simulate_trial(plant: PlantStepper, controller: ControllerStepper, samples: int, simulation: str = "block"):
+def simulate_trial(
+    plant: PlantStepper, controller: ControllerStepper, samples: int, simulation: str = "block"
+):
     """Run a trial as a ``block`` (:func:`run_trial_block`) or through the ``stepper``.
 
     Returns
@@ -117,4 +119,6 @@ def simulate_trial(plant: PlantStepper, controller: ControllerStepper, samples: 
         return run_trial_block(plant, controller, samples)
     if simulation == "stepper":
         return run_trial(plant, controller, samples), "stepper"
-    raise ConfigError(f"unknown simulation {simulation!r}; expected one of {', '.join(SIMULATIONS)}")
+    raise ConfigError(
+        f"unknown simulation {simulation!r}; expected one of {', '.join(SIMULATIONS)}"
+    )

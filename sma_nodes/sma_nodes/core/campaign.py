@@ -21,25 +21,43 @@ from .block import simulate_trial
 from .config import CampaignConfig
 from .design import check_loop, design_gain
 from .errors import SmaError
-from .results import TrialResult, average_model, build_document, case_entry, design_record, evaluate_trial
+from .results import (
+    TrialResult,
+    average_model,
+    build_document,
+    case_entry,
+    design_record,
+    evaluate_trial,
+)
 from .statespace import sampled_structure
 from .trial import campaign_damage, make_controller, make_plant, noise_levels, trial_structure
 
 __all__ = ["run_population_trial", "run_campaign", "default_jobs"]
 
 
-def run_population_trial(config: CampaignConfig, mode: str, gain, population: str, trial: int, noise,
-                         simulation: str = "stepper") -> TrialResult:
+def run_population_trial(
+    config: CampaignConfig,
+    mode: str,
+    gain,
+    population: str,
+    trial: int,
+    noise,
+    simulation: str = "stepper",
+) -> TrialResult:
     """Simulate one trial (:func:`~sma_nodes.core.block.simulate_trial`) and identify it.
 
     The result's ``simulation`` says which path ran: ``stepper`` (default) is
     what the node graph runs; ``block`` falls back to it when the force limit
     clips.
     """
-    truth, plant = make_plant(config, population, trial, *noise, damage=campaign_damage(config, population))
+    truth, plant = make_plant(
+        config, population, trial, *noise, damage=campaign_damage(config, population)
+    )
     controller = make_controller(config, mode, gain, population, trial)
     record, simulation = simulate_trial(plant, controller, config.trial.samples, simulation)
-    result = evaluate_trial(config, trial, record.excitation, record.displacements, truth, mode, gain)
+    result = evaluate_trial(
+        config, trial, record.excitation, record.displacements, truth, mode, gain
+    )
     return dataclasses.replace(result, simulation=simulation)
 
 
@@ -71,7 +89,9 @@ def _run_population(pool, config, mode, gain, population, noise, progress, case,
     return results
 
 
-def run_campaign(config: CampaignConfig, progress=None, jobs: int = 1, simulation: str = "stepper") -> dict:
+def run_campaign(
+    config: CampaignConfig, progress=None, jobs: int = 1, simulation: str = "stepper"
+) -> dict:
     """Run the whole experiment and return the ``results.json`` document.
 
     Parameters
@@ -100,7 +120,9 @@ def run_campaign(config: CampaignConfig, progress=None, jobs: int = 1, simulatio
     pool = ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else None
     try:
         open_noise = noise_levels(config, "open_loop", None)
-        design_trials = _run_population(pool, config, "open_loop", None, "design", open_noise, tracker, "design", simulation)
+        design_trials = _run_population(
+            pool, config, "open_loop", None, "design", open_noise, tracker, "design", simulation
+        )
         model = average_model(design_trials)
         if model is None:
             raise SmaError("no design trial could be identified: " + design_trials[0].note)
@@ -118,12 +140,17 @@ def run_campaign(config: CampaignConfig, progress=None, jobs: int = 1, simulatio
             check_loop(nominal, gain, mode)
             noise = noise_levels(config, mode, gain)
             healthy, damaged = (
-                _run_population(pool, config, mode, gain, pop, noise, tracker, mode, simulation) for pop in ("healthy", "damaged")
+                _run_population(pool, config, mode, gain, pop, noise, tracker, mode, simulation)
+                for pop in ("healthy", "damaged")
             )
             trial_results += healthy + damaged
             entries[mode] = case_entry(config, mode, gain, healthy, damaged)
-        document = build_document(config, design_trials, {mode: design_record(d) for mode, d in designs.items()}, entries)
-        fallbacks = sum(r.simulation == "stepper" for r in trial_results) if simulation == "block" else 0
+        document = build_document(
+            config, design_trials, {mode: design_record(d) for mode, d in designs.items()}, entries
+        )
+        fallbacks = (
+            sum(r.simulation == "stepper" for r in trial_results) if simulation == "block" else 0
+        )
         document["simulation"] = {"method": simulation, "stepper_fallbacks": fallbacks}
         return document
     finally:
@@ -133,4 +160,12 @@ def run_campaign(config: CampaignConfig, progress=None, jobs: int = 1, simulatio
 
 def default_jobs() -> int:
     """Worker processes for a campaign: the available cores, at most 2 per the rig's machine."""
-    return max(1, min(2, len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1))
+    return max(
+        1,
+        min(
+            2,
+            len(os.sched_getaffinity(0))
+            if hasattr(os, "sched_getaffinity")
+            else os.cpu_count() or 1,
+        ),
+    )

@@ -51,13 +51,17 @@ def _influence_matrices(modal: ModalModel, input_matrix, displacement_matrix):
     Cd = np.eye(q, dofs) if displacement_matrix is None else np.asarray(displacement_matrix, float)
     B_in = np.eye(dofs, r) if input_matrix is None else np.asarray(input_matrix, float)
     if q < dofs or Cd.shape != (q, dofs) or np.linalg.matrix_rank(Cd) < dofs:
-        raise IdentificationError(f"CBSI needs as many independent displacement outputs as DOF ({dofs}); got {q} outputs")
+        raise IdentificationError(
+            f"CBSI needs as many independent displacement outputs as DOF ({dofs}); got {q} outputs"
+        )
     if B_in.shape != (dofs, r) or np.linalg.matrix_rank(B_in) < dofs:
         raise IdentificationError(f"the input matrix must be {dofs} x {r} with full row rank")
     return dofs, B_in, Cd
 
 
-def cbsi(modal: ModalModel, input_matrix=None, displacement_matrix=None, max_condition: float = 1e12) -> SecondOrderModel:
+def cbsi(
+    modal: ModalModel, input_matrix=None, displacement_matrix=None, max_condition: float = 1e12
+) -> SecondOrderModel:
     """Mass, damping and stiffness matrices from a discrete modal model.
 
     Parameters
@@ -82,13 +86,20 @@ def cbsi(modal: ModalModel, input_matrix=None, displacement_matrix=None, max_con
     S = np.vstack([shapes, shapes * s])
     cond = np.linalg.cond(S)
     if not np.isfinite(cond) or cond > max_condition:
-        raise IdentificationError(f"the modal-to-physical transform is singular (condition number {cond:.3g})")
+        raise IdentificationError(
+            f"the modal-to-physical transform is singular (condition number {cond:.3g})"
+        )
     # A_phys = S diag(s) S^-1, computed as a solve
     A_phys = np.linalg.solve(S.T, (S * s).T).T
     B_phys = S @ Bc
-    imaginary = max(np.abs(A_phys.imag).max() / np.abs(A_phys).max(), np.abs(B_phys.imag).max() / np.abs(B_phys).max())
+    imaginary = max(
+        np.abs(A_phys.imag).max() / np.abs(A_phys).max(),
+        np.abs(B_phys.imag).max() / np.abs(B_phys).max(),
+    )
     if imaginary > 1e-6:
-        raise IdentificationError("the modal model is not closed under conjugation: a complex mode lacks its pair")
+        raise IdentificationError(
+            "the modal model is not closed under conjugation: a complex mode lacks its pair"
+        )
     A_phys, B_phys = A_phys.real, B_phys.real
     Minv = B_phys[dofs:] @ np.linalg.pinv(B_in)
     if np.linalg.cond(Minv) > max_condition:
@@ -109,7 +120,7 @@ def _matchings(items):
         return
     first, rest = items[0], items[1:]
     for k, partner in enumerate(rest):
-        for tail in _matchings(rest[:k] + rest[k + 1:]):
+        for tail in _matchings(rest[:k] + rest[k + 1 :]):
             yield [(first, partner)] + tail
 
 
@@ -129,12 +140,13 @@ def _mode_pairs(s, residues) -> list:
 
     pairs += max(_matchings(real), key=opposition) if real else []
     used = sorted(i for pair in pairs for i in pair)
-    conjugate = all(abs(s[b] - s[a].conjugate()) <= 1e-9 * scale[a] for a, b in pairs[:len(upper)])
+    conjugate = all(abs(s[b] - s[a].conjugate()) <= 1e-9 * scale[a] for a, b in pairs[: len(upper)])
     return pairs if conjugate and used == list(range(len(s))) else []
 
 
-def normal_mode_cbsi(modal: ModalModel, input_matrix=None, displacement_matrix=None,
-                     max_condition: float = 1e12) -> SecondOrderModel:
+def normal_mode_cbsi(
+    modal: ModalModel, input_matrix=None, displacement_matrix=None, max_condition: float = 1e12
+) -> SecondOrderModel:
     """Mass, damping and stiffness matrices by the classical normal-mode extraction.
 
     Each mode, a pole pair ``(s1, s2)`` (conjugate, or two real poles of an
@@ -161,8 +173,10 @@ def normal_mode_cbsi(modal: ModalModel, input_matrix=None, displacement_matrix=N
     residues = modal.output_shapes.T[:, :, None] * Bc[:, None, :]  # continuous c_i b_i^T
     pairs = _mode_pairs(s, residues)
     if len(pairs) != dofs:
-        raise IdentificationError(f"normal-mode CBSI needs {dofs} modes (pole pairs); "
-                                  f"the poles {np.round(s, 4).tolist()} do not form them")
+        raise IdentificationError(
+            f"normal-mode CBSI needs {dofs} modes (pole pairs); "
+            f"the poles {np.round(s, 4).tolist()} do not form them"
+        )
     to_dofs, from_inputs = np.linalg.pinv(Cd), np.linalg.pinv(B_in)
     shapes = np.empty((dofs, dofs))
     stiffness, damping = np.empty(dofs), np.empty(dofs)
@@ -172,7 +186,8 @@ def normal_mode_cbsi(modal: ModalModel, input_matrix=None, displacement_matrix=N
         values, vectors = np.linalg.eigh(0.5 * (outer + outer.T))
         if not (values[-1] > 0 and stiffness[column] > 0):
             raise IdentificationError(
-                f"mode {column + 1} has no real mode shape (its phi phi^T is not positive)")
+                f"mode {column + 1} has no real mode shape (its phi phi^T is not positive)"
+            )
         shapes[:, column] = np.sqrt(values[-1]) * vectors[:, -1]
     if np.linalg.cond(shapes) > max_condition:
         raise IdentificationError("the identified normal mode shapes are singular")
@@ -184,7 +199,8 @@ def normal_mode_cbsi(modal: ModalModel, input_matrix=None, displacement_matrix=N
         D=inverse.T @ np.diag(damping) @ inverse,
         K=inverse.T @ np.diag(stiffness) @ inverse,
         velocity_feedthrough=float(
-            np.linalg.norm(to_dofs @ dropped) / np.linalg.norm(np.linalg.inv(M) @ B_in)),
+            np.linalg.norm(to_dofs @ dropped) / np.linalg.norm(np.linalg.inv(M) @ B_in)
+        ),
     )
 
 

@@ -40,7 +40,11 @@ NOISE_REFERENCES = ("open_loop_signal", "loop_signal")
 
 def _number(low=None, high=None, low_open=False, high_open=False, integer=False):
     def check(value):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or (integer and not isinstance(value, int)):
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, (int, float))
+            or (integer and not isinstance(value, int))
+        ):
             raise ValueError(f"expected {'an integer' if integer else 'a number'}, got {value!r}")
         if low is not None and (value <= low if low_open else value < low):
             raise ValueError(f"must be {'>' if low_open else '>='} {low}, got {value}")
@@ -101,19 +105,33 @@ def _key(default, check, doc):
 class StructureConfig:
     dofs: int = _key(3, _number(1, integer=True), "number of masses")
     mass: float = _key(1.0, _positive_or_list, "mass of each DOF in kg (a number or a list)")
-    stiffness: float = _key(10.0, _positive_or_list, "nominal spring constants in N/m (a number or a list)")
+    stiffness: float = _key(
+        10.0, _positive_or_list, "nominal spring constants in N/m (a number or a list)"
+    )
     damping_alpha: float = _key(0.0, _number(0), "D = alpha M + beta K")
     damping_beta: float = _key(0.05, _number(0), "D = alpha M + beta K")
     stiffness_std: float = _key(0.1, _number(0), "per-trial normal scatter of every spring in N/m")
-    scatter: str = _key("per_trial", _choice(("per_trial", "fixed")), "per_trial draws, fixed uses the nominal structure")
+    scatter: str = _key(
+        "per_trial",
+        _choice(("per_trial", "fixed")),
+        "per_trial draws, fixed uses the nominal structure",
+    )
 
 
 @dataclass(frozen=True)
 class SensorConfig:
     rate_hz: float = _key(5.0, _number(0, low_open=True), "sample rate of the digital loop")
-    process_noise: float = _key(0.005, _number(0), "force noise std as a fraction of the excitation RMS")
-    measurement_noise: float = _key(0.005, _number(0), "sensor noise std as a fraction of the signal RMS")
-    noise_reference: str = _key("open_loop_signal", _choice(NOISE_REFERENCES), "which signal RMS the noise fractions refer to")
+    process_noise: float = _key(
+        0.005, _number(0), "force noise std as a fraction of the excitation RMS"
+    )
+    measurement_noise: float = _key(
+        0.005, _number(0), "sensor noise std as a fraction of the signal RMS"
+    )
+    noise_reference: str = _key(
+        "open_loop_signal",
+        _choice(NOISE_REFERENCES),
+        "which signal RMS the noise fractions refer to",
+    )
 
 
 @dataclass(frozen=True)
@@ -121,20 +139,28 @@ class TrialConfig:
     samples: int = _key(10000, _number(1, integer=True), "samples per trial")
     trials: int = _key(20, _number(2, integer=True), "trials per population")
     seed: int = _key(2004, _number(0, integer=True), "root seed of every random stream")
-    excitation_std: float = _key(1.0, _number(0, low_open=True), "std of the white excitation u_c in N")
+    excitation_std: float = _key(
+        1.0, _number(0, low_open=True), "std of the white excitation u_c in N"
+    )
 
 
 @dataclass(frozen=True)
 class DamageConfig:
-    spring: int = _key(3, _number(1, integer=True), "damaged spring, 1-based (spring 1 is grounded)")
+    spring: int = _key(
+        3, _number(1, integer=True), "damaged spring, 1-based (spring 1 is grounded)"
+    )
     fraction: float = _key(0.01, _number(0, 1, high_open=True), "fractional stiffness loss")
 
 
 @dataclass(frozen=True)
 class ControlConfig:
-    target_stiffness_fraction: float = _key(0.05, _number(0, 1, low_open=True), "gamma in Kbar = gamma K")
+    target_stiffness_fraction: float = _key(
+        0.05, _number(0, 1, low_open=True), "gamma in Kbar = gamma K"
+    )
     cases: tuple = _key(("open_loop", "full_state", "position"), _cases, "feedback cases to run")
-    force_limit: float = _key(None, _optional(_number(0, low_open=True)), "actuator saturation in N (null: none)")
+    force_limit: float = _key(
+        None, _optional(_number(0, low_open=True)), "actuator saturation in N (null: none)"
+    )
 
 
 @dataclass(frozen=True)
@@ -143,12 +169,21 @@ class IdentificationConfig:
     hankel_rows: int = _key(60, _number(1, integer=True), "ERA block rows")
     hankel_cols: int = _key(60, _number(1, integer=True), "ERA block columns")
     validation_orders: tuple = _key((12, 16), _orders, "the two higher ERA orders compared")
-    era_method: str = _key("minimal", _choice(ERA_METHODS), "minimal (validated) or extracted (paper's literal step)")
-    eigenvalue_tolerance: float = _key(0.05, _number(0, low_open=True), "mode matching: relative eigenvalue distance")
+    era_method: str = _key(
+        "minimal", _choice(ERA_METHODS), "minimal (validated) or extracted (paper's literal step)"
+    )
+    eigenvalue_tolerance: float = _key(
+        0.05, _number(0, low_open=True), "mode matching: relative eigenvalue distance"
+    )
     mac_threshold: float = _key(0.9, _number(0, 1), "mode matching: smallest input/output MAC")
-    residue_tolerance: float = _key(0.2, _number(0, low_open=True), "mode matching: relative residue size")
-    cbsi: str = _key("general", _choice(tuple(CBSI_VARIANTS)),
-                     "general (any damping) or normal_mode (proportional damping)")
+    residue_tolerance: float = _key(
+        0.2, _number(0, low_open=True), "mode matching: relative residue size"
+    )
+    cbsi: str = _key(
+        "general",
+        _choice(tuple(CBSI_VARIANTS)),
+        "general (any damping) or normal_mode (proportional damping)",
+    )
 
 
 @dataclass(frozen=True)
@@ -167,7 +202,10 @@ class CampaignConfig:
     def to_dict(self) -> dict:
         """Plain dict (lists, not tuples) for JSON and YAML."""
         return {
-            section.name: {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(getattr(self, section.name)).items()}
+            section.name: {
+                k: list(v) if isinstance(v, tuple) else v
+                for k, v in dataclasses.asdict(getattr(self, section.name)).items()
+            }
             for section in dataclasses.fields(self)
         }
 
@@ -186,7 +224,9 @@ def _fields_of(cls, values, where: str, prefix: str, kind: str) -> dict:
     known = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(values) - set(known))
     if unknown:
-        raise ConfigError(f"{prefix}{unknown[0]}: unknown {kind}; known {kind}s are {', '.join(known)}")
+        raise ConfigError(
+            f"{prefix}{unknown[0]}: unknown {kind}; known {kind}s are {', '.join(known)}"
+        )
     return known
 
 
@@ -206,7 +246,12 @@ def config_from_dict(data, source: str = "config") -> CampaignConfig:
     """Validate a parsed configuration; ``source`` prefixes every error message."""
     data = {} if data is None else data
     sections = _fields_of(CampaignConfig, data, source, f"{source}: ", "section")
-    config = CampaignConfig(**{name: _section(sections[name].default_factory, data.get(name), source, name) for name in sections})
+    config = CampaignConfig(
+        **{
+            name: _section(sections[name].default_factory, data.get(name), source, name)
+            for name in sections
+        }
+    )
     _check_consistency(config, source)
     return config
 
@@ -216,12 +261,18 @@ def _check_consistency(config: CampaignConfig, source: str) -> None:
     for key in ("mass", "stiffness"):
         value = getattr(config.structure, key)
         if isinstance(value, list) and len(value) != dofs:
-            raise ConfigError(f"{source}: structure.{key}: expected {dofs} values (one per DOF), got {len(value)}")
+            raise ConfigError(
+                f"{source}: structure.{key}: expected {dofs} values (one per DOF), got {len(value)}"
+            )
     if config.damage.spring > dofs:
-        raise ConfigError(f"{source}: damage.spring: must be in 1..{dofs}, got {config.damage.spring}")
+        raise ConfigError(
+            f"{source}: damage.spring: must be in 1..{dofs}, got {config.damage.spring}"
+        )
     ident = config.identification
     if ident.validation_orders[0] <= 2 * dofs:
-        raise ConfigError(f"{source}: identification.validation_orders: must exceed the minimal order {2 * dofs}")
+        raise ConfigError(
+            f"{source}: identification.validation_orders: must exceed the minimal order {2 * dofs}"
+        )
     if ident.validation_orders[1] > ident.observer_order * dofs:
         raise ConfigError(
             f"{source}: identification.validation_orders: {ident.validation_orders[1]} exceeds the highest order "
@@ -229,7 +280,9 @@ def _check_consistency(config: CampaignConfig, source: str) -> None:
         )
     needed = minimum_samples(ident.observer_order, dofs, dofs)
     if config.trial.samples < needed:
-        raise ConfigError(f"{source}: trial.samples: {config.trial.samples} is too few for observer order {ident.observer_order} (needs >= {needed})")
+        raise ConfigError(
+            f"{source}: trial.samples: {config.trial.samples} is too few for observer order {ident.observer_order} (needs >= {needed})"
+        )
 
 
 def load_config(path) -> CampaignConfig:

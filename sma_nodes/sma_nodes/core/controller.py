@@ -21,7 +21,9 @@ def feedback_outputs(mode: str, dofs: int) -> np.ndarray:
     ``open_loop`` nothing (a 0 x 2N matrix).
     """
     if mode not in FEEDBACK_MODES:
-        raise DesignError(f"unknown feedback mode {mode!r}; expected one of {', '.join(FEEDBACK_MODES)}")
+        raise DesignError(
+            f"unknown feedback mode {mode!r}; expected one of {', '.join(FEEDBACK_MODES)}"
+        )
     eye = np.eye(2 * dofs)
     return {"open_loop": eye[:0], "full_state": eye, "position": eye[:dofs]}[mode]
 
@@ -58,7 +60,14 @@ class ControllerStepper:
         Saturation of each command, in newtons (``inf``: none).
     """
 
-    def __init__(self, mode: str, gain, excitation: ExcitationGenerator, dofs: int, force_limit: float = np.inf):
+    def __init__(
+        self,
+        mode: str,
+        gain,
+        excitation: ExcitationGenerator,
+        dofs: int,
+        force_limit: float = np.inf,
+    ):
         self.selection = feedback_outputs(mode, dofs)
         self.mode = mode
         r = excitation.inputs
@@ -88,7 +97,9 @@ class ControllerStepper:
         """
         y = np.asarray(measured, dtype=float)
         if y.shape != (self._loop_gain.shape[1],):
-            raise DataError(f"sensor sample must have {self._loop_gain.shape[1]} entries, got shape {y.shape}")
+            raise DataError(
+                f"sensor sample must have {self._loop_gain.shape[1]} entries, got shape {y.shape}"
+            )
         if not np.all(np.isfinite(y)):
             raise DataError(f"sensor sample has non-finite entries: {y.tolist()}")
         u_c = self.excitation.next()

@@ -55,13 +55,19 @@ def closed_loop(plant: DiscreteModel, gain, mode: str) -> DiscreteModel:
     """Sampled loop from ``u_c`` to the displacements under ``u = u_c - F y``."""
     dofs = plant.B.shape[0] // 2
     selection = feedback_outputs(mode, dofs)
-    F = np.zeros((plant.B.shape[1], selection.shape[0])) if mode == "open_loop" else np.asarray(gain, float)
+    F = (
+        np.zeros((plant.B.shape[1], selection.shape[0]))
+        if mode == "open_loop"
+        else np.asarray(gain, float)
+    )
     A = plant.A - plant.B @ F @ selection @ plant.C
     C = plant.C[:dofs]
     return DiscreteModel(A=A, B=plant.B, C=C, D=np.zeros((dofs, plant.B.shape[1])), dt=plant.dt)
 
 
-def effective_structure(plant: DiscreteModel, gain, mode: str, input_matrix=None) -> SecondOrderModel:
+def effective_structure(
+    plant: DiscreteModel, gain, mode: str, input_matrix=None
+) -> SecondOrderModel:
     """The effective ``M``, ``D``, ``K`` a perfect identifier finds for the loop.
 
     This is the paper's ``Kbar`` for a digital loop; for ``open_loop`` it is
@@ -82,18 +88,29 @@ def check_loop(plant: DiscreteModel, gain, mode: str) -> float:
     loop = closed_loop(plant, gain, mode)
     radius = float(np.max(np.abs(np.linalg.eigvals(loop.A))))
     if not radius < 1.0:
-        raise DesignError(f"the {mode} loop is unstable: discrete spectral radius {radius:.4f} >= 1")
+        raise DesignError(
+            f"the {mode} loop is unstable: discrete spectral radius {radius:.4f} >= 1"
+        )
     try:
         K = effective_structure(plant, gain, mode).K
     except SmaError as exc:
         raise DesignError(f"the {mode} loop has no second-order equivalent: {exc}") from exc
     low = float(np.min(np.linalg.eigvalsh(0.5 * (K + K.T))))
     if not low > 0:
-        raise DesignError(f"the {mode} loop's effective stiffness is not positive definite (smallest eigenvalue {low:.4g})")
+        raise DesignError(
+            f"the {mode} loop's effective stiffness is not positive definite (smallest eigenvalue {low:.4g})"
+        )
     return radius
 
 
-def design_gain(model: Structure, dt: float, mode: str, stiffness_fraction: float, damping_target=None, tolerance=1e-10) -> GainDesign:
+def design_gain(
+    model: Structure,
+    dt: float,
+    mode: str,
+    stiffness_fraction: float,
+    damping_target=None,
+    tolerance=1e-10,
+) -> GainDesign:
     """Design ``F`` so that the sampled loop's effective stiffness is ``fraction * K``.
 
     Parameters
@@ -130,7 +147,11 @@ def design_gain(model: Structure, dt: float, mode: str, stiffness_fraction: floa
     target_K = stiffness_fraction * model.K
     target_D = None
     if mode == "full_state":
-        target_D = np.sqrt(stiffness_fraction) * model.D if damping_target is None else np.asarray(damping_target, float)
+        target_D = (
+            np.sqrt(stiffness_fraction) * model.D
+            if damping_target is None
+            else np.asarray(damping_target, float)
+        )
     for name, target in (("stiffness", target_K), ("damping", target_D)):
         if target is not None and np.min(np.linalg.eigvalsh(0.5 * (target + target.T))) <= 0:
             raise DesignError(f"the target {name} matrix is not positive definite")
@@ -160,7 +181,9 @@ def design_gain(model: Structure, dt: float, mode: str, stiffness_fraction: floa
     gain = solution.x.reshape(start.shape)
     final = np.abs(residual(solution.x)).max()
     if not final <= tolerance:
-        raise DesignError(f"the {mode} design did not converge (relative residual {final:.3g}): {solution.message}")
+        raise DesignError(
+            f"the {mode} design did not converge (relative residual {final:.3g}): {solution.message}"
+        )
     radius = check_loop(plant, gain, mode)
     achieved = effective_structure(plant, gain, mode, input_matrix=model.B)
     return GainDesign(mode, gain, target_K, target_D, achieved, radius)

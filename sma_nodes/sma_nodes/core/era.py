@@ -15,7 +15,16 @@ import numpy as np
 from .errors import IdentificationError
 from .statespace import DiscreteModel, ModalModel, modal_form
 
-__all__ = ["EraSettings", "EraResult", "block_hankel", "hankel_svd", "era", "match_modes", "robust_era", "ERA_METHODS"]
+__all__ = [
+    "EraSettings",
+    "EraResult",
+    "block_hankel",
+    "hankel_svd",
+    "era",
+    "match_modes",
+    "robust_era",
+    "ERA_METHODS",
+]
 
 #: ``minimal``: keep the minimal-order realization, validated mode by mode
 #: against both higher orders. ``extracted``: the paper's literal step, keep
@@ -56,9 +65,16 @@ class EraSettings:
 
     def __post_init__(self):
         if self.method not in ERA_METHODS:
-            raise IdentificationError(f"unknown ERA method {self.method!r}; expected one of {', '.join(ERA_METHODS)}")
-        if len(self.validation_orders) != 2 or self.validation_orders[0] >= self.validation_orders[1]:
-            raise IdentificationError(f"validation_orders must be two increasing orders, got {self.validation_orders}")
+            raise IdentificationError(
+                f"unknown ERA method {self.method!r}; expected one of {', '.join(ERA_METHODS)}"
+            )
+        if (
+            len(self.validation_orders) != 2
+            or self.validation_orders[0] >= self.validation_orders[1]
+        ):
+            raise IdentificationError(
+                f"validation_orders must be two increasing orders, got {self.validation_orders}"
+            )
 
 
 @dataclass(frozen=True)
@@ -116,7 +132,9 @@ def hankel_svd(markov, rows: int, cols: int):
     """
     markov = np.asarray(markov, dtype=float)
     if markov.shape[0] < rows + cols + 1:
-        raise IdentificationError(f"ERA with {rows}x{cols} blocks needs {rows + cols + 1} Markov parameters, got {markov.shape[0]}")
+        raise IdentificationError(
+            f"ERA with {rows}x{cols} blocks needs {rows + cols + 1} Markov parameters, got {markov.shape[0]}"
+        )
     U, s, Vt = np.linalg.svd(block_hankel(markov, rows, cols), full_matrices=False)
     return U, s, Vt, block_hankel(markov, rows, cols, shift=1)
 
@@ -126,9 +144,13 @@ def _realizations(markov, svd, orders, dt) -> dict:
     q, r = markov.shape[1:]
     biggest = max(orders)
     if biggest > s.size:
-        raise IdentificationError(f"model order {biggest} exceeds the Hankel matrix size {U.shape[0]}x{Vt.shape[1]}")
+        raise IdentificationError(
+            f"model order {biggest} exceeds the Hankel matrix size {U.shape[0]}x{Vt.shape[1]}"
+        )
     if not s[biggest - 1] > s[0] * _RANK_TOLERANCE:
-        raise IdentificationError(f"the Hankel matrix has rank below {biggest}: singular values {s[:biggest]}")
+        raise IdentificationError(
+            f"the Hankel matrix has rank below {biggest}: singular values {s[:biggest]}"
+        )
     return {n: _realize(U, s, Vt, H1, n, q, r, dt) for n in orders}
 
 
@@ -229,7 +251,9 @@ def _states(modal: ModalModel, representatives) -> int:
     return sum(1 if _is_real(modal.eigenvalues[i : i + 1])[0] else 2 for i in representatives)
 
 
-def robust_era(markov, true_order: int, dt: float, settings: EraSettings = EraSettings()) -> EraResult:
+def robust_era(
+    markov, true_order: int, dt: float, settings: EraSettings = EraSettings()
+) -> EraResult:
     """Minimum-order model whose modes two higher-order realizations agree on.
 
     Parameters
@@ -247,14 +271,18 @@ def robust_era(markov, true_order: int, dt: float, settings: EraSettings = EraSe
     """
     low, high = settings.validation_orders
     if low <= true_order:
-        raise IdentificationError(f"validation orders {settings.validation_orders} must exceed the true order {true_order}")
+        raise IdentificationError(
+            f"validation orders {settings.validation_orders} must exceed the true order {true_order}"
+        )
     markov = np.asarray(markov, dtype=float)
     svd = hankel_svd(markov, settings.rows, settings.cols)
     singular_values = svd[1]
     minimal = modal_form(_realizations(markov, svd, (true_order,), dt)[true_order])
     if singular_values[true_order] <= _RANK_TOLERANCE * singular_values[0]:
         # noise-free data: the Hankel rank itself confirms the minimal order
-        return EraResult(minimal, singular_values, "validated", "Hankel rank equals the minimal order")
+        return EraResult(
+            minimal, singular_values, "validated", "Hankel rank equals the minimal order"
+        )
     models = _realizations(markov, svd, (low, high), dt)
     lower, higher = modal_form(models[low]), modal_form(models[high])
     if settings.method == "minimal":
@@ -280,6 +308,10 @@ def robust_era(markov, true_order: int, dt: float, settings: EraSettings = EraSe
                 kept.append(i)
                 states += need
         if states == true_order:
-            return EraResult(lower.select(_with_conjugates(lower, kept)), singular_values, "extracted")
-    note = f"orders {low} and {high} share {_states(lower, matched)} matched states, need {true_order}"
+            return EraResult(
+                lower.select(_with_conjugates(lower, kept)), singular_values, "extracted"
+            )
+    note = (
+        f"orders {low} and {high} share {_states(lower, matched)} matched states, need {true_order}"
+    )
     return EraResult(minimal, singular_values, "fallback", note)

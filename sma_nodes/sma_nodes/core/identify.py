@@ -40,7 +40,9 @@ class TrialIdentification:
         return self.era.quality
 
 
-def identify(u, y, dt: float, settings: IdentificationSettings = IdentificationSettings(), input_matrix=None) -> TrialIdentification:
+def identify(
+    u, y, dt: float, settings: IdentificationSettings = IdentificationSettings(), input_matrix=None
+) -> TrialIdentification:
     """Identify ``M``, ``D`` and ``K`` from one record.
 
     Parameters

@@ -25,14 +25,20 @@ def check_io(u, y):
     u = np.asarray(u, dtype=float)
     y = np.asarray(y, dtype=float)
     if u.ndim != 2 or y.ndim != 2:
-        raise DataError(f"u and y must be 2-D (samples x channels), got shapes {u.shape} and {y.shape}")
+        raise DataError(
+            f"u and y must be 2-D (samples x channels), got shapes {u.shape} and {y.shape}"
+        )
     if u.shape[0] != y.shape[0]:
-        raise DataError(f"u and y must have the same number of samples, got {u.shape[0]} and {y.shape[0]}")
+        raise DataError(
+            f"u and y must have the same number of samples, got {u.shape[0]} and {y.shape[0]}"
+        )
     for name, value in (("u", u), ("y", y)):
         bad = ~np.isfinite(value)
         if bad.any():
             first = np.argwhere(bad)[0]
-            raise DataError(f"{name} has {int(bad.sum())} non-finite value(s), the first at sample {first[0]}, channel {first[1]}")
+            raise DataError(
+                f"{name} has {int(bad.sum())} non-finite value(s), the first at sample {first[0]}, channel {first[1]}"
+            )
     return u, y
 
 

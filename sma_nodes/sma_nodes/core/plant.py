@@ -50,10 +50,19 @@ class PlantStepper:
         The two noise streams.
     """
 
-    def __init__(self, model: DiscreteModel, measurement_noise_std, process_noise_std, measurement_rng, process_rng):
+    def __init__(
+        self,
+        model: DiscreteModel,
+        measurement_noise_std,
+        process_noise_std,
+        measurement_rng,
+        process_rng,
+    ):
         self.model = model
         q, r = model.C.shape[0], model.B.shape[1]
-        self.measurement_noise_std = np.broadcast_to(np.asarray(measurement_noise_std, float), (q,)).copy()
+        self.measurement_noise_std = np.broadcast_to(
+            np.asarray(measurement_noise_std, float), (q,)
+        ).copy()
         self.process_noise_std = np.broadcast_to(np.asarray(process_noise_std, float), (r,)).copy()
         self._measurement_rng = measurement_rng
         self._process_rng = process_rng
@@ -66,7 +75,9 @@ class PlantStepper:
 
     def measure(self) -> np.ndarray:
         """Noisy sensor sample ``y[k] = C x[k] + v[k]`` at the current sample."""
-        noise = self.measurement_noise_std * self._measurement_rng.standard_normal(self.measurement_noise_std.size)
+        noise = self.measurement_noise_std * self._measurement_rng.standard_normal(
+            self.measurement_noise_std.size
+        )
         return self.model.C @ self.state + noise
 
     def draw_noise(self, samples: int):
@@ -76,7 +87,9 @@ class PlantStepper:
         calls of :meth:`measure` and :meth:`step` would draw.
         """
         q = self.measurement_noise_std.size
-        measurement = self.measurement_noise_std * self._measurement_rng.standard_normal((samples, q))
+        measurement = self.measurement_noise_std * self._measurement_rng.standard_normal(
+            (samples, q)
+        )
         process = self.process_noise_std * self._process_rng.standard_normal((samples, self.inputs))
         return measurement, process
 

@@ -60,11 +60,21 @@ class TrialResult:
         def plain(a):
             return None if a is None else np.asarray(a).tolist()
 
-        return {"trial": self.trial, "quality": self.quality, "note": self.note, "M": plain(self.M), "D": plain(self.D), "K": plain(self.K), "K_true": plain(self.K_true),
-                "K_diag_by_cbsi": self.K_diag_by_cbsi}
+        return {
+            "trial": self.trial,
+            "quality": self.quality,
+            "note": self.note,
+            "M": plain(self.M),
+            "D": plain(self.D),
+            "K": plain(self.K),
+            "K_true": plain(self.K_true),
+            "K_diag_by_cbsi": self.K_diag_by_cbsi,
+        }
 
 
-def evaluate_trial(config: CampaignConfig, trial: int, excitation, displacements, truth: Structure, mode: str, gain) -> TrialResult:
+def evaluate_trial(
+    config: CampaignConfig, trial: int, excitation, displacements, truth: Structure, mode: str, gain
+) -> TrialResult:
     """Identify one recorded trial and compute its true effective stiffness.
 
     An identification failure is recorded in the result (quality ``failed``),
@@ -76,8 +86,16 @@ def evaluate_trial(config: CampaignConfig, trial: int, excitation, displacements
     except SmaError as exc:
         return TrialResult(trial, "failed", str(exc), None, None, None, K_true)
     m = ident.model
-    return TrialResult(trial, ident.quality, ident.era.note, m.M, m.D, m.K, K_true,
-                       K_diag_by_cbsi=stiffness_by_cbsi(ident))
+    return TrialResult(
+        trial,
+        ident.quality,
+        ident.era.note,
+        m.M,
+        m.D,
+        m.K,
+        K_true,
+        K_diag_by_cbsi=stiffness_by_cbsi(ident),
+    )
 
 
 def population_summary(results) -> dict:
@@ -92,8 +110,11 @@ def population_summary(results) -> dict:
         "failed": sum(not r.ok for r in results),
         "K_error_mean": float(np.mean(errors)) if errors else None,
         "K_diag_by_cbsi": {
-            name: [r.K_diag_by_cbsi[name] for r in good
-                   if r.K_diag_by_cbsi and r.K_diag_by_cbsi[name] is not None]
+            name: [
+                r.K_diag_by_cbsi[name]
+                for r in good
+                if r.K_diag_by_cbsi and r.K_diag_by_cbsi[name] is not None
+            ]
             for name in CBSI_VARIANTS
         },
         "trials": [r.to_dict() for r in results],
@@ -113,11 +134,18 @@ def compare_populations(healthy: dict, present: dict) -> dict:
         other = present.get("K_diag_by_cbsi", {}).get(name, [])
         if min(len(rows), len(other)) >= 2:
             variant = pooled_t(rows, other)
-            variants[name] = {"T": _finite_or_none(variant.T), "p": _finite_or_none(variant.p),
-                              "trials": [len(rows), len(other)]}
-    return {"T": _finite_or_none(stats.T), "p": _finite_or_none(stats.p),
-            "T_true": _finite_or_none(truth.T), "p_true": _finite_or_none(truth.p),
-            "cbsi_variants": variants}
+            variants[name] = {
+                "T": _finite_or_none(variant.T),
+                "p": _finite_or_none(variant.p),
+                "trials": [len(rows), len(other)],
+            }
+    return {
+        "T": _finite_or_none(stats.T),
+        "p": _finite_or_none(stats.p),
+        "T_true": _finite_or_none(truth.T),
+        "p_true": _finite_or_none(truth.p),
+        "cbsi_variants": variants,
+    }
 
 
 def by_index(results) -> list:
@@ -152,7 +180,11 @@ def design_record(design) -> dict:
         "gain": design.gain.tolist(),
         "target_K": design.target_K.tolist(),
         "target_D": None if design.target_D is None else design.target_D.tolist(),
-        "achieved": {"M": design.achieved.M.tolist(), "D": design.achieved.D.tolist(), "K": design.achieved.K.tolist()},
+        "achieved": {
+            "M": design.achieved.M.tolist(),
+            "D": design.achieved.D.tolist(),
+            "K": design.achieved.K.tolist(),
+        },
         "stiffness_error": design.stiffness_error(),
         "spectral_radius": design.spectral_radius,
     }
@@ -187,9 +219,17 @@ def build_document(config: CampaignConfig, design_trials, designs: dict, cases: 
     document = {"config": config.to_dict()}
     if design_trials is not None:
         model = average_model(design_trials)
-        design = {name: getattr(model, name).tolist() for name in ("M", "D", "K")} if model is not None else {}
+        design = (
+            {name: getattr(model, name).tolist() for name in ("M", "D", "K")}
+            if model is not None
+            else {}
+        )
         achieved = {
-            mode: {**d["achieved"], "stiffness_error": d["stiffness_error"], "spectral_radius": d["spectral_radius"]}
+            mode: {
+                **d["achieved"],
+                "stiffness_error": d["stiffness_error"],
+                "spectral_radius": d["spectral_radius"],
+            }
             for mode, d in designs.items()
         }
         document["design"] = {

@@ -125,7 +125,9 @@ class ModalModel:
     def select(self, indices) -> "ModalModel":
         """The model restricted to the modes ``indices``."""
         idx = np.asarray(indices, dtype=int)
-        return ModalModel(self.eigenvalues[idx], self.input_shapes[idx], self.output_shapes[:, idx], self.dt)
+        return ModalModel(
+            self.eigenvalues[idx], self.input_shapes[idx], self.output_shapes[:, idx], self.dt
+        )
 
 
 def modal_form(model: DiscreteModel, max_condition: float = 1e10) -> ModalModel:

@@ -48,7 +48,9 @@ def pooled_t(healthy, present) -> TTest:
     x1 = np.asarray(healthy, dtype=float)
     x2 = np.asarray(present, dtype=float)
     if x1.ndim < 1 or x2.ndim < 1 or x1.shape[1:] != x2.shape[1:]:
-        raise DataError(f"populations must share their trailing shape, got {x1.shape} and {x2.shape}")
+        raise DataError(
+            f"populations must share their trailing shape, got {x1.shape} and {x2.shape}"
+        )
     L1, L2 = x1.shape[0], x2.shape[0]
     if L1 < 2 or L2 < 2:
         raise DataError(f"each population needs at least 2 trials, got {L1} and {L2}")
@@ -62,6 +64,10 @@ def pooled_t(healthy, present) -> TTest:
     floor = _ROUNDING * np.maximum(np.abs(x1).max(axis=0), np.abs(x2).max(axis=0))
     spread = scale > floor
     with np.errstate(divide="ignore", invalid="ignore"):
-        T = np.where(spread, difference / np.where(spread, scale, 1.0), np.where(np.abs(difference) <= floor, 0.0, np.sign(difference) * np.inf))
+        T = np.where(
+            spread,
+            difference / np.where(spread, scale, 1.0),
+            np.where(np.abs(difference) <= floor, 0.0, np.sign(difference) * np.inf),
+        )
     p = 2.0 * _stats.t.sf(np.abs(T), dof)
     return TTest(T=T, p=p, dof=dof)

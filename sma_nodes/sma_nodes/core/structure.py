@@ -47,7 +47,9 @@ class Structure:
         for name in ("M", "D", "K"):
             value = getattr(self, name)
             if np.ndim(value) != 2 or value.shape != (n, n):
-                raise StructureError(f"{name} must be a square N x N matrix, got shape {np.shape(value)}")
+                raise StructureError(
+                    f"{name} must be a square N x N matrix, got shape {np.shape(value)}"
+                )
             if not np.all(np.isfinite(value)):
                 raise StructureError(f"{name} has non-finite entries")
         if np.ndim(self.B) != 2 or self.B.shape[0] != n:
@@ -103,7 +105,9 @@ def chain_structure(masses, springs, damping_alpha=0.0, damping_beta=0.0, dofs=N
     m = _positive_vector(masses, dofs, "mass")
     k = _positive_vector(springs, dofs, "spring stiffness")
     if damping_alpha < 0 or damping_beta < 0:
-        raise StructureError(f"damping coefficients must be >= 0, got alpha={damping_alpha}, beta={damping_beta}")
+        raise StructureError(
+            f"damping coefficients must be >= 0, got alpha={damping_alpha}, beta={damping_beta}"
+        )
     M = np.diag(m)
     K = chain_stiffness(k)
     return Structure(M=M, D=damping_alpha * M + damping_beta * K, K=K, B=np.eye(dofs))
@@ -120,7 +124,9 @@ def scatter_springs(springs, std, rng) -> np.ndarray:
     k = np.asarray(springs, dtype=float)
     drawn = k + std * rng.standard_normal(k.shape)
     if np.any(drawn <= 0):
-        raise StructureError(f"stiffness scatter std={std} drew a non-positive spring: {drawn.tolist()}")
+        raise StructureError(
+            f"stiffness scatter std={std} drew a non-positive spring: {drawn.tolist()}"
+        )
     return drawn
 
 

@@ -266,7 +266,7 @@ def point_summary(settings: dict, outcomes: list, significance: float) -> dict:
     done = [o for o in outcomes if not isinstance(o, str)]
     errors = sorted({o for o in outcomes if isinstance(o, str)})
     cases = {}
-    for case in (done[0] if done else {}):
+    for case in done[0] if done else {}:
         detected = np.array([o[case]["detected"] for o in done], bool)
         hits = detected.sum(axis=0)
         T_mean, T_std = _moments(np.array([o[case]["T"] for o in done]))

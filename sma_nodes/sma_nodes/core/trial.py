@@ -57,7 +57,9 @@ def trial_springs(config: CampaignConfig, population: str, trial: int, damage=No
     s = config.structure
     springs = np.broadcast_to(np.asarray(s.stiffness, float), (s.dofs,))
     if s.scatter == "per_trial" and s.stiffness_std > 0:
-        springs = scatter_springs(springs, s.stiffness_std, trial_streams(config.trial.seed, population, trial)["scatter"])
+        springs = scatter_springs(
+            springs, s.stiffness_std, trial_streams(config.trial.seed, population, trial)["scatter"]
+        )
     if damage is not None:
         springs = damage_springs(springs, *damage)
     return np.array(springs)
@@ -89,15 +91,24 @@ def noise_levels(config: CampaignConfig, mode: str, gain):
     structure under the excitation: in the case's own loop
     (``loop_signal``) or in open loop (``open_loop_signal``).
     """
-    nominal = sampled_structure(trial_structure(config, np.broadcast_to(config.structure.stiffness, (config.structure.dofs,))), config.dt)
+    nominal = sampled_structure(
+        trial_structure(
+            config, np.broadcast_to(config.structure.stiffness, (config.structure.dofs,))
+        ),
+        config.dt,
+    )
     if config.sensors.noise_reference == "open_loop_signal":
         mode, gain = "open_loop", None
     loop = closed_loop(nominal, gain, mode)
     rms = stationary_rms(loop.A, loop.B, nominal.C, config.trial.excitation_std)
-    return config.sensors.measurement_noise * rms, np.full(nominal.B.shape[1], config.sensors.process_noise * config.trial.excitation_std)
+    return config.sensors.measurement_noise * rms, np.full(
+        nominal.B.shape[1], config.sensors.process_noise * config.trial.excitation_std
+    )
 
 
-def make_plant(config: CampaignConfig, population: str, trial: int, measurement_std, process_std, damage=None):
+def make_plant(
+    config: CampaignConfig, population: str, trial: int, measurement_std, process_std, damage=None
+):
     """The true structure of one trial and its plant stepper, with its own noise streams.
 
     Returns
@@ -107,11 +118,19 @@ def make_plant(config: CampaignConfig, population: str, trial: int, measurement_
     """
     streams = trial_streams(config.trial.seed, population, trial)
     structure = trial_structure(config, trial_springs(config, population, trial, damage))
-    plant = PlantStepper(sampled_structure(structure, config.dt), measurement_std, process_std, streams["measurement"], streams["process"])
+    plant = PlantStepper(
+        sampled_structure(structure, config.dt),
+        measurement_std,
+        process_std,
+        streams["measurement"],
+        streams["process"],
+    )
     return structure, plant
 
 
-def make_controller(config: CampaignConfig, mode: str, gain, population: str, trial: int) -> ControllerStepper:
+def make_controller(
+    config: CampaignConfig, mode: str, gain, population: str, trial: int
+) -> ControllerStepper:
     """The controller stepper of one trial, with its own excitation stream."""
     streams = trial_streams(config.trial.seed, population, trial)
     dofs = config.structure.dofs

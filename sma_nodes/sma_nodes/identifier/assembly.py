@@ -12,7 +12,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from sma_msgs_py import labels
-from sma_msgs_py.convert import MessageError, TrialInfo, joint_count, read_force, read_matrices, read_sensor, read_trial
+from sma_msgs_py.convert import (
+    MessageError,
+    TrialInfo,
+    joint_count,
+    read_force,
+    read_matrices,
+    read_sensor,
+    read_trial,
+)
 
 from ..core.assembly import SampleOrderError, TrialAssembler
 from ..core.errors import SmaError
@@ -20,6 +28,7 @@ from ..core.structure import Structure
 from .lifecycle import TrialLifecycle
 
 __all__ = ["ReadyTrial", "TrialBook"]
+
 
 @dataclass
 class ReadyTrial:
@@ -35,7 +44,9 @@ class ReadyTrial:
 
 class _Open:
     def __init__(self, info, gain):
-        self.assembler = TrialAssembler(info.samples, {"measured": 2 * info.dofs, "excitation": info.dofs})
+        self.assembler = TrialAssembler(
+            info.samples, {"measured": 2 * info.dofs, "excitation": info.dofs}
+        )
         self.gain = gain
         self.completed_at = None
 
@@ -75,7 +86,9 @@ class TrialBook:
         if change is None:
             return []
         for other in change.superseded:
-            self._discard(other, f"superseded by trial {info.trial} before it completed (plant restarted?)")
+            self._discard(
+                other, f"superseded by trial {info.trial} before it completed (plant restarted?)"
+            )
         if info.state == "aborted":
             if info.trial in self._open:
                 self._discard(info, f"aborted by the plant: {info.note}")
@@ -83,7 +96,9 @@ class TrialBook:
         if change.unannounced:
             # its samples came, its start announcement did not: it cannot be trusted
             self._discard(info, "its start announcement was not received")
-            self.rejected("unannounced", f"trial {info.trial} ended but its start was never announced here")
+            self.rejected(
+                "unannounced", f"trial {info.trial} ended but its start was never announced here"
+            )
             return []
         if change.started:
             trial = self._open[info.trial] = _Open(info, self.gain)
@@ -134,9 +149,13 @@ class TrialBook:
         if trial is None:
             refused = self.lifecycle.hold(sample.key.trial, stream, sample)
             if refused == "closed":
-                self.rejected("late", f"sample {sample.key.encode()} came after its trial was closed")
+                self.rejected(
+                    "late", f"sample {sample.key.encode()} came after its trial was closed"
+                )
             elif refused is not None:
-                self.rejected("unknown_trial", f"sample {sample.key.encode()} belongs to no announced trial")
+                self.rejected(
+                    "unknown_trial", f"sample {sample.key.encode()} belongs to no announced trial"
+                )
             return []
         self._add(trial, stream, sample)
         return self._ready(sample.key.trial)
@@ -153,13 +172,27 @@ class TrialBook:
     def _ready(self, trial_id) -> list:
         trial = self._open.get(trial_id)
         info = self.lifecycle.open.get(trial_id)
-        if trial is None or info.state != "complete" or not trial.assembler.complete or trial_id not in self._truth:
+        if (
+            trial is None
+            or info.state != "complete"
+            or not trial.assembler.complete
+            or trial_id not in self._truth
+        ):
             return []
         del self._open[trial_id]
         self.lifecycle.close(trial_id)
         mode, gain = trial.gain
         measured = trial.assembler.array("measured")
-        return [ReadyTrial(info, trial.assembler.array("excitation"), measured[:, : info.dofs], self._truth.pop(trial_id), mode, gain)]
+        return [
+            ReadyTrial(
+                info,
+                trial.assembler.array("excitation"),
+                measured[:, : info.dofs],
+                self._truth.pop(trial_id),
+                mode,
+                gain,
+            )
+        ]
 
     def expire(self, grace_s: float) -> list:
         """Drop trials announced complete ``grace_s`` ago that still miss samples (a gap).
@@ -168,7 +201,11 @@ class TrialBook:
         """
         now, expired = time.monotonic(), []
         for trial_id, trial in list(self._open.items()):
-            if trial.completed_at is not None and now - trial.completed_at > grace_s and not trial.assembler.complete:
+            if (
+                trial.completed_at is not None
+                and now - trial.completed_at > grace_s
+                and not trial.assembler.complete
+            ):
                 missing = {k: v for k, v in trial.assembler.missing().items() if v}
                 expired.append((self.lifecycle.open[trial_id], f"gap: samples missing {missing}"))
                 self._discard(*expired[-1])

@@ -68,7 +68,9 @@ def identify_bag(path, config: CampaignConfig, rejected=None):
 
     book = TrialBook(bag.custom_data.get("rig_id", "rig"), count)
     results = []
-    for message in bag.messages(topics=[topics.TRIAL, topics.TRUTH, topics.ACTIVE_GAIN, topics.SENSORS, topics.EXCITATION]):
+    for message in bag.messages(
+        topics=[topics.TRIAL, topics.TRUTH, topics.ACTIVE_GAIN, topics.SENSORS, topics.EXCITATION]
+    ):
         msg = bag.decode(message)
         if message.topic == topics.SENSORS:
             ready = book.on_sample("measured", msg)
@@ -78,7 +80,15 @@ def identify_bag(path, config: CampaignConfig, rejected=None):
             ready = getattr(book, _FEEDS[message.topic])(msg) or []
         for trial in ready:
             trial_config = config.replace(sensors={"rate_hz": trial.info.rate_hz})
-            result = evaluate_trial(trial_config, trial.info.index, trial.excitation, trial.displacements, trial.truth, trial.mode, trial.gain)
+            result = evaluate_trial(
+                trial_config,
+                trial.info.index,
+                trial.excitation,
+                trial.displacements,
+                trial.truth,
+                trial.mode,
+                trial.gain,
+            )
             results.append((trial.info, result))
     return label, results
 
@@ -100,13 +110,23 @@ def identify_bags(paths, config: CampaignConfig = CampaignConfig()) -> dict:
     for label, entries in populations.items():
         if label != "design":
             case, _, population = label.partition("/")
-            cases.setdefault(case, {})[population or "healthy"] = population_summary([r for _, r in entries])
+            cases.setdefault(case, {})[population or "healthy"] = population_summary(
+                [r for _, r in entries]
+            )
     for result in cases.values():
-        if "healthy" in result and "damaged" in result and comparable(result["healthy"], result["damaged"]):
+        if (
+            "healthy" in result
+            and "damaged" in result
+            and comparable(result["healthy"], result["damaged"])
+        ):
             result.update(compare_populations(result["healthy"], result["damaged"]))
     design = populations.get("design")
-    designs = _designs(design, [case for case in cases if case in FEEDBACK_MODES and case != "open_loop"], config)
-    document = build_document(config, None if design is None else [r for _, r in design], designs, cases)
+    designs = _designs(
+        design, [case for case in cases if case in FEEDBACK_MODES and case != "open_loop"], config
+    )
+    document = build_document(
+        config, None if design is None else [r for _, r in design], designs, cases
+    )
     document["bags"] = [str(p) for p in bags]
     return document
 
@@ -120,7 +140,9 @@ def _designs(design, modes, config: CampaignConfig) -> dict:
     designs = {}
     for mode in modes:
         try:
-            designs[mode] = design_record(design_gain(model, 1.0 / rate_hz, mode, config.control.target_stiffness_fraction))
+            designs[mode] = design_record(
+                design_gain(model, 1.0 / rate_hz, mode, config.control.target_stiffness_fraction)
+            )
         except SmaError:
             continue
     return designs

@@ -12,7 +12,6 @@ import threading
 from pathlib import Path
 
 import numpy as np
-
 from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.serialization import deserialize_message, serialize_message
 
@@ -23,7 +22,6 @@ from ..bag import BagWriter, TopicInfo
 from .lifecycle import TrialLifecycle
 
 __all__ = ["bag_name", "TrialRecorder"]
-
 
 
 def bag_name(campaign: str, label: str) -> str:
@@ -59,13 +57,18 @@ class TrialRecorder:
         self._lock = threading.Lock()  # the identification worker records its results too
         self.late = 0
         self.recorded = 0
-        self._topics = [TopicInfo(name, TOPIC_TYPE, topics.RECORDED_QOS[name]) for name, TOPIC_TYPE in topics.TOPIC_TYPES.items()]
+        self._topics = [
+            TopicInfo(name, TOPIC_TYPE, topics.RECORDED_QOS[name])
+            for name, TOPIC_TYPE in topics.TOPIC_TYPES.items()
+        ]
 
     def _writer(self, label):
         if label not in self._writers:
             path = self.directory / bag_name(self.campaign, label)
             custom = {"campaign": self.campaign, "population": label, "rig_id": self.rig_id}
-            self._writers[label] = BagWriter(path, topics=self._topics, custom_data=custom, append=True)
+            self._writers[label] = BagWriter(
+                path, topics=self._topics, custom_data=custom, append=True
+            )
             self._logger.info(f"recording population {label!r} into {path}")
         return self._writers[label]
 
@@ -85,7 +88,11 @@ class TrialRecorder:
                 self._on_announcement(deserialize_message(msg, DiagnosticArray) if taken else msg)
             if self._current is None or (key is not None and key[0] != self._current[0]):
                 # a sample whose trial's start announcement is still on its way waits for it
-                if key is not None and self.lifecycle.hold(key[0], topic, (topic, data, log_ns, taken, key)) == "closed":
+                if (
+                    key is not None
+                    and self.lifecycle.hold(key[0], topic, (topic, data, log_ns, taken, key))
+                    == "closed"
+                ):
                     self.late += 1
                 return
             self._write(topic, data, log_ns, taken, key)
@@ -111,13 +118,21 @@ class TrialRecorder:
             if self._current is not None:
                 self._end(self._current[0])
             writer = self._writer(info.label)
-            writer.start_trial(info.trial, population=info.label, index=info.index, samples=info.samples, seed=info.seed)
+            writer.start_trial(
+                info.trial,
+                population=info.label,
+                index=info.index,
+                samples=info.samples,
+                seed=info.seed,
+            )
             self._current = (info.trial, info.label)
             # latched state (the gains) as it stands at the trial's start, so each file is self-contained
             for topic, (data, taken) in self._latched.items():
                 writer.write(topic, data, self._announced_ns, exact_length=taken)
             self._samples, self._finish_when_commands = info.samples, False
-            self._received = {topic: np.zeros(info.samples, dtype=bool) for topic in topics.SAMPLE_TOPICS}
+            self._received = {
+                topic: np.zeros(info.samples, dtype=bool) for topic in topics.SAMPLE_TOPICS
+            }
             self._distinct = dict.fromkeys(topics.SAMPLE_TOPICS, 0)
             for _, message in change.early:
                 self._write(*message)
@@ -128,7 +143,9 @@ class TrialRecorder:
         announced = self.lifecycle.open.get(trial_id)
         state = announced.state if announced is not None else "aborted"
         if status is None:
-            missing = {topic: self._samples - n for topic, n in self._distinct.items() if n < self._samples}
+            missing = {
+                topic: self._samples - n for topic, n in self._distinct.items() if n < self._samples
+            }
             status = "aborted" if state != "complete" else "invalid" if missing else "ok"
             if status == "invalid":
                 info["reason"] = f"closed with samples missing {missing}"

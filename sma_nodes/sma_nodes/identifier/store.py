@@ -75,7 +75,10 @@ class ResultStore:
         return self.directory / label.replace("/", "_") / f"trial_{index:04d}.json"
 
     def save_trial(self, info: TrialInfo, result: TrialResult) -> None:
-        self._save(self._trial_path(info.label, info.index), {"info": dataclasses.asdict(info), "result": result.to_dict()})
+        self._save(
+            self._trial_path(info.label, info.index),
+            {"info": dataclasses.asdict(info), "result": result.to_dict()},
+        )
 
     def load_trials(self) -> dict:
         """``label -> [(TrialInfo, TrialResult)]`` in index order."""
@@ -84,8 +87,16 @@ class ResultStore:
             document = json.loads(path.read_text())
             info = TrialInfo(**document["info"])
             r = document["result"]
-            result = TrialResult(r["trial"], r["quality"], r["note"], _array(r["M"]), _array(r["D"]), _array(r["K"]), _array(r["K_true"]),
-                                 K_diag_by_cbsi=r.get("K_diag_by_cbsi"))
+            result = TrialResult(
+                r["trial"],
+                r["quality"],
+                r["note"],
+                _array(r["M"]),
+                _array(r["D"]),
+                _array(r["K"]),
+                _array(r["K_true"]),
+                K_diag_by_cbsi=r.get("K_diag_by_cbsi"),
+            )
             populations.setdefault(info.label, []).append((info, result))
         return populations
 
@@ -95,7 +106,12 @@ class ResultStore:
 
     def save_invalid(self, info: TrialInfo, reason: str) -> None:
         """Mark a trial that will never be identified (aborted, or with a gap), for the driver to retry."""
-        self._save(self.directory / info.label.replace("/", "_") / f"invalid_{info.index:04d}_{info.trial}.json", {"info": dataclasses.asdict(info), "reason": reason})
+        self._save(
+            self.directory
+            / info.label.replace("/", "_")
+            / f"invalid_{info.index:04d}_{info.trial}.json",
+            {"info": dataclasses.asdict(info), "reason": reason},
+        )
 
     def invalid(self, label: str, index: int, trial: int):
         """The reason a trial of ``label`` was discarded, or None."""
@@ -103,7 +119,10 @@ class ResultStore:
         return json.loads(path.read_text())["reason"] if path.is_file() else None
 
     def save_design(self, mode: str, design, trials: int) -> None:
-        self._save(self.directory / f"design_{mode}.json", {"mode": mode, "trials": trials, **design_record(design)})
+        self._save(
+            self.directory / f"design_{mode}.json",
+            {"mode": mode, "trials": trials, **design_record(design)},
+        )
 
     def load_design(self, mode: str):
         path = self.directory / f"design_{mode}.json"

@@ -12,8 +12,8 @@ import sys
 from pathlib import Path
 
 import rclpy
-from rclpy.node import Node
 from rcl_interfaces.msg import ParameterDescriptor
+from rclpy.node import Node
 
 from ..core.errors import SmaError
 from .common import create_node, init_rclpy
@@ -27,13 +27,21 @@ class CampaignParameters(Node):
 
     def __init__(self, **kwargs):
         super().__init__("campaign", **kwargs)
-        self.settings = ConfigParameters(self, ("structure", "sensors", "trial", "damage", "control", "identification"))
+        self.settings = ConfigParameters(
+            self, ("structure", "sensors", "trial", "damage", "control", "identification")
+        )
         for name, default, doc in (
             ("out", "out/campaign", "campaign directory: bags, trials, results.json, report"),
-            ("start_nodes", True, "start plant_simulator, sma_controller and identifier as processes; false: attach to running ones"),
+            (
+                "start_nodes",
+                True,
+                "start plant_simulator, sma_controller and identifier as processes; false: attach to running ones",
+            ),
             ("wait_s", 30.0, "attached: how long to wait for a missing or lost node"),
         ):
-            self.declare_parameter(name, default, ParameterDescriptor(description=doc, read_only=True))
+            self.declare_parameter(
+                name, default, ParameterDescriptor(description=doc, read_only=True)
+            )
 
 
 def main(args=None) -> int:
@@ -53,7 +61,11 @@ def main(args=None) -> int:
     finally:
         rclpy.try_shutdown()
     # a ROS node exits 0 on Ctrl-C, as every other rig node does; sma-rig keeps the shell's 130
-    return guarded(lambda: run_and_report(config, out, graph=True, start_nodes=start_nodes, wait_s=wait_s), prog="campaign", interrupted=0)
+    return guarded(
+        lambda: run_and_report(config, out, graph=True, start_nodes=start_nodes, wait_s=wait_s),
+        prog="campaign",
+        interrupted=0,
+    )
 
 
 if __name__ == "__main__":

@@ -8,14 +8,23 @@ import threading
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.clock import Clock, ClockType
 from rclpy._rclpy_pybind11 import RCLError
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
 from ..core.errors import SmaError
 
-__all__ = ["Rejections", "Diagnostics", "steady_timer", "StopSignals", "init_rclpy", "create_node", "security_requested", "run_node"]
+__all__ = [
+    "Rejections",
+    "Diagnostics",
+    "steady_timer",
+    "StopSignals",
+    "init_rclpy",
+    "create_node",
+    "security_requested",
+    "run_node",
+]
 
 
 class Rejections:
@@ -67,11 +76,19 @@ class Diagnostics:
         # subscriptions no publisher is matched with yet (the node is still being discovered)
         values["unmatched_inputs"] = sum(s.get_publisher_count() == 0 for s in self._inputs)
         level = DiagnosticStatus.WARN if any(values.values()) else DiagnosticStatus.OK
-        status = DiagnosticStatus(level=level, name=f"rig/{self._node.get_name()}", message=f"{sum(values.values())} fault(s) counted")
+        status = DiagnosticStatus(
+            level=level,
+            name=f"rig/{self._node.get_name()}",
+            message=f"{sum(values.values())} fault(s) counted",
+        )
         # readers matched at this node's writers: what a driver must wait for before publishing matters
-        readers = {f"readers_{name}": p.get_subscription_count() for name, p in self._outputs.items()}
+        readers = {
+            f"readers_{name}": p.get_subscription_count() for name, p in self._outputs.items()
+        }
         state = {k: int(v) for k, v in self._state().items()}
-        status.values = [KeyValue(key=k, value=str(v)) for k, v in sorted({**values, **readers, **state}.items())]
+        status.values = [
+            KeyValue(key=k, value=str(v)) for k, v in sorted({**values, **readers, **state}.items())
+        ]
         status.hardware_id = self._instance
         self._publisher.publish(DiagnosticArray(status=[status]))
 
@@ -132,7 +149,12 @@ def init_rclpy(args=None, context=None, domain_id=None) -> None:
     if security_requested():
         os.environ["ROS_SECURITY_STRATEGY"] = "Enforce"
     try:
-        rclpy.init(args=args, context=context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+        rclpy.init(
+            args=args,
+            context=context,
+            domain_id=domain_id,
+            signal_handler_options=SignalHandlerOptions.NO,
+        )
     except RCLError as exc:
         if security_requested():
             raise SmaError(f"{SECURITY_UNAVAILABLE} ({exc})") from None
@@ -164,7 +186,11 @@ def run_node(node_class, args=None) -> int:
             executor = getattr(node_class, "executor_class", SingleThreadedExecutor)()
             executor.add_node(node)
             done = getattr(node, "done", None)
-            while rclpy.ok() and not signals.stopped.is_set() and not (done is not None and done.is_set()):
+            while (
+                rclpy.ok()
+                and not signals.stopped.is_set()
+                and not (done is not None and done.is_set())
+            ):
                 executor.spin_once(timeout_sec=0.1)
         except ExternalShutdownException:
             pass

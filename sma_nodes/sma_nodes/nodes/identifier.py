@@ -18,25 +18,36 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
-from rcl_interfaces.msg import ParameterDescriptor
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
 
 from sma_msgs_py import labels, topics
-from sma_msgs_py.convert import ElementReport, damage_report_message, matrices_message, record_message
+from sma_msgs_py.convert import (
+    ElementReport,
+    damage_report_message,
+    matrices_message,
+    record_message,
+)
 
-from ..core.results import average_model, comparable, compare_populations, evaluate_trial, population_summary
 from ..core.design import design_gain
 from ..core.errors import SmaError
+from ..core.results import (
+    average_model,
+    comparable,
+    compare_populations,
+    evaluate_trial,
+    population_summary,
+)
+from ..identifier.assembly import TrialBook
 from ..identifier.recorder import TrialRecorder
 from ..identifier.store import ResultStore
-from ..identifier.assembly import TrialBook
 from .common import Diagnostics, Rejections, run_node, steady_timer
 from .parameters import ConfigParameters
 
@@ -54,28 +65,66 @@ class Identifier(Node):
         self.settings = ConfigParameters(self, ("identification", "control"))
         own = {
             "rig_id": ("rig", "rig identity; samples of another rig are refused"),
-            "reference_population": ("open_loop/healthy", "label of the healthy population of the damage test"),
-            "present_population": ("open_loop/damaged", "label of the present population of the damage test"),
-            "design_population": ("design", "label of the healthy open-loop trials the gain is designed from"),
-            "design_mode": ("full_state", "gain the design service computes: full_state or position"),
+            "reference_population": (
+                "open_loop/healthy",
+                "label of the healthy population of the damage test",
+            ),
+            "present_population": (
+                "open_loop/damaged",
+                "label of the present population of the damage test",
+            ),
+            "design_population": (
+                "design",
+                "label of the healthy open-loop trials the gain is designed from",
+            ),
+            "design_mode": (
+                "full_state",
+                "gain the design service computes: full_state or position",
+            ),
             "significance": (0.01, "p below which an element is reported as changed"),
-            "record_dir": ("", "directory of the bags to record (one per population); empty: no recording"),
+            "record_dir": (
+                "",
+                "directory of the bags to record (one per population); empty: no recording",
+            ),
             "campaign": ("campaign", "campaign name, the first part of every bag's name"),
-            "results_dir": ("", "directory of per-trial results, reloaded at start-up; empty: memory only"),
-            "gap_grace_s": (2.0, "wall time after a trial's completion before missing samples count as a gap"),
-            "sample_reliability": ("reliable", "QoS reliability of the sample subscriptions: reliable, or best_effort on a lossy link"),
+            "results_dir": (
+                "",
+                "directory of per-trial results, reloaded at start-up; empty: memory only",
+            ),
+            "gap_grace_s": (
+                2.0,
+                "wall time after a trial's completion before missing samples count as a gap",
+            ),
+            "sample_reliability": (
+                "reliable",
+                "QoS reliability of the sample subscriptions: reliable, or best_effort on a lossy link",
+            ),
         }
         for name, (default, doc) in own.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=doc, read_only=name in ("rig_id", "sample_reliability")))
+            self.declare_parameter(
+                name,
+                default,
+                ParameterDescriptor(
+                    description=doc, read_only=name in ("rig_id", "sample_reliability")
+                ),
+            )
         self.rig_id = self.get_parameter("rig_id").value
         reliability = self.get_parameter("sample_reliability").value
         if reliability not in topics.SAMPLE_QOS:
-            raise SmaError(f"sample_reliability must be one of {', '.join(topics.SAMPLE_QOS)}, got {reliability!r}")
+            raise SmaError(
+                f"sample_reliability must be one of {', '.join(topics.SAMPLE_QOS)}, got {reliability!r}"
+            )
         sample_qos = topics.SAMPLE_QOS[reliability]
 
-        self._identified_pub = self.create_publisher(Float64MultiArray, topics.IDENTIFIED, topics.REPORT_QOS)
-        self._report_pub = self.create_publisher(DiagnosticArray, topics.DAMAGE_REPORT, topics.REPORT_QOS)
-        self._designed_pub = self.create_publisher(Float64MultiArray, topics.DESIGNED_GAIN, topics.LATCHED_QOS)
+        self._identified_pub = self.create_publisher(
+            Float64MultiArray, topics.IDENTIFIED, topics.REPORT_QOS
+        )
+        self._report_pub = self.create_publisher(
+            DiagnosticArray, topics.DAMAGE_REPORT, topics.REPORT_QOS
+        )
+        self._designed_pub = self.create_publisher(
+            Float64MultiArray, topics.DESIGNED_GAIN, topics.LATCHED_QOS
+        )
         subscriptions = (
             (DiagnosticArray, topics.TRIAL, self._on_trial, topics.EVENT_QOS),
             (JointState, topics.SENSORS, lambda m: self._on_sample("measured", m), sample_qos),
@@ -84,17 +133,46 @@ class Identifier(Node):
             (Float64MultiArray, topics.ACTIVE_GAIN, self._on_active_gain, topics.LATCHED_QOS),
         )
         record_dir = self.get_parameter("record_dir").value
-        self.recorder = TrialRecorder(record_dir, self.get_parameter("campaign").value, self.rig_id, self.get_logger()) if record_dir else None
+        self.recorder = (
+            TrialRecorder(
+                record_dir, self.get_parameter("campaign").value, self.rig_id, self.get_logger()
+            )
+            if record_dir
+            else None
+        )
         if self.recorder is None:
             # samples taken serialized: the trial book reads their bytes, no message objects per sample
-            inputs = [self.create_subscription(msg_type, topic, callback, qos, raw=topic in topics.SAMPLE_TOPICS) for msg_type, topic, callback, qos in subscriptions]
+            inputs = [
+                self.create_subscription(
+                    msg_type, topic, callback, qos, raw=topic in topics.SAMPLE_TOPICS
+                )
+                for msg_type, topic, callback, qos in subscriptions
+            ]
         else:
             # taken serialized: recorded as DDS delivered them, decoded once for the trial book
-            inputs = [self.create_subscription(msg_type, topic, self._recording(msg_type, topic, callback), qos, raw=True) for msg_type, topic, callback, qos in subscriptions]
+            inputs = [
+                self.create_subscription(
+                    msg_type, topic, self._recording(msg_type, topic, callback), qos, raw=True
+                )
+                for msg_type, topic, callback, qos in subscriptions
+            ]
             # recorded, never decoded; inputs too, so the heartbeat says when they are matched
-            for msg_type, topic, qos in ((JointState, topics.ACTUATOR, sample_qos), (Clock, topics.CLOCK, topics.CLOCK_QOS), (Float64MultiArray, topics.DESIGNED_GAIN, topics.LATCHED_QOS)):
-                inputs.append(self.create_subscription(msg_type, topic, self._recording(msg_type, topic, None), qos, raw=True))
-        self.create_service(Trigger, topics.DESIGN_GAIN, self._on_design_gain, callback_group=MutuallyExclusiveCallbackGroup())
+            for msg_type, topic, qos in (
+                (JointState, topics.ACTUATOR, sample_qos),
+                (Clock, topics.CLOCK, topics.CLOCK_QOS),
+                (Float64MultiArray, topics.DESIGNED_GAIN, topics.LATCHED_QOS),
+            ):
+                inputs.append(
+                    self.create_subscription(
+                        msg_type, topic, self._recording(msg_type, topic, None), qos, raw=True
+                    )
+                )
+        self.create_service(
+            Trigger,
+            topics.DESIGN_GAIN,
+            self._on_design_gain,
+            callback_group=MutuallyExclusiveCallbackGroup(),
+        )
 
         self.rejected = Rejections(self.get_logger(), "samples")
         self.book = TrialBook(self.rig_id, self.rejected)
@@ -104,17 +182,31 @@ class Identifier(Node):
         self._records_pub = self.create_publisher(String, topics.RESULT_RECORDS, topics.RECORDS_QOS)
         self._records_published = 0
         self._records_lock = threading.Lock()
-        self.store = ResultStore(results_dir, on_record=self._publish_record) if results_dir else None
+        self.store = (
+            ResultStore(results_dir, on_record=self._publish_record) if results_dir else None
+        )
         for name, document in self.store.records() if self.store is not None else ():
-            self._publish_record(name, document)  # a driver that mirrors them gets the reloaded ones too
+            self._publish_record(
+                name, document
+            )  # a driver that mirrors them gets the reloaded ones too
         # label -> list of (TrialInfo, TrialResult); what an earlier run of this node identified counts too
         self.populations = self.store.load_trials() if self.store is not None else {}
         if self.populations:
-            self.get_logger().info(f"reloaded {sum(map(len, self.populations.values()))} identified trials from {results_dir}")
+            self.get_logger().info(
+                f"reloaded {sum(map(len, self.populations.values()))} identified trials from {results_dir}"
+            )
         self._worker = ThreadPoolExecutor(max_workers=1, thread_name_prefix="identify")
         self.pending = []  # futures of identifications in progress
         self.design = None
-        self.diagnostics = Diagnostics(self, lambda: {**{f"rejected_{k}": v for k, v in self.rejected.counts.items()}, "discarded_trials": len(self.book.discarded)}, inputs, state=lambda: {"records": self._records_published})
+        self.diagnostics = Diagnostics(
+            self,
+            lambda: {
+                **{f"rejected_{k}": v for k, v in self.rejected.counts.items()},
+                "discarded_trials": len(self.book.discarded),
+            },
+            inputs,
+            state=lambda: {"records": self._records_published},
+        )
         steady_timer(self, 0.5, self._expire_gaps)
 
     def _publish_record(self, name, document):
@@ -127,9 +219,13 @@ class Identifier(Node):
         keyed = topic in topics.SAMPLE_TOPICS
 
         def receive(data):
-            self.recorder.record(topic, data, time.time_ns(), labels.key_of_cdr(data) if keyed else None)
+            self.recorder.record(
+                topic, data, time.time_ns(), labels.key_of_cdr(data) if keyed else None
+            )
             if callback is not None:
-                callback(data if keyed else deserialize_message(data, msg_type))  # the trial book reads sample bytes
+                callback(
+                    data if keyed else deserialize_message(data, msg_type)
+                )  # the trial book reads sample bytes
 
         return receive
 
@@ -155,7 +251,9 @@ class Identifier(Node):
         while len(self.book.discarded) > self._discarded_reported:
             info, reason = self.book.discarded[self._discarded_reported]
             self._discarded_reported += 1
-            self.get_logger().warning(f"trial {info.trial} ({info.label}/{info.index}) will not be identified: {reason}")
+            self.get_logger().warning(
+                f"trial {info.trial} ({info.label}/{info.index}) will not be identified: {reason}"
+            )
             if self.recorder is not None:
                 self.recorder.discard_trial(info.trial, reason)
             if self.store is not None:
@@ -165,7 +263,15 @@ class Identifier(Node):
     def _submit(self, ready):
         for trial in ready:
             config = self.settings.config.replace(sensors={"rate_hz": trial.info.rate_hz})
-            args = (config, trial.info.index, trial.excitation, trial.displacements, trial.truth, trial.mode, trial.gain)
+            args = (
+                config,
+                trial.info.index,
+                trial.excitation,
+                trial.displacements,
+                trial.truth,
+                trial.mode,
+                trial.gain,
+            )
             future = self._worker.submit(evaluate_trial, *args)
             future.add_done_callback(lambda f, info=trial.info: self._on_identified(info, f))
             self.pending.append(future)
@@ -182,9 +288,14 @@ class Identifier(Node):
             entries = self.populations.setdefault(info.label, [])
             entries[:] = [e for e in entries if e[0].index != info.index] + [(info, result)]
         if result.ok:
-            message = matrices_message(labels.identified_label(info.trial, info.label), {"M": result.M, "D": result.D, "K": result.K})
+            message = matrices_message(
+                labels.identified_label(info.trial, info.label),
+                {"M": result.M, "D": result.D, "K": result.K},
+            )
             self._publish(self._identified_pub, topics.IDENTIFIED, message)
-        text = f"trial {info.trial} ({info.label}) identified: quality {result.quality}" + (f" ({result.note})" if result.note else "")
+        text = f"trial {info.trial} ({info.label}) identified: quality {result.quality}" + (
+            f" ({result.note})" if result.note else ""
+        )
         # rclpy refuses two severities from one call site
         if result.ok:
             self.get_logger().info(text)
@@ -194,7 +305,9 @@ class Identifier(Node):
         if self.recorder is not None:
             self.recorder.finish_trial(info.trial)
         if self.store is not None:
-            self.store.save_trial(info, result)  # last: a stored result means the bag file is closed too
+            self.store.save_trial(
+                info, result
+            )  # last: a stored result means the bag file is closed too
 
     def summary(self, label) -> dict:
         """The population's ``results.json`` summary (identified and true K diagonals, fallbacks)."""
@@ -203,7 +316,10 @@ class Identifier(Node):
         return population_summary(results)
 
     def _publish_report(self):
-        reference, present = self.get_parameter("reference_population").value, self.get_parameter("present_population").value
+        reference, present = (
+            self.get_parameter("reference_population").value,
+            self.get_parameter("present_population").value,
+        )
         healthy, damaged = self.summary(reference), self.summary(present)
         if not comparable(healthy, damaged):
             return
@@ -229,16 +345,28 @@ class Identifier(Node):
                     verdict="changed" if p is not None and p < alpha else "unchanged",
                 )
             )
-        self._publish(self._report_pub, topics.DAMAGE_REPORT, damage_report_message(self.get_clock().now().nanoseconds, elements, f"{reference} vs {present}"))
+        self._publish(
+            self._report_pub,
+            topics.DAMAGE_REPORT,
+            damage_report_message(
+                self.get_clock().now().nanoseconds, elements, f"{reference} vs {present}"
+            ),
+        )
 
     # --- design -----------------------------------------------------------------
     def _on_design_gain(self, request, response):
-        label, mode = self.get_parameter("design_population").value, self.get_parameter("design_mode").value
+        label, mode = (
+            self.get_parameter("design_population").value,
+            self.get_parameter("design_mode").value,
+        )
         with self._lock:
             entries = [(i, r) for i, r in self.populations.get(label, []) if r.ok]
         model = average_model([r for _, r in entries])
         if model is None:
-            response.success, response.message = False, f"population {label!r} has no identified trial to design from"
+            response.success, response.message = (
+                False,
+                f"population {label!r} has no identified trial to design from",
+            )
             return response
         first = min(entries, key=lambda e: e[0].index)[0]
         fraction = self.settings.config.control.target_stiffness_fraction
@@ -250,7 +378,11 @@ class Identifier(Node):
         self.design = design
         if self.store is not None:
             self.store.save_design(mode, design, len(entries))
-        self._publish(self._designed_pub, topics.DESIGNED_GAIN, matrices_message(labels.gain_label(mode), {"F": design.gain}))
+        self._publish(
+            self._designed_pub,
+            topics.DESIGNED_GAIN,
+            matrices_message(labels.gain_label(mode), {"F": design.gain}),
+        )
         response.success = True
         response.message = f"{mode} gain from {len(entries)} trials: stiffness error {design.stiffness_error():.2e}, spectral radius {design.spectral_radius:.4f}"
         self.get_logger().info(response.message)

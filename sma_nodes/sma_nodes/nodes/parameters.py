@@ -8,10 +8,14 @@ with the schema's reason and the old value stays.
 """
 
 import dataclasses
-
 import math
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 
 from ..core.config import CampaignConfig, config_from_dict
 from ..core.errors import ConfigError
@@ -36,10 +40,22 @@ def _descriptor(field, read_only: bool, default) -> ParameterDescriptor:
         descriptor.dynamic_typing = not isinstance(default, str)
     elif field.metadata["check"].integer:
         low, high = bounds
-        descriptor.integer_range = [IntegerRange(from_value=-_INT_LIMIT if low is None else low, to_value=_INT_LIMIT if high is None else high, step=0)]
+        descriptor.integer_range = [
+            IntegerRange(
+                from_value=-_INT_LIMIT if low is None else low,
+                to_value=_INT_LIMIT if high is None else high,
+                step=0,
+            )
+        ]
     else:
         low, high = bounds
-        descriptor.floating_point_range = [FloatingPointRange(from_value=-math.inf if low is None else float(low), to_value=math.inf if high is None else float(high), step=0.0)]
+        descriptor.floating_point_range = [
+            FloatingPointRange(
+                from_value=-math.inf if low is None else float(low),
+                to_value=math.inf if high is None else float(high),
+                step=0.0,
+            )
+        ]
     return descriptor
 
 
@@ -73,7 +89,9 @@ class ConfigParameters:
         for section in sections:
             for f in dataclasses.fields(getattr(template, section)):
                 name = f"{section}.{f.name}"
-                default = _ros_default(defaults.get(name, getattr(getattr(template, section), f.name)))
+                default = _ros_default(
+                    defaults.get(name, getattr(getattr(template, section), f.name))
+                )
                 node.declare_parameter(name, default, _descriptor(f, name in read_only, default))
                 self.names.append(name)
         self._build({})  # a bad params file fails at start-up with the schema's reason

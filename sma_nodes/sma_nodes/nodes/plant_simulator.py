@@ -19,13 +19,13 @@ import sys
 import time
 
 import numpy as np
-from rclpy.parameter import Parameter
+from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from diagnostic_msgs.msg import DiagnosticArray
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
@@ -40,8 +40,8 @@ from sma_msgs_py.convert import (
     trial_message,
 )
 
-from ..core.trial import POPULATIONS, make_plant, noise_levels
 from ..core.errors import SmaError
+from ..core.trial import POPULATIONS, make_plant, noise_levels
 from .common import Diagnostics, Rejections, run_node, steady_timer
 from .parameters import ConfigParameters
 
@@ -67,18 +67,41 @@ class PlantSimulator(Node):
         own = {
             "mode": ("lockstep", "lockstep (step on each command) or realtime (wall-clock rate)"),
             "rig_id": ("rig", "rig identity; commands from another rig are refused"),
-            "population": ("healthy", f"random-stream key of the next trial: {', '.join(POPULATIONS)}"),
-            "trial_index": (0, "trial number within the population (random-stream key); advances after each trial"),
+            "population": (
+                "healthy",
+                f"random-stream key of the next trial: {', '.join(POPULATIONS)}",
+            ),
+            "trial_index": (
+                0,
+                "trial number within the population (random-stream key); advances after each trial",
+            ),
             "label": ("open_loop/healthy", "population the identifier files the next trial under"),
-            "measurement_noise_std": ([0.0], "absolute sensor noise std per channel [z; z']; [0.0]: from sensors.*"),
-            "process_noise_std": ([0.0], "absolute force noise std per actuator; [0.0]: from sensors.*"),
+            "measurement_noise_std": (
+                [0.0],
+                "absolute sensor noise std per channel [z; z']; [0.0]: from sensors.*",
+            ),
+            "process_noise_std": (
+                [0.0],
+                "absolute force noise std per actuator; [0.0]: from sensors.*",
+            ),
             "max_displacement": (100.0, "interlock: largest |z| in m before the trial is stopped"),
-            "max_force": (1000.0, "interlock: largest commanded |u| in N before the trial is stopped"),
-            "command_timeout_s": (5.0, "wall time without commands (lockstep) or of missed deadlines in a row (realtime) before the trial is aborted"),
-            "clock_every": (50, "samples between /clock messages (1: every sample); sample stamps are exact regardless"),
+            "max_force": (
+                1000.0,
+                "interlock: largest commanded |u| in N before the trial is stopped",
+            ),
+            "command_timeout_s": (
+                5.0,
+                "wall time without commands (lockstep) or of missed deadlines in a row (realtime) before the trial is aborted",
+            ),
+            "clock_every": (
+                50,
+                "samples between /clock messages (1: every sample); sample stamps are exact regardless",
+            ),
         }
         for name, (default, doc) in own.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=doc, read_only=name == "rig_id"))
+            self.declare_parameter(
+                name, default, ParameterDescriptor(description=doc, read_only=name == "rig_id")
+            )
         self.add_on_set_parameters_callback(self._validate_own)
         self.rig_id = self.get_parameter("rig_id").value
 
@@ -87,7 +110,9 @@ class PlantSimulator(Node):
         self._trial_pub = self.create_publisher(DiagnosticArray, topics.TRIAL, topics.EVENT_QOS)
         self._truth_pub = self.create_publisher(Float64MultiArray, topics.TRUTH, topics.EVENT_QOS)
         # taken serialized and read by the sample codec: no message object per command
-        commands = self.create_subscription(JointState, topics.ACTUATOR, self._on_command, topics.STREAM_QOS, raw=True)
+        commands = self.create_subscription(
+            JointState, topics.ACTUATOR, self._on_command, topics.STREAM_QOS, raw=True
+        )
         self.create_service(Trigger, topics.NEW_TRIAL, self._on_new_trial)
 
         self.now_ns = 0  # sim time, continuous across trials
@@ -104,21 +129,42 @@ class PlantSimulator(Node):
         steady_timer(self, 0.2, self._watchdog)
         self.missed_deadlines = 0
         self._missed_in_a_row = 0
-        self.diagnostics = Diagnostics(self, lambda: {**{f"rejected_{k}": v for k, v in self.rejected.counts.items()}, "interlock_trips": self.trips, "missed_deadlines": self.missed_deadlines}, [commands], {"sensors": self._sensor_pub, "trial": self._trial_pub})
+        self.diagnostics = Diagnostics(
+            self,
+            lambda: {
+                **{f"rejected_{k}": v for k, v in self.rejected.counts.items()},
+                "interlock_trips": self.trips,
+                "missed_deadlines": self.missed_deadlines,
+            },
+            [commands],
+            {"sensors": self._sensor_pub, "trial": self._trial_pub},
+        )
 
     # --- parameters -------------------------------------------------------
     def _validate_own(self, parameters) -> SetParametersResult:
         for p in parameters:
             if p.name == "mode" and p.value not in MODES:
-                return SetParametersResult(successful=False, reason=f"mode must be one of {', '.join(MODES)}, got {p.value!r}")
+                return SetParametersResult(
+                    successful=False,
+                    reason=f"mode must be one of {', '.join(MODES)}, got {p.value!r}",
+                )
             if p.name == "population" and p.value not in POPULATIONS:
-                return SetParametersResult(successful=False, reason=f"population must be one of {', '.join(POPULATIONS)}, got {p.value!r}")
+                return SetParametersResult(
+                    successful=False,
+                    reason=f"population must be one of {', '.join(POPULATIONS)}, got {p.value!r}",
+                )
             if p.name == "trial_index" and not (isinstance(p.value, int) and p.value >= 0):
-                return SetParametersResult(successful=False, reason=f"trial_index must be an integer >= 0, got {p.value!r}")
+                return SetParametersResult(
+                    successful=False, reason=f"trial_index must be an integer >= 0, got {p.value!r}"
+                )
             if p.name == "clock_every" and not (isinstance(p.value, int) and p.value >= 1):
-                return SetParametersResult(successful=False, reason=f"clock_every must be an integer >= 1, got {p.value!r}")
+                return SetParametersResult(
+                    successful=False, reason=f"clock_every must be an integer >= 1, got {p.value!r}"
+                )
             if p.name in ("max_displacement", "max_force", "command_timeout_s") and not p.value > 0:
-                return SetParametersResult(successful=False, reason=f"{p.name} must be positive, got {p.value!r}")
+                return SetParametersResult(
+                    successful=False, reason=f"{p.name} must be positive, got {p.value!r}"
+                )
         return SetParametersResult(successful=True)
 
     def _noise(self, config):
@@ -138,9 +184,13 @@ class PlantSimulator(Node):
         config = self.settings.config
         population = self.get_parameter("population").value
         index = self.get_parameter("trial_index").value
-        damage = (config.damage.spring, config.damage.fraction) if config.damage.fraction > 0 else None
+        damage = (
+            (config.damage.spring, config.damage.fraction) if config.damage.fraction > 0 else None
+        )
         try:
-            truth, self.plant = make_plant(config, population, index, *self._noise(config), damage=damage)
+            truth, self.plant = make_plant(
+                config, population, index, *self._noise(config), damage=damage
+            )
         except SmaError as exc:
             response.success, response.message = False, str(exc)
             return response
@@ -160,10 +210,17 @@ class PlantSimulator(Node):
             start_ns=self.now_ns,
         )
         self._held = np.zeros(self.plant.inputs)
-        self._sensor_codec, self._force_codec = SampleCodec(self.info.dofs, "sensor"), SampleCodec(self.info.dofs, "force")
+        self._sensor_codec, self._force_codec = (
+            SampleCodec(self.info.dofs, "sensor"),
+            SampleCodec(self.info.dofs, "force"),
+        )
         self._clock_every = self.get_parameter("clock_every").value
         self._trial_pub.publish(trial_message(self.info, self.now_ns))
-        self._truth_pub.publish(matrices_message(labels.truth_label(self.trial_id), {"M": truth.M, "D": truth.D, "K": truth.K}))
+        self._truth_pub.publish(
+            matrices_message(
+                labels.truth_label(self.trial_id), {"M": truth.M, "D": truth.D, "K": truth.K}
+            )
+        )
         self.set_parameters([Parameter("trial_index", value=index + 1)])
         self.get_logger().info(
             f"trial {self.trial_id} ({population}/{index}, label {self.info.label}) started: "
@@ -185,7 +242,9 @@ class PlantSimulator(Node):
     def _advance(self, force):
         limit = self.get_parameter("max_force").value
         if not np.all(np.abs(force) <= limit):
-            return self._trip(f"interlock: commanded force {np.abs(force).max():.4g} N exceeds {limit} N")
+            return self._trip(
+                f"interlock: commanded force {np.abs(force).max():.4g} N exceeds {limit} N"
+            )
         self.plant.step(force)
         self.now_ns += self.dt_ns
         z = self.plant.state[: self.info.dofs]
@@ -208,7 +267,9 @@ class PlantSimulator(Node):
         running = self.info is not None and self.info.state == "running" and self._timer is None
         timeout = self.get_parameter("command_timeout_s").value
         if running and time.monotonic() - self._last_sample_wall > timeout:
-            self._trip(f"no command for sample {self.plant.sample} within {timeout} s (controller lost?)")
+            self._trip(
+                f"no command for sample {self.plant.sample} within {timeout} s (controller lost?)"
+            )
 
     def _finish(self, state, note=""):
         if self._timer is not None:
@@ -216,7 +277,9 @@ class PlantSimulator(Node):
             self._timer = None
         self.info = dataclasses.replace(self.info, state=state, note=note)
         self._trial_pub.publish(trial_message(self.info, self.now_ns))
-        text = f"trial {self.trial_id} {state} at sample {self.plant.sample}" + (f": {note}" if note else "")
+        text = f"trial {self.trial_id} {state} at sample {self.plant.sample}" + (
+            f": {note}" if note else ""
+        )
         # rclpy refuses two severities from one call site
         if state == "complete":
             self.get_logger().info(text)
@@ -233,9 +296,14 @@ class PlantSimulator(Node):
             return self.rejected(exc.kind, str(exc))
         key = sample.key
         if key.rig != self.rig_id:
-            return self.rejected("foreign", f"command from rig {key.rig!r}, this is {self.rig_id!r}")
+            return self.rejected(
+                "foreign", f"command from rig {key.rig!r}, this is {self.rig_id!r}"
+            )
         if key.trial != self.trial_id or key.index != self.plant.sample:
-            return self.rejected("stale", f"command for {key.encode()} while at {self.rig_id}/{self.trial_id}/{self.plant.sample}")
+            return self.rejected(
+                "stale",
+                f"command for {key.encode()} while at {self.rig_id}/{self.trial_id}/{self.plant.sample}",
+            )
         self._held = sample.values
         if self._timer is None:
             self._advance(sample.values)
@@ -247,10 +315,14 @@ class PlantSimulator(Node):
             self.missed_deadlines += 1
             self._missed_in_a_row += 1
             if self.missed_deadlines == 1 or self.missed_deadlines % 50 == 0:
-                self.get_logger().warning(f"{self.missed_deadlines} command deadline(s) missed; holding the last command")
+                self.get_logger().warning(
+                    f"{self.missed_deadlines} command deadline(s) missed; holding the last command"
+                )
             periods = self.get_parameter("command_timeout_s").value * self.info.rate_hz
             if self._missed_in_a_row >= periods:
-                return self._trip(f"{self._missed_in_a_row} command deadlines missed in a row (controller lost?)")
+                return self._trip(
+                    f"{self._missed_in_a_row} command deadlines missed in a row (controller lost?)"
+                )
         else:
             self._missed_in_a_row = 0
         self._pending = None

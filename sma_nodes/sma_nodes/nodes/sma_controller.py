@@ -11,18 +11,24 @@ import sys
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from sma_msgs_py import labels, topics
-from sma_msgs_py.convert import MessageError, SampleCodec, matrices_message, read_matrices, read_trial
+from sma_msgs_py.convert import (
+    MessageError,
+    SampleCodec,
+    matrices_message,
+    read_matrices,
+    read_trial,
+)
 
-from ..core.trial import make_controller
 from ..core.controller import FEEDBACK_MODES, feedback_outputs
 from ..core.errors import SmaError
+from ..core.trial import make_controller
 from .common import Diagnostics, Rejections, run_node
 from .parameters import ConfigParameters
 
@@ -40,38 +46,68 @@ class SmaController(Node):
 
     def __init__(self, **kwargs):
         super().__init__("sma_controller", **kwargs)
-        self.settings = ConfigParameters(self, ("structure", "trial", "control"), read_only={"structure.dofs"})
+        self.settings = ConfigParameters(
+            self, ("structure", "trial", "control"), read_only={"structure.dofs"}
+        )
         own = {
             "mode": ("open_loop", f"feedback mode: {', '.join(FEEDBACK_MODES)}"),
-            "gain": ([0.0], "F, row-major, N x 2N (full_state) or N x N (position); ignored in open_loop"),
-            "gain_source": ("parameter", "parameter (the gain parameter) or topic (the identifier's designed gain)"),
+            "gain": (
+                [0.0],
+                "F, row-major, N x 2N (full_state) or N x N (position); ignored in open_loop",
+            ),
+            "gain_source": (
+                "parameter",
+                "parameter (the gain parameter) or topic (the identifier's designed gain)",
+            ),
             "rig_id": ("rig", "rig identity; samples of another rig are refused"),
         }
         for name, (default, doc) in own.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=doc, read_only=name == "rig_id"))
+            self.declare_parameter(
+                name, default, ParameterDescriptor(description=doc, read_only=name == "rig_id")
+            )
         self.rig_id = self.get_parameter("rig_id").value
         self.dofs = self.settings.config.structure.dofs
-        self._sensor_codec, self._force_codec = SampleCodec(self.dofs, "sensor"), SampleCodec(self.dofs, "force")
+        self._sensor_codec, self._force_codec = (
+            SampleCodec(self.dofs, "sensor"),
+            SampleCodec(self.dofs, "force"),
+        )
         self._designed = None
-        self.gain = self._checked_gain(self.get_parameter("mode").value, self.get_parameter("gain").value)
+        self.gain = self._checked_gain(
+            self.get_parameter("mode").value, self.get_parameter("gain").value
+        )
         self.add_on_set_parameters_callback(self._validate_own)
 
-        self._excitation_pub = self.create_publisher(JointState, topics.EXCITATION, topics.STREAM_QOS)
+        self._excitation_pub = self.create_publisher(
+            JointState, topics.EXCITATION, topics.STREAM_QOS
+        )
         self._command_pub = self.create_publisher(JointState, topics.ACTUATOR, topics.STREAM_QOS)
-        self._active_gain_pub = self.create_publisher(Float64MultiArray, topics.ACTIVE_GAIN, topics.LATCHED_QOS)
+        self._active_gain_pub = self.create_publisher(
+            Float64MultiArray, topics.ACTIVE_GAIN, topics.LATCHED_QOS
+        )
         inputs = [
-            self.create_subscription(DiagnosticArray, topics.TRIAL, self._on_trial, topics.EVENT_QOS),
+            self.create_subscription(
+                DiagnosticArray, topics.TRIAL, self._on_trial, topics.EVENT_QOS
+            ),
             # taken serialized and read by the sample codec: no message objects per sample
-            self.create_subscription(JointState, topics.SENSORS, self._on_sensor, topics.STREAM_QOS, raw=True),
+            self.create_subscription(
+                JointState, topics.SENSORS, self._on_sensor, topics.STREAM_QOS, raw=True
+            ),
         ]
-        self.create_subscription(Float64MultiArray, topics.DESIGNED_GAIN, self._on_designed_gain, topics.LATCHED_QOS)
+        self.create_subscription(
+            Float64MultiArray, topics.DESIGNED_GAIN, self._on_designed_gain, topics.LATCHED_QOS
+        )
 
         self.trial = None
         self.stepper = None
         self._answered = None  # (index, stamp) of the last sample of this trial answered
         self._early = []  # samples of a trial whose announcement has not arrived yet
         self.rejected = Rejections(self.get_logger(), "sensor samples")
-        self.diagnostics = Diagnostics(self, lambda: {f"rejected_{k}": v for k, v in self.rejected.counts.items()}, inputs, {"excitation": self._excitation_pub, "commands": self._command_pub})
+        self.diagnostics = Diagnostics(
+            self,
+            lambda: {f"rejected_{k}": v for k, v in self.rejected.counts.items()},
+            inputs,
+            {"excitation": self._excitation_pub, "commands": self._command_pub},
+        )
         self._publish_active_gain()
 
     # --- gain ---------------------------------------------------------------
@@ -83,19 +119,25 @@ class SmaController(Node):
         shape = (self.dofs, feedback_outputs(mode, self.dofs).shape[0])
         F = np.asarray(values, dtype=float)
         if F.size != shape[0] * shape[1] or not np.all(np.isfinite(F)):
-            raise SmaError(f"a {mode} gain needs {shape[0] * shape[1]} finite values ({shape[0]} x {shape[1]}), got {F.size}")
+            raise SmaError(
+                f"a {mode} gain needs {shape[0] * shape[1]} finite values ({shape[0]} x {shape[1]}), got {F.size}"
+            )
         return F.reshape(shape)
 
     def _validate_own(self, parameters) -> SetParametersResult:
         values = {p.name: p.value for p in parameters}
         if "gain_source" in values and values["gain_source"] not in GAIN_SOURCES:
-            return SetParametersResult(successful=False, reason=f"gain_source must be one of {', '.join(GAIN_SOURCES)}")
+            return SetParametersResult(
+                successful=False, reason=f"gain_source must be one of {', '.join(GAIN_SOURCES)}"
+            )
         if {"mode", "gain", "gain_source"} & set(values):
             mode = values.get("mode", self.get_parameter("mode").value)
             source = values.get("gain_source", self.get_parameter("gain_source").value)
             gain = values.get("gain", self.get_parameter("gain").value)
             try:
-                candidate = self._checked_gain(mode, self._designed_for(mode) if source == "topic" else gain)
+                candidate = self._checked_gain(
+                    mode, self._designed_for(mode) if source == "topic" else gain
+                )
             except SmaError as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
             self.gain = candidate
@@ -133,7 +175,9 @@ class SmaController(Node):
         if info.rig != self.rig_id or info.state != "running":
             return
         if info.dofs != self.dofs:
-            return self.rejected("dofs", f"trial {info.trial} has {info.dofs} DOF, this controller {self.dofs}")
+            return self.rejected(
+                "dofs", f"trial {info.trial} has {info.dofs} DOF, this controller {self.dofs}"
+            )
         config = self.settings.config.replace(trial={"seed": info.seed})
         mode = self.get_parameter("mode").value
         self.stepper = make_controller(config, mode, self.gain, info.population, info.index)
@@ -149,7 +193,9 @@ class SmaController(Node):
         except MessageError as exc:
             return self.rejected(exc.kind, str(exc))
         if sample.key.rig != self.rig_id:
-            return self.rejected("foreign", f"sample of rig {sample.key.rig!r}, this is {self.rig_id!r}")
+            return self.rejected(
+                "foreign", f"sample of rig {sample.key.rig!r}, this is {self.rig_id!r}"
+            )
         if self.trial is None or sample.key.trial != self.trial.trial:
             # its announcement is still on its way; keep a bounded backlog
             self._early = self._early[-_EARLY_BACKLOG:] + [sample]
@@ -161,9 +207,14 @@ class SmaController(Node):
         if self._answered is not None:
             index, stamp = self._answered
             if sample.key.index == index:
-                return self.rejected("duplicate", f"sample {sample.key.encode()} was already answered")
+                return self.rejected(
+                    "duplicate", f"sample {sample.key.encode()} was already answered"
+                )
             if sample.key.index < index or sample.stamp_ns <= stamp:
-                return self.rejected("out_of_order", f"sample {sample.key.encode()} (stamp {sample.stamp_ns} ns) after sample {index} (stamp {stamp} ns)")
+                return self.rejected(
+                    "out_of_order",
+                    f"sample {sample.key.encode()} (stamp {sample.stamp_ns} ns) after sample {index} (stamp {stamp} ns)",
+                )
         self._answered = (sample.key.index, sample.stamp_ns)
         u_c, u = self.stepper.command(sample.values)
         # the command first: the plant waits for it, only the identifier for the excitation

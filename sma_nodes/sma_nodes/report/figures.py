@@ -130,27 +130,75 @@ def k_diag_figure(document: dict, case: str) -> Figure:
                 span = (x[0] - 0.5, x[-1] + 0.5)
                 band = ax.fill_between(span, mean - std, mean + std, color=color, alpha=0.13, lw=0)
                 (line,) = ax.plot(span, (mean, mean), color=color, lw=1.6)
-                fallback = np.array([qq == "fallback" for qq in q]) if q is not None else np.zeros(values.size, bool)
-                (ident,) = ax.plot(x[~fallback], values[~fallback], ls="none", marker=marker, ms=5, color=color, zorder=3)
+                fallback = (
+                    np.array([qq == "fallback" for qq in q])
+                    if q is not None
+                    else np.zeros(values.size, bool)
+                )
+                (ident,) = ax.plot(
+                    x[~fallback],
+                    values[~fallback],
+                    ls="none",
+                    marker=marker,
+                    ms=5,
+                    color=color,
+                    zorder=3,
+                )
                 legend.setdefault(f"{name} identified", ident)
                 if t.shape[0] == k.shape[0]:
-                    (true,) = ax.plot(x, t[:, i], ls="none", marker="_", ms=13, mew=2.2, color=color, alpha=0.4, zorder=2)
+                    (true,) = ax.plot(
+                        x,
+                        t[:, i],
+                        ls="none",
+                        marker="_",
+                        ms=13,
+                        mew=2.2,
+                        color=color,
+                        alpha=0.4,
+                        zorder=2,
+                    )
                     legend.setdefault(f"{name} true effective (no identification error)", true)
                 legend.setdefault(f"{name} mean \u00b1 1 std", (band, line))
                 if fallback.any():
-                    ax.plot(x[fallback], values[fallback], ls="none", marker=marker, ms=5, mfc="white", mec=color, mew=1.2, zorder=3)
-                    legend.setdefault("fallback", ax.plot([], [], ls="none", marker="o", ms=5, mfc="white", mec="0.3", mew=1.2)[0])
+                    ax.plot(
+                        x[fallback],
+                        values[fallback],
+                        ls="none",
+                        marker=marker,
+                        ms=5,
+                        mfc="white",
+                        mec=color,
+                        mew=1.2,
+                        zorder=3,
+                    )
+                    legend.setdefault(
+                        "fallback",
+                        ax.plot(
+                            [], [], ls="none", marker="o", ms=5, mfc="white", mec="0.3", mew=1.2
+                        )[0],
+                    )
             stats_text = "\n".join(
                 f"{name}: {k[:, i].mean():.4f} ({k[:, i].std(ddof=1):.4f})"
                 for name, k in (("healthy", kh), ("damaged", kd))
                 if k.shape[0] > 1
             )
-            ax.text(0.02, 0.98, stats_text, transform=ax.transAxes, va="top", ha="left", fontsize=8.5, family="monospace",
-                    bbox={"boxstyle": "round,pad=0.3", "fc": "white", "ec": "0.7", "alpha": 0.9})
+            ax.text(
+                0.02,
+                0.98,
+                stats_text,
+                transform=ax.transAxes,
+                va="top",
+                ha="left",
+                fontsize=8.5,
+                family="monospace",
+                bbox={"boxstyle": "round,pad=0.3", "fc": "white", "ec": "0.7", "alpha": 0.9},
+            )
             if xd.size:
                 ax.axvline(xh[-1] + 0.5 if xh.size else 0.5, color="0.6", lw=0.8, ls=":")
             T, T_true, p = result["T"][i], result["T_true"][i], result["p"][i]
-            ax.set_xlabel(f"trial (healthy | damaged)\n$T$ = {_fmt_t(T)}   $T_\\mathrm{{true}}$ = {_fmt_t(T_true)}   $p$ = {p:.2g}")
+            ax.set_xlabel(
+                f"trial (healthy | damaged)\n$T$ = {_fmt_t(T)}   $T_\\mathrm{{true}}$ = {_fmt_t(T_true)}   $p$ = {p:.2g}"
+            )
             ax.set_ylabel(f"$K_{{{i + 1}{i + 1}}}$ (N/m)")
             ax.set_title(f"K{i + 1}{i + 1}")
             ax.set_xlim(0.3, xh.size + xd.size + 0.7)
@@ -159,17 +207,36 @@ def k_diag_figure(document: dict, case: str) -> Figure:
             ylo, yhi = ax.get_ylim()
             ax.set_ylim(ylo, yhi + 0.25 * (yhi - ylo))  # room for the text box
         kinds = ("identified", "true effective (no identification error)", "mean \u00b1 1 std")
-        rows = [[f"{name} {kind}" for kind in kinds if f"{name} {kind}" in legend] for name in ("healthy", "damaged")]
+        rows = [
+            [f"{name} {kind}" for kind in kinds if f"{name} {kind}" in legend]
+            for name in ("healthy", "damaged")
+        ]
         rows = [row for row in rows if row]
         width = max(len(row) for row in rows)
-        labels = [row[c] for c in range(width) for row in rows if c < len(row)]  # one row per population
+        labels = [
+            row[c] for c in range(width) for row in rows if c < len(row)
+        ]  # one row per population
         handles = [legend[label] for label in labels]
         if "fallback" in legend:
             handles.append(legend["fallback"])
             labels.append("hollow: fallback trial (unconfirmed ERA model)")
-        fig.legend(handles, labels, loc="outside lower center", ncol=width + ("fallback" in legend), frameon=False)
-        subtitle = ", ".join(filter(None, [_damage_text(document.get("config")), f"{kh.shape[0]} + {kd.shape[0]} trials"]))
-        fig.suptitle(f"{case_label(case)}: diagonal elements of the identified stiffness matrix ({subtitle})", fontsize=12)
+        fig.legend(
+            handles,
+            labels,
+            loc="outside lower center",
+            ncol=width + ("fallback" in legend),
+            frameon=False,
+        )
+        subtitle = ", ".join(
+            filter(
+                None,
+                [_damage_text(document.get("config")), f"{kh.shape[0]} + {kd.shape[0]} trials"],
+            )
+        )
+        fig.suptitle(
+            f"{case_label(case)}: diagonal elements of the identified stiffness matrix ({subtitle})",
+            fontsize=12,
+        )
     return fig
 
 
@@ -190,7 +257,9 @@ def _signed(value, healthy, damaged, index):
     """``value`` as a float; None (infinite) gets the sign of the mean difference."""
     if value is not None:
         return float(value)
-    difference = np.mean(np.asarray(healthy, float)[:, index]) - np.mean(np.asarray(damaged, float)[:, index])
+    difference = np.mean(np.asarray(healthy, float)[:, index]) - np.mean(
+        np.asarray(damaged, float)[:, index]
+    )
     return math.copysign(math.inf, difference) if difference != 0 else math.inf
 
 
@@ -209,8 +278,14 @@ def t_statistics_figure(document: dict) -> Figure:
     T_true = {}
     for case in cases:
         r = document["cases"][case]
-        T[case] = [_signed(r["T"][i], r["healthy"]["K_diag"], r["damaged"]["K_diag"], i) for i in range(dofs)]
-        T_true[case] = [_signed(r["T_true"][i], r["healthy"]["K_diag_true"], r["damaged"]["K_diag_true"], i) for i in range(dofs)]
+        T[case] = [
+            _signed(r["T"][i], r["healthy"]["K_diag"], r["damaged"]["K_diag"], i)
+            for i in range(dofs)
+        ]
+        T_true[case] = [
+            _signed(r["T_true"][i], r["healthy"]["K_diag_true"], r["damaged"]["K_diag_true"], i)
+            for i in range(dofs)
+        ]
     finite = [v for d in (T, T_true) for c in cases for v in d[c] if math.isfinite(v)]
     critical = _critical_t(document)
     finite += list(critical.values())
@@ -226,13 +301,32 @@ def t_statistics_figure(document: dict) -> Figure:
         groups = np.arange(dofs)
 
         def infinity(xi, v, y):
-            ax.annotate("", xy=(xi, y + 0.06 * span), xytext=(xi, y), arrowprops={"arrowstyle": "-|>", "color": "black", "lw": 1.3}, zorder=4)
-            ax.annotate(("+" if v > 0 else "\u2212") + "inf", (xi, y + 0.065 * span), ha="center", va="bottom", fontsize=8)
+            ax.annotate(
+                "",
+                xy=(xi, y + 0.06 * span),
+                xytext=(xi, y),
+                arrowprops={"arrowstyle": "-|>", "color": "black", "lw": 1.3},
+                zorder=4,
+            )
+            ax.annotate(
+                ("+" if v > 0 else "\u2212") + "inf",
+                (xi, y + 0.065 * span),
+                ha="center",
+                va="bottom",
+                fontsize=8,
+            )
 
         for c, case in enumerate(cases):
             x = groups - 0.4 + width * (c + 0.5)
             heights = [v if math.isfinite(v) else y_inf for v in T[case]]
-            bars = ax.bar(x, heights, width * 0.92, color=_CASE_COLORS.get(case, f"C{c}"), label=f"{case_label(case)}: $T$", zorder=2)
+            bars = ax.bar(
+                x,
+                heights,
+                width * 0.92,
+                color=_CASE_COLORS.get(case, f"C{c}"),
+                label=f"{case_label(case)}: $T$",
+                zorder=2,
+            )
             for xi, v, bar in zip(x, T[case], bars):
                 h = bar.get_height()
                 if not math.isfinite(v):
@@ -240,26 +334,91 @@ def t_statistics_figure(document: dict) -> Figure:
                     continue
                 label = f"{v:.1f}" if abs(v) >= 10 else f"{v:.2f}"
                 if abs(h) > 0.15 * span:  # inside the bar, clear of the T_true marker
-                    ax.annotate(label, (xi, h), xytext=(0, -8 if h > 0 else 8), textcoords="offset points", ha="center",
-                                va="top" if h > 0 else "bottom", fontsize=8.5, color="white", fontweight="bold", zorder=5)
+                    ax.annotate(
+                        label,
+                        (xi, h),
+                        xytext=(0, -8 if h > 0 else 8),
+                        textcoords="offset points",
+                        ha="center",
+                        va="top" if h > 0 else "bottom",
+                        fontsize=8.5,
+                        color="white",
+                        fontweight="bold",
+                        zorder=5,
+                    )
                 else:
                     # above a positive bar's top; above the zero line for a negative bar
-                    ax.annotate(label, (xi, max(h, 0.0)), xytext=(0, 3), textcoords="offset points", ha="center",
-                                va="bottom", fontsize=8, zorder=5)
+                    ax.annotate(
+                        label,
+                        (xi, max(h, 0.0)),
+                        xytext=(0, 3),
+                        textcoords="offset points",
+                        ha="center",
+                        va="bottom",
+                        fontsize=8,
+                        zorder=5,
+                    )
             for xi, v in zip(x, T_true[case]):
                 if math.isfinite(v):
-                    ax.plot(xi, v, marker="D", ms=6, mfc="white", mec="black", mew=1.3, ls="none", zorder=4)
+                    ax.plot(
+                        xi,
+                        v,
+                        marker="D",
+                        ms=6,
+                        mfc="white",
+                        mec="black",
+                        mew=1.3,
+                        ls="none",
+                        zorder=4,
+                    )
                 else:
                     infinity(xi, v, y_inf)
-        ax.plot([], [], marker="D", ms=6, mfc="white", mec="black", mew=1.3, ls="none", label="$T_\\mathrm{true}$ (perfect identification)")
+        ax.plot(
+            [],
+            [],
+            marker="D",
+            ms=6,
+            mfc="white",
+            mec="black",
+            mew=1.3,
+            ls="none",
+            label="$T_\\mathrm{true}$ (perfect identification)",
+        )
         if any_inf:
-            ax.plot([], [], marker=r"$\uparrow$", ms=9, color="black", ls="none", label="infinite (no spread, e.g. no\nstructural scatter)")
+            ax.plot(
+                [],
+                [],
+                marker=r"$\uparrow$",
+                ms=9,
+                color="black",
+                ls="none",
+                label="infinite (no spread, e.g. no\nstructural scatter)",
+            )
         if critical:
             level = max(critical.values())
-            dofs_text = "/".join(sorted({str(len(document["cases"][c]["healthy"]["K_diag"]) + len(document["cases"][c]["damaged"]["K_diag"]) - 2) for c in critical}))
+            dofs_text = "/".join(
+                sorted(
+                    {
+                        str(
+                            len(document["cases"][c]["healthy"]["K_diag"])
+                            + len(document["cases"][c]["damaged"]["K_diag"])
+                            - 2
+                        )
+                        for c in critical
+                    }
+                )
+            )
             for sign in (1, -1):
-                ax.axhline(sign * level, color="0.35", ls="--", lw=0.9, zorder=1,
-                           label=f"$|T|$ at p = 0.01\n({level:.2f}, {dofs_text} dof)" if sign > 0 else None)
+                ax.axhline(
+                    sign * level,
+                    color="0.35",
+                    ls="--",
+                    lw=0.9,
+                    zorder=1,
+                    label=f"$|T|$ at p = 0.01\n({level:.2f}, {dofs_text} dof)"
+                    if sign > 0
+                    else None,
+                )
         ax.axhline(0, color="black", lw=0.8)
         ax.set_xticks(groups, [f"$K_{{{i + 1}{i + 1}}}$" for i in range(dofs)])
         ax.set_xlabel("diagonal element of the identified stiffness matrix")
@@ -270,7 +429,11 @@ def t_statistics_figure(document: dict) -> Figure:
         ax.grid(True, axis="y", alpha=0.25)
         fig.legend(*ax.get_legend_handles_labels(), loc="outside right upper", frameon=False)
         damage = _damage_text(document.get("config"))
-        ax.set_title(f"Damage test statistic per element and loop ({damage})" if damage else "Damage test statistic per element and loop")
+        ax.set_title(
+            f"Damage test statistic per element and loop ({damage})"
+            if damage
+            else "Damage test statistic per element and loop"
+        )
     return fig
 
 
@@ -282,7 +445,14 @@ def _continuous(modal):
         return np.log(modal.eigenvalues.astype(complex)) / modal.dt
 
 
-def era_example_from_record(u, y, dt: float, settings: IdentificationSettings = IdentificationSettings(), orders=None, true_frequencies_hz=None) -> dict:
+def era_example_from_record(
+    u,
+    y,
+    dt: float,
+    settings: IdentificationSettings = IdentificationSettings(),
+    orders=None,
+    true_frequencies_hz=None,
+) -> dict:
     """The data of a stabilization diagram for one input/output record.
 
     OKID with ``settings.observer_order``, one Hankel SVD of
@@ -338,7 +508,9 @@ def era_example_from_record(u, y, dt: float, settings: IdentificationSettings = 
     for k, n in enumerate(realized):
         m = modal[n]
         representatives = np.flatnonzero(m.eigenvalues.imag >= 0)
-        neighbour = realized[k + 1] if k + 1 < len(realized) else (realized[k - 1] if k > 0 else None)
+        neighbour = (
+            realized[k + 1] if k + 1 < len(realized) else (realized[k - 1] if k > 0 else None)
+        )
         stable = set()
         if neighbour is not None:
             stable = {i for i, _ in match_modes(m, modal[neighbour], era_settings)}
@@ -354,11 +526,15 @@ def era_example_from_record(u, y, dt: float, settings: IdentificationSettings = 
         "orders": out_orders,
         "matched": out_matched,
         "skipped": skipped,
-        "true_frequencies_hz": None if true_frequencies_hz is None else [float(f) for f in true_frequencies_hz],
+        "true_frequencies_hz": None
+        if true_frequencies_hz is None
+        else [float(f) for f in true_frequencies_hz],
     }
 
 
-def era_example_from_config(config, population: str = "healthy", trial: int = 0, orders=None) -> dict:
+def era_example_from_config(
+    config, population: str = "healthy", trial: int = 0, orders=None
+) -> dict:
     """:func:`era_example_from_record` on one open-loop trial of a campaign, re-simulated.
 
     The trial is the campaign's own (same random streams); its true natural
@@ -366,14 +542,31 @@ def era_example_from_config(config, population: str = "healthy", trial: int = 0,
     """
     from scipy.linalg import eigh
 
-    from ..core.trial import campaign_damage, identification_settings, make_controller, make_plant, noise_levels
     from ..core.simulate import run_trial
+    from ..core.trial import (
+        campaign_damage,
+        identification_settings,
+        make_controller,
+        make_plant,
+        noise_levels,
+    )
 
     noise = noise_levels(config, "open_loop", None)
-    truth, plant = make_plant(config, population, trial, *noise, damage=campaign_damage(config, population))
-    record = run_trial(plant, make_controller(config, "open_loop", None, population, trial), config.trial.samples)
+    truth, plant = make_plant(
+        config, population, trial, *noise, damage=campaign_damage(config, population)
+    )
+    record = run_trial(
+        plant, make_controller(config, "open_loop", None, population, trial), config.trial.samples
+    )
     frequencies = np.sqrt(eigh(truth.K, truth.M, eigvals_only=True)) / (2 * np.pi)
-    example = era_example_from_record(record.excitation, record.displacements, config.dt, identification_settings(config), orders, frequencies)
+    example = era_example_from_record(
+        record.excitation,
+        record.displacements,
+        config.dt,
+        identification_settings(config),
+        orders,
+        frequencies,
+    )
     example["source"] = f"open-loop {population} trial {trial}"
     return example
 
@@ -400,7 +593,11 @@ def era_stabilization_figure(example: dict) -> Figure:
         loose = ([], [])
         for key, eigenvalues in example["orders"].items():
             n = int(key)
-            s = np.array([complex(a, b) for a, b in eigenvalues]) if eigenvalues else np.zeros(0, complex)
+            s = (
+                np.array([complex(a, b) for a, b in eigenvalues])
+                if eigenvalues
+                else np.zeros(0, complex)
+            )
             f = np.abs(s) / (2 * np.pi)
             real = np.abs(s.imag) <= 1e-9 * np.maximum(np.abs(s), 1e-300)
             for fi, ok, is_real in zip(f, example["matched"][key], real):
@@ -411,13 +608,47 @@ def era_stabilization_figure(example: dict) -> Figure:
             left.axvline(fi, color="0.55", ls="--", lw=0.9, zorder=1)
         if example.get("true_frequencies_hz"):
             left.plot([], [], color="0.55", ls="--", lw=0.9, label="true natural frequencies")
-        left.plot(*loose, ls="none", marker="x", ms=4, color="0.6", label="not stable (noise / computational)", zorder=2)
-        left.plot(*stable_complex, ls="none", marker="o", ms=5.5, color="#1f5fa8", label="stable complex mode", zorder=3)
+        left.plot(
+            *loose,
+            ls="none",
+            marker="x",
+            ms=4,
+            color="0.6",
+            label="not stable (noise / computational)",
+            zorder=2,
+        )
+        left.plot(
+            *stable_complex,
+            ls="none",
+            marker="o",
+            ms=5.5,
+            color="#1f5fa8",
+            label="stable complex mode",
+            zorder=3,
+        )
         if stable_real[0]:
-            left.plot(*stable_real, ls="none", marker="^", ms=5.5, color="#e76f51", label="stable real (overdamped) mode", zorder=3)
-        left.axhline(true_order, color="#2a9d8f", lw=1.0, ls=":", zorder=1, label=f"minimal order 2N = {true_order}")
+            left.plot(
+                *stable_real,
+                ls="none",
+                marker="^",
+                ms=5.5,
+                color="#e76f51",
+                label="stable real (overdamped) mode",
+                zorder=3,
+            )
+        left.axhline(
+            true_order,
+            color="#2a9d8f",
+            lw=1.0,
+            ls=":",
+            zorder=1,
+            label=f"minimal order 2N = {true_order}",
+        )
         # heavily damped noise modes can have |s| far above Nyquist; they are left out of view
-        x_max = min(max([nyquist] + stable_complex[0] + stable_real[0] + loose[0]), 1.2 * nyquist) * 1.02
+        x_max = (
+            min(max([nyquist] + stable_complex[0] + stable_real[0] + loose[0]), 1.2 * nyquist)
+            * 1.02
+        )
         beyond = sum(f > x_max for f in stable_complex[0] + stable_real[0] + loose[0])
         left.set_xlim(0, x_max)
         all_orders = [int(k) for k in example["orders"]] or [true_order]
@@ -425,18 +656,45 @@ def era_stabilization_figure(example: dict) -> Figure:
         left.set_xlabel("natural frequency $|s|/2\\pi$ (Hz)")
         left.set_ylabel("ERA model order")
         left.axvline(nyquist, color="black", lw=0.8)
-        left.annotate("Nyquist", (nyquist, max(all_orders) + 1), xytext=(-3, -3), textcoords="offset points", ha="right", va="top", fontsize=8, rotation=90)
+        left.annotate(
+            "Nyquist",
+            (nyquist, max(all_orders) + 1),
+            xytext=(-3, -3),
+            textcoords="offset points",
+            ha="right",
+            va="top",
+            fontsize=8,
+            rotation=90,
+        )
         if beyond:
-            left.set_xlabel(f"natural frequency $|s|/2\\pi$ (Hz)   [{beyond} mode(s) above {x_max:.2f} Hz not shown]")
+            left.set_xlabel(
+                f"natural frequency $|s|/2\\pi$ (Hz)   [{beyond} mode(s) above {x_max:.2f} Hz not shown]"
+            )
         left.grid(True, alpha=0.25)
-        fig.legend(*left.get_legend_handles_labels(), loc="outside lower center", ncol=5, frameon=False)
+        fig.legend(
+            *left.get_legend_handles_labels(), loc="outside lower center", ncol=5, frameon=False
+        )
         left.set_title("Stabilization diagram (stable = matched at the next order)")
         sv = np.asarray(example["singular_values"], float)
         shown = min(sv.size, max(all_orders) + 10)
         index = np.arange(1, shown + 1)
         right.semilogy(index, sv[:shown], marker="o", ms=3.5, color="0.45", lw=0.9)
-        right.semilogy(index[:true_order], sv[:true_order], ls="none", marker="o", ms=5.5, color="#1f5fa8", label=f"first {true_order} (structural)")
-        right.axvline(true_order + 0.5, color="#2a9d8f", ls=":", lw=1.2, label=f"minimal order 2N = {true_order}")
+        right.semilogy(
+            index[:true_order],
+            sv[:true_order],
+            ls="none",
+            marker="o",
+            ms=5.5,
+            color="#1f5fa8",
+            label=f"first {true_order} (structural)",
+        )
+        right.axvline(
+            true_order + 0.5,
+            color="#2a9d8f",
+            ls=":",
+            lw=1.2,
+            label=f"minimal order 2N = {true_order}",
+        )
         right.set_xlabel("index")
         right.set_ylabel("Hankel singular value")
         right.set_title("Hankel singular values")

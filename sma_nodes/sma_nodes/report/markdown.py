@@ -20,7 +20,14 @@ import math
 from pathlib import Path
 
 import numpy as np
-from .figures import case_label, era_stabilization_figure, k_diag_figure, save_figure, t_statistics_figure
+
+from .figures import (
+    case_label,
+    era_stabilization_figure,
+    k_diag_figure,
+    save_figure,
+    t_statistics_figure,
+)
 
 __all__ = [
     "ALPHA",
@@ -74,7 +81,9 @@ def _signed(value, healthy, damaged, index) -> float:
     """A T of the document as a float; ``null`` (infinite) gets the sign of the mean difference."""
     if value is not None:
         return float(value)
-    difference = np.mean(np.asarray(healthy, float)[:, index]) - np.mean(np.asarray(damaged, float)[:, index])
+    difference = np.mean(np.asarray(healthy, float)[:, index]) - np.mean(
+        np.asarray(damaged, float)[:, index]
+    )
     return math.copysign(math.inf, difference) if difference != 0 else math.inf
 
 
@@ -101,21 +110,28 @@ def locate_damage(changed, dofs: int) -> dict:
     """
     changed = sorted(set(int(i) for i in changed))
     if not changed:
-        return {"springs": [], "exact": False, "text": "no element changed, so there is nothing to locate"}
+        return {
+            "springs": [],
+            "exact": False,
+            "text": "no element changed, so there is nothing to locate",
+        }
     names = _join(_element(i) for i in changed)
     unchanged = [i for i in range(dofs) if i not in changed]
     exact = [s for s in range(1, dofs + 1) if sorted(spring_signature(s, dofs)) == changed]
     if exact:
         s = exact[0]
         if s == 1:
-            why = f"only {names} changed; a loss of spring 1 (the grounded one) lowers {names} alone"
+            why = (
+                f"only {names} changed; a loss of spring 1 (the grounded one) lowers {names} alone"
+            )
         else:
             but = f" but not {_join(_element(i) for i in unchanged)}" if unchanged else ""
             why = f"{names} changed{but}; a loss of spring {s} lowers exactly {names}"
         return {"springs": exact, "exact": True, "text": f"{why}, so this **points to spring {s}**"}
     candidates = [s for s in range(1, dofs + 1) if set(spring_signature(s, dofs)) & set(changed)]
     described = "; ".join(
-        f"spring {s} would lower {_join(_element(i) for i in spring_signature(s, dofs))}" for s in candidates
+        f"spring {s} would lower {_join(_element(i) for i in spring_signature(s, dofs))}"
+        for s in candidates
     )
     only = "only " if len(changed) == 1 else ""
     return {
@@ -135,7 +151,10 @@ def locate_damage(changed, dofs: int) -> dict:
 def _limit(T: float, T_true: float, p_true) -> tuple:
     """``(kind, phrase)``: what caps ``T`` of a detected element."""
     if not math.isfinite(T_true):
-        return "identification", "T_true is infinite (no structural scatter), so identification error alone limits T"
+        return (
+            "identification",
+            "T_true is infinite (no structural scatter), so identification error alone limits T",
+        )
     if p_true is not None and p_true >= ALPHA:
         return "unexplained", (
             f"the true effective stiffness shows no significant change (p_true = {_p(p_true)}): "
@@ -143,7 +162,10 @@ def _limit(T: float, T_true: float, p_true) -> tuple:
         )
     ratio = T / T_true
     if ratio >= SCATTER_CAPPED:
-        return "scatter", "T is close to T_true, so it is capped by the structural scatter, not by identification error"
+        return (
+            "scatter",
+            "T is close to T_true, so it is capped by the structural scatter, not by identification error",
+        )
     if ratio < IDENTIFICATION_CAPPED:
         return "identification", "T is well below T_true, so it is capped by identification error"
     return "both", "T is below T_true: structural scatter and identification error both limit it"
@@ -162,33 +184,75 @@ def case_findings(document: dict, case: str) -> dict:
         ``location`` (:func:`locate_damage`); ``limits`` per detected element.
     """
     result = document["cases"][case]
-    kh, kd = np.asarray(result["healthy"]["K_diag"], float), np.asarray(result["damaged"]["K_diag"], float)
+    kh, kd = (
+        np.asarray(result["healthy"]["K_diag"], float),
+        np.asarray(result["damaged"]["K_diag"], float),
+    )
     dofs = len(result["T"])
     elements = []
     for i in range(dofs):
         T = _signed(result["T"][i], result["healthy"]["K_diag"], result["damaged"]["K_diag"], i)
-        T_true = _signed(result["T_true"][i], result["healthy"]["K_diag_true"], result["damaged"]["K_diag_true"], i)
+        T_true = _signed(
+            result["T_true"][i],
+            result["healthy"]["K_diag_true"],
+            result["damaged"]["K_diag_true"],
+            i,
+        )
         p_true = result.get("p_true", [None] * dofs)[i]
         mean_h, mean_d = kh[:, i].mean(), kd[:, i].mean()
-        elements.append({"T": T, "T_true": T_true, "p": result["p"][i], "p_true": p_true, "change": (mean_d - mean_h) / mean_h})
-    detected = [i for i, e in enumerate(elements) if e["p"] is not None and e["p"] < ALPHA and e["T"] > 0]
-    increased = [i for i, e in enumerate(elements) if e["p"] is not None and e["p"] < ALPHA and e["T"] < 0]
-    limits = {i: _limit(elements[i]["T"], elements[i]["T_true"], elements[i]["p_true"]) for i in detected}
-    return {"case": case, "elements": elements, "detected": detected, "increased": increased, "location": locate_damage(detected, dofs), "limits": limits}
+        elements.append(
+            {
+                "T": T,
+                "T_true": T_true,
+                "p": result["p"][i],
+                "p_true": p_true,
+                "change": (mean_d - mean_h) / mean_h,
+            }
+        )
+    detected = [
+        i for i, e in enumerate(elements) if e["p"] is not None and e["p"] < ALPHA and e["T"] > 0
+    ]
+    increased = [
+        i for i, e in enumerate(elements) if e["p"] is not None and e["p"] < ALPHA and e["T"] < 0
+    ]
+    limits = {
+        i: _limit(elements[i]["T"], elements[i]["T_true"], elements[i]["p_true"]) for i in detected
+    }
+    return {
+        "case": case,
+        "elements": elements,
+        "detected": detected,
+        "increased": increased,
+        "location": locate_damage(detected, dofs),
+        "limits": limits,
+    }
 
 
 def _case_paragraph(document: dict, findings: dict) -> str:
     elements, detected = findings["elements"], findings["detected"]
     label = case_label(findings["case"])
     if not detected:
-        lines = [f"**{label}**: no damage detected (no element with p < {ALPHA} and T > 0; "
-                 + ", ".join(f"{_element(i)} T = {_t(e['T'])}, p = {_p(e['p'])}" for i, e in enumerate(elements)) + ")."]
+        lines = [
+            f"**{label}**: no damage detected (no element with p < {ALPHA} and T > 0; "
+            + ", ".join(
+                f"{_element(i)} T = {_t(e['T'])}, p = {_p(e['p'])}" for i, e in enumerate(elements)
+            )
+            + ")."
+        ]
     else:
-        found = _join(f"{_element(i)} (T = {_t(elements[i]['T'])}, p = {_p(elements[i]['p'])}, mean {_pct(elements[i]['change'], 1)})" for i in detected)
-        rest = [i for i in range(len(elements)) if i not in detected and i not in findings["increased"]]
+        found = _join(
+            f"{_element(i)} (T = {_t(elements[i]['T'])}, p = {_p(elements[i]['p'])}, mean {_pct(elements[i]['change'], 1)})"
+            for i in detected
+        )
+        rest = [
+            i for i in range(len(elements)) if i not in detected and i not in findings["increased"]
+        ]
         unchanged = ""
         if rest:
-            unchanged = "; no significant loss on " + _join(f"{_element(i)} (T = {_t(elements[i]['T'])}, p = {_p(elements[i]['p'])})" for i in rest)
+            unchanged = "; no significant loss on " + _join(
+                f"{_element(i)} (T = {_t(elements[i]['T'])}, p = {_p(elements[i]['p'])})"
+                for i in rest
+            )
         lines = [f"**{label}**: damage detected on {found}{unchanged}."]
         lines.append(f"Location: {findings['location']['text']}.")
         groups = {}
@@ -196,15 +260,27 @@ def _case_paragraph(document: dict, findings: dict) -> str:
             groups.setdefault(findings["limits"][i][1], []).append(i)
         strength = []
         for phrase, members in groups.items():
+
             def one(i):
                 e = elements[i]
-                ratio = f", T/T_true = {e['T'] / e['T_true']:.2f}" if math.isfinite(e["T_true"]) and e["T_true"] != 0 else ""
+                ratio = (
+                    f", T/T_true = {e['T'] / e['T_true']:.2f}"
+                    if math.isfinite(e["T_true"]) and e["T_true"] != 0
+                    else ""
+                )
                 return f"{_element(i)} (T = {_t(e['T'])} vs T_true = {_t(e['T_true'])}{ratio})"
+
             strength.append(f"{_join(one(i) for i in members)}: {phrase}")
         lines.append("Strength: " + "; ".join(strength) + ".")
     if findings["increased"]:
-        lines.append("Significant *increase* (T < 0, not a stiffness loss) on "
-                     + _join(f"{_element(i)} (T = {_t(elements[i]['T'])}, p = {_p(elements[i]['p'])})" for i in findings["increased"]) + ".")
+        lines.append(
+            "Significant *increase* (T < 0, not a stiffness loss) on "
+            + _join(
+                f"{_element(i)} (T = {_t(elements[i]['T'])}, p = {_p(elements[i]['p'])})"
+                for i in findings["increased"]
+            )
+            + "."
+        )
     return " ".join(lines)
 
 
@@ -230,7 +306,9 @@ def _loop_comparison(document: dict, findings: dict) -> list:
         parts = []
         for i in elements:
             closed, opened = f["elements"][i], base["elements"][i]
-            parts.append(f"{_element(i)} T = {_t(closed['T'])} vs {_t(opened['T'])} ({_factor(closed['T'], opened['T'])})")
+            parts.append(
+                f"{_element(i)} T = {_t(closed['T'])} vs {_t(opened['T'])} ({_factor(closed['T'], opened['T'])})"
+            )
         text = f"**{case_label(case)} vs open loop**: " + "; ".join(parts) + "."
         gained = [i for i in f["detected"] if i not in base["detected"]]
         lost = [i for i in base["detected"] if i not in f["detected"]]
@@ -238,23 +316,54 @@ def _loop_comparison(document: dict, findings: dict) -> list:
             text += f" SMA makes {_join(_element(i) for i in gained)} significant, which the open loop does not."
         if lost:
             text += f" {_join(_element(i) for i in lost)} {'are' if len(lost) > 1 else 'is'} significant in open loop only."
-        finite = [i for i in elements if math.isfinite(f["elements"][i]["T_true"]) and math.isfinite(base["elements"][i]["T_true"])]
-        infinite = [i for i in elements if not math.isfinite(f["elements"][i]["T_true"]) and not math.isfinite(base["elements"][i]["T_true"])]
+        finite = [
+            i
+            for i in elements
+            if math.isfinite(f["elements"][i]["T_true"])
+            and math.isfinite(base["elements"][i]["T_true"])
+        ]
+        infinite = [
+            i
+            for i in elements
+            if not math.isfinite(f["elements"][i]["T_true"])
+            and not math.isfinite(base["elements"][i]["T_true"])
+        ]
         if finite:
-            same = all(abs(f["elements"][i]["T_true"] - base["elements"][i]["T_true"]) <= 0.1 * abs(base["elements"][i]["T_true"]) for i in finite)
-            pairs = ", ".join(f"{_element(i)} {_t(f['elements'][i]['T_true'])} vs {_t(base['elements'][i]['T_true'])}" for i in finite)
+            same = all(
+                abs(f["elements"][i]["T_true"] - base["elements"][i]["T_true"])
+                <= 0.1 * abs(base["elements"][i]["T_true"])
+                for i in finite
+            )
+            pairs = ", ".join(
+                f"{_element(i)} {_t(f['elements'][i]['T_true'])} vs {_t(base['elements'][i]['T_true'])}"
+                for i in finite
+            )
             if same:
-                ceiling = ", ".join(f"{_element(i)} {_factor(base['elements'][i]['T_true'], base['elements'][i]['T'])}" for i in finite)
-                text += (f" T_true is about the same in both loops ({pairs}): the structural scatter sets the ceiling, so SMA "
-                         f"can raise T only to about T_true, i.e. by {ceiling} over the open loop.")
+                ceiling = ", ".join(
+                    f"{_element(i)} {_factor(base['elements'][i]['T_true'], base['elements'][i]['T'])}"
+                    for i in finite
+                )
+                text += (
+                    f" T_true is about the same in both loops ({pairs}): the structural scatter sets the ceiling, so SMA "
+                    f"can raise T only to about T_true, i.e. by {ceiling} over the open loop."
+                )
             else:
                 text += f" T_true differs between the loops ({pairs})."
         if infinite:
-            text += (f" With no structural scatter (T_true infinite on {_join(_element(i) for i in infinite)}), T is limited by "
-                     "identification error alone, and the factors above are the sensitivity enhancement SMA buys against it.")
-        strongest = max(f["detected"] or elements, key=lambda i: f["elements"][i]["T"] if math.isfinite(f["elements"][i]["T"]) else math.inf)
-        text += (f" The relative change of the identified mean {_element(strongest)} is {_pct(f['elements'][strongest]['change'])} "
-                 f"against {_pct(base['elements'][strongest]['change'])} in open loop.")
+            text += (
+                f" With no structural scatter (T_true infinite on {_join(_element(i) for i in infinite)}), T is limited by "
+                "identification error alone, and the factors above are the sensitivity enhancement SMA buys against it."
+            )
+        strongest = max(
+            f["detected"] or elements,
+            key=lambda i: (
+                f["elements"][i]["T"] if math.isfinite(f["elements"][i]["T"]) else math.inf
+            ),
+        )
+        text += (
+            f" The relative change of the identified mean {_element(strongest)} is {_pct(f['elements'][strongest]['change'])} "
+            f"against {_pct(base['elements'][strongest]['change'])} in open loop."
+        )
         bullets.append(text)
     return bullets
 
@@ -292,13 +401,23 @@ def _caveats(document: dict) -> list:
                     "dominates this population, so its mean, std and T are not meaningful."
                 )
             if summary.get("failed"):
-                out.append(f"{where}: {summary['failed']} of {len(trials)} trial(s) failed identification and are left out of the statistics.")
-            if trials and summary.get("fallbacks", 0) * 2 >= len(trials) and summary.get("fallbacks", 0):
-                out.append(f"{where}: {summary['fallbacks']} of {len(trials)} trials are fallbacks (the ERA modes were not confirmed at the higher orders).")
+                out.append(
+                    f"{where}: {summary['failed']} of {len(trials)} trial(s) failed identification and are left out of the statistics."
+                )
+            if (
+                trials
+                and summary.get("fallbacks", 0) * 2 >= len(trials)
+                and summary.get("fallbacks", 0)
+            ):
+                out.append(
+                    f"{where}: {summary['fallbacks']} of {len(trials)} trials are fallbacks (the ERA modes were not confirmed at the higher orders)."
+                )
     for mode, achieved in document.get("design", {}).get("achieved", {}).items():
         radius = achieved.get("spectral_radius")
         if radius is not None and radius >= 1:
-            out.append(f"{case_label(mode)}: the designed sampled loop is unstable (spectral radius {radius:.4f}).")
+            out.append(
+                f"{case_label(mode)}: the designed sampled loop is unstable (spectral radius {radius:.4f})."
+            )
     return out
 
 
@@ -317,9 +436,17 @@ def verdict_markdown(document: dict) -> str:
             loc = findings[c]["location"]
             key = f"spring {loc['springs'][0]}" if loc["exact"] else "ambiguous"
             located.setdefault(key, []).append(case_label(c))
-        summary += " Location: " + "; ".join(f"{key} in {_join(cases)}" for key, cases in located.items()) + "."
+        summary += (
+            " Location: "
+            + "; ".join(f"{key} in {_join(cases)}" for key, cases in located.items())
+            + "."
+        )
         if damage:
-            exact = {findings[c]["location"]["springs"][0] for c in detected_in if findings[c]["location"]["exact"]}
+            exact = {
+                findings[c]["location"]["springs"][0]
+                for c in detected_in
+                if findings[c]["location"]["exact"]
+            }
             if exact == {damage["spring"]}:
                 summary += f" This matches the injected damage ({100 * damage['fraction']:g} % loss of spring {damage['spring']})."
             elif exact:
@@ -362,7 +489,11 @@ def results_table_markdown(document: dict) -> str:
         damaged = np.asarray(result["damaged"]["K_diag"], float)
         for i in range(healthy.shape[1]):
             h, d = healthy[:, i], damaged[:, i]
-            fallbacks = f"{result['healthy']['fallbacks']}/{result['damaged']['fallbacks']}" if i == 0 else ""
+            fallbacks = (
+                f"{result['healthy']['fallbacks']}/{result['damaged']['fallbacks']}"
+                if i == 0
+                else ""
+            )
             T = "inf" if result["T"][i] is None else f"{result['T'][i]:.2f}"
             T_true = "inf" if result["T_true"][i] is None else f"{result['T_true'][i]:.2f}"
             lines.append(
@@ -410,7 +541,10 @@ def _design_section(document: dict) -> list:
         if gamma is not None:
             lines += _matrix_block(f"Target stiffness gamma K (gamma = {gamma:g}), N/m:", gamma * K)
         if "K" in achieved:
-            lines += _matrix_block("Achieved effective stiffness of the sampled loop (identified exactly), N/m:", achieved["K"])
+            lines += _matrix_block(
+                "Achieved effective stiffness of the sampled loop (identified exactly), N/m:",
+                achieved["K"],
+            )
         if mode == "full_state" and gamma is not None and "D" in achieved:
             lines += _matrix_block("Target damping sqrt(gamma) D, N s/m:", math.sqrt(gamma) * D)
         if "D" in achieved:
@@ -419,13 +553,19 @@ def _design_section(document: dict) -> list:
             lines += _matrix_block("Achieved effective mass, kg:", achieved["M"])
         facts = []
         if "stiffness_error" in achieved:
-            facts.append(f"stiffness error max|K_achieved - gamma K| / max|gamma K| = {achieved['stiffness_error']:.2e}")
+            facts.append(
+                f"stiffness error max|K_achieved - gamma K| / max|gamma K| = {achieved['stiffness_error']:.2e}"
+            )
         if mode == "full_state" and gamma is not None and "D" in achieved:
             target = math.sqrt(gamma) * D
-            facts.append(f"damping error max|D_achieved - sqrt(gamma) D| / max|sqrt(gamma) D| = {np.abs(np.asarray(achieved['D']) - target).max() / np.abs(target).max():.2e}")
+            facts.append(
+                f"damping error max|D_achieved - sqrt(gamma) D| / max|sqrt(gamma) D| = {np.abs(np.asarray(achieved['D']) - target).max() / np.abs(target).max():.2e}"
+            )
         if "spectral_radius" in achieved:
             stable = "stable" if achieved["spectral_radius"] < 1 else "UNSTABLE"
-            facts.append(f"spectral radius of the sampled closed loop = {achieved['spectral_radius']:.4f} ({stable})")
+            facts.append(
+                f"spectral radius of the sampled closed loop = {achieved['spectral_radius']:.4f} ({stable})"
+            )
         lines += [f"- {f}" for f in facts] + [""]
     return lines
 
@@ -443,7 +583,9 @@ def _quality_section(document: dict) -> list:
     ]
     populations = []
     if "population" in document.get("design", {}):
-        populations.append(("design (open loop)", "healthy design", document["design"]["population"]))
+        populations.append(
+            ("design (open loop)", "healthy design", document["design"]["population"])
+        )
     for case, result in document["cases"].items():
         for pop in ("healthy", "damaged"):
             populations.append((case_label(case), pop, result[pop]))
@@ -451,8 +593,14 @@ def _quality_section(document: dict) -> list:
     for case, pop, summary in populations:
         trials = summary.get("trials", [])
         error = summary.get("K_error_mean")
-        error_text = "n/a" if error is None else (f"{100 * error:.3f} %" if error < 100 else f"{100 * error:.1e} %")
-        lines.append(f"| {case} | {pop} | {len(trials)} | {len(summary['K_diag'])} | {summary['fallbacks']} | {summary['failed']} | {error_text} |")
+        error_text = (
+            "n/a"
+            if error is None
+            else (f"{100 * error:.3f} %" if error < 100 else f"{100 * error:.1e} %")
+        )
+        lines.append(
+            f"| {case} | {pop} | {len(trials)} | {len(summary['K_diag'])} | {summary['fallbacks']} | {summary['failed']} | {error_text} |"
+        )
         for t in trials:
             if t.get("quality") == "failed" and t.get("note"):
                 notes.setdefault(t["note"], []).append(f"{case} {pop} trial {t['trial']}")
@@ -461,7 +609,11 @@ def _quality_section(document: dict) -> list:
         lines += [f"- {note}: {_join(where)}" for note, where in notes.items()]
     noise = {case: r["noise"] for case, r in document["cases"].items() if "noise" in r}
     if noise:
-        lines += ["", "Absolute noise stds per case (measurement on [z; z'], process on each actuator):", ""]
+        lines += [
+            "",
+            "Absolute noise stds per case (measurement on [z; z'], process on each actuator):",
+            "",
+        ]
         for case, n in noise.items():
             meas = ", ".join(f"{v:.2e}" for v in n.get("measurement_std", []))
             proc = ", ".join(f"{v:.2e}" for v in n.get("process_std", []))
@@ -487,31 +639,49 @@ def _cbsi_variants_section(document: dict) -> list:
             does = "changes significantly" if p < ALPHA else "is unchanged"
             change = _pct((damaged.mean() - healthy.mean()) / healthy.mean())
             label = f"{name} (used)" if name == used else name
-            parts.append(f"{label}: K11 {does} (T = {_t(signed)}, "
-                         f"p = {_p(p)}, healthy mean {healthy.mean():.4f} N/m against a true "
-                         f"{truth:.4f}, damaged mean change {change})")
-        missing = [name for name in result["healthy"].get("K_diag_by_cbsi", {})
-                   if name not in variants]
+            parts.append(
+                f"{label}: K11 {does} (T = {_t(signed)}, "
+                f"p = {_p(p)}, healthy mean {healthy.mean():.4f} N/m against a true "
+                f"{truth:.4f}, damaged mean change {change})"
+            )
+        missing = [
+            name for name in result["healthy"].get("K_diag_by_cbsi", {}) if name not in variants
+        ]
         if missing:
             parts.append(f"{_join(missing)}: fewer than two trials per population were extracted")
         lines.append(f"- **{case_label(case)}**: " + "; ".join(parts) + ".")
     if not lines:
         return []
-    return ["## K11 under each CBSI variant", "",
+    return (
+        [
+            "## K11 under each CBSI variant",
+            "",
             "The same ERA model of every trial, turned into M, D, K by the general CBSI (any "
             "damping) and by the classical normal-mode CBSI (proportional damping assumed). The "
             "damage does not act on K11, so a significant K11 change is the variant's misreading "
-            "of the loop's damping.", ""] + lines + [""]
+            "of the loop's damping.",
+            "",
+        ]
+        + lines
+        + [""]
+    )
 
 
 def _setup_paragraph(document: dict) -> str:
     c = document.get("config")
     if not c:
         return ""
-    s, sensors, trial, damage, control, ident = (c.get(k, {}) for k in ("structure", "sensors", "trial", "damage", "control", "identification"))
+    s, sensors, trial, damage, control, ident = (
+        c.get(k, {})
+        for k in ("structure", "sensors", "trial", "damage", "control", "identification")
+    )
     parts = [
         f"{s.get('dofs')}-DOF grounded chain, masses {s.get('mass')} kg, springs {s.get('stiffness')} N/m "
-        + ("(one fixed structure, no scatter)" if s.get("scatter") == "fixed" else f"(per-trial scatter, std {s.get('stiffness_std')} N/m)")
+        + (
+            "(one fixed structure, no scatter)"
+            if s.get("scatter") == "fixed"
+            else f"(per-trial scatter, std {s.get('stiffness_std')} N/m)"
+        )
         + f", D = {s.get('damping_alpha')} M + {s.get('damping_beta')} K",
         f"sampled at {sensors.get('rate_hz')} Hz, measurement noise {100 * sensors.get('measurement_noise', 0):g} % "
         f"({sensors.get('noise_reference')}), process noise {100 * sensors.get('process_noise', 0):g} %",
@@ -533,8 +703,10 @@ def _era_section(example: dict, link: str) -> list:
     sv = example["singular_values"]
     lines = ["### ERA stabilization (one trial)", ""]
     source = example.get("source")
-    text = (f"ERA realizations of order {orders[0]} to {orders[-1]} from one Hankel SVD{f' of {source}' if source else ''}. "
-            f"A mode is stable (filled) when it is matched at the next order (kind, eigenvalue, MAC, residue, as in the robust ERA).")
+    text = (
+        f"ERA realizations of order {orders[0]} to {orders[-1]} from one Hankel SVD{f' of {source}' if source else ''}. "
+        f"A mode is stable (filled) when it is matched at the next order (kind, eigenvalue, MAC, residue, as in the robust ERA)."
+    )
     if len(sv) > true_order:
         text += f" The Hankel singular values drop by a factor {sv[true_order - 1] / sv[true_order]:.3g} after the minimal order {true_order}."
     truth = example.get("true_frequencies_hz")
@@ -552,19 +724,33 @@ def report_markdown(document: dict, figures: dict, era_example=None) -> str:
         lines += [setup, ""]
     lines += [verdict_markdown(document), ""]
     lines += _cbsi_variants_section(document)
-    lines += ["## Results", "", "Identified stiffness diagonal, healthy and damaged populations; T > 0 means a lower damaged mean. "
-              "T_true is the same statistic on the true effective stiffness (perfect identification); inf: no spread.", ""]
+    lines += [
+        "## Results",
+        "",
+        "Identified stiffness diagonal, healthy and damaged populations; T > 0 means a lower damaged mean. "
+        "T_true is the same statistic on the true effective stiffness (perfect identification); inf: no spread.",
+        "",
+    ]
     lines += [results_table_markdown(document), ""]
     lines += ["## Figures", ""]
     for case in document["cases"]:
         key = f"k_diag_{case}"
         if key in figures:
-            lines += [f"### {case_label(case)}: identified diagonal stiffness", "",
-                      f"![{case_label(case)}: identified K_ii per trial]({figures[key]})", ""]
+            lines += [
+                f"### {case_label(case)}: identified diagonal stiffness",
+                "",
+                f"![{case_label(case)}: identified K_ii per trial]({figures[key]})",
+                "",
+            ]
     if "t_statistics" in figures:
-        lines += ["### Test statistic per element", "",
-                  "Bars: T of the identified stiffness; diamonds: T_true; dashed: |T| of a two-sided p = 0.01.", "",
-                  f"![T per element and case]({figures['t_statistics']})", ""]
+        lines += [
+            "### Test statistic per element",
+            "",
+            "Bars: T of the identified stiffness; diamonds: T_true; dashed: |T| of a two-sided p = 0.01.",
+            "",
+            f"![T per element and case]({figures['t_statistics']})",
+            "",
+        ]
     if era_example is not None and "era_stabilization" in figures:
         lines += _era_section(era_example, figures["era_stabilization"])
     lines += _design_section(document)
@@ -595,10 +781,14 @@ def write_report(document: dict, out_dir, era_example=None) -> dict:
     out_dir.mkdir(parents=True, exist_ok=True)
     files = {}
     for case in document["cases"]:
-        files[f"k_diag_{case}"] = save_figure(k_diag_figure(document, case), out_dir / f"k_diag_{case}.png")
+        files[f"k_diag_{case}"] = save_figure(
+            k_diag_figure(document, case), out_dir / f"k_diag_{case}.png"
+        )
     files["t_statistics"] = save_figure(t_statistics_figure(document), out_dir / "t_statistics.png")
     if era_example is not None:
-        files["era_stabilization"] = save_figure(era_stabilization_figure(era_example), out_dir / "era_stabilization.png")
+        files["era_stabilization"] = save_figure(
+            era_stabilization_figure(era_example), out_dir / "era_stabilization.png"
+        )
     text = report_markdown(document, {key: path.name for key, path in files.items()}, era_example)
     report = out_dir / "report.md"
     report.write_text(text)

@@ -102,7 +102,9 @@ def _limit(T, T_true) -> str:
     return (
         "scatter"
         if ratio >= SCATTER_CAPPED
-        else "identification" if ratio < IDENTIFICATION_CAPPED else "both"
+        else "identification"
+        if ratio < IDENTIFICATION_CAPPED
+        else "both"
     )
 
 
@@ -191,14 +193,20 @@ def sweep_findings(document: dict) -> dict:
                     "T_true": closed["T_true_mean"][element],
                 }
             )
-    return {"comparisons": comparisons, "false_alarms": false_alarms, "chance_alarms": chance,
-            "significance": significance}
+    return {
+        "comparisons": comparisons,
+        "false_alarms": false_alarms,
+        "chance_alarms": chance,
+        "significance": significance,
+    }
 
 
 def _flagged_from(repeats: int, significance: float) -> int:
     """Fewest detections of ``repeats`` whose Wilson interval lies above ``significance``."""
-    return next((k for k in range(repeats + 1) if wilson_interval(k, repeats)[0] > significance),
-                repeats + 1)
+    return next(
+        (k for k in range(repeats + 1) if wilson_interval(k, repeats)[0] > significance),
+        repeats + 1,
+    )
 
 
 # --------------------------------------------------------------------------- text
@@ -278,10 +286,10 @@ def _table_markdown(document: dict) -> list:
 
 _WHY = {
     "identification": "identification-limited: T is well below T_true (infinite T_true: a fixed "
-                      "structure), so the "
+    "structure), so the "
     "larger relative stiffness change SMA makes is what raises T",
     "scatter": "scatter-capped: open-loop T is already close to T_true, the structures' own "
-               "scatter sets the ceiling "
+    "scatter sets the ceiling "
     "and no loop can lift T above it",
     "both": "structural scatter and identification error both limit T",
 }
@@ -338,12 +346,18 @@ def verdict_markdown(document: dict) -> str:
     lines = ["## Verdict", ""]
     paying = [c for c in comparisons if c["verdict"] == "pays_off"]
     if not comparisons:
-        lines += ["No grid point has both damage and an open-loop case to compare against, so "
-                  "there is no verdict on SMA.", ""]
+        lines += [
+            "No grid point has both damage and an open-loop case to compare against, so "
+            "there is no verdict on SMA.",
+            "",
+        ]
     elif paying:
-        lines += [f"**SMA pays off** at {len(paying)} of {len(comparisons)} point/case pairs: the "
-                  "closed-loop detection rate of the damaged spring's element K_ss lies above the "
-                  "open loop's, the 95 % Wilson intervals apart.", ""]
+        lines += [
+            f"**SMA pays off** at {len(paying)} of {len(comparisons)} point/case pairs: the "
+            "closed-loop detection rate of the damaged spring's element K_ss lies above the "
+            "open loop's, the 95 % Wilson intervals apart.",
+            "",
+        ]
         for limit in ("identification", "both", "scatter"):
             group = [c for c in paying if c["limit"] == limit]
             if group:
@@ -351,32 +365,49 @@ def verdict_markdown(document: dict) -> str:
                 lines += [f"  - {_comparison_text(c)}" for c in group]
         lines.append("")
     else:
-        lines += ["**SMA does not pay off anywhere on this grid**: at no point is a closed-loop "
-                  "detection rate above the open loop's with the Wilson intervals apart "
-                  f"({len(comparisons)} point/case pairs).", ""]
+        lines += [
+            "**SMA does not pay off anywhere on this grid**: at no point is a closed-loop "
+            "detection rate above the open loop's with the Wilson intervals apart "
+            f"({len(comparisons)} point/case pairs).",
+            "",
+        ]
     rest = [c for c in comparisons if c["verdict"] != "pays_off"]
     if rest:
-        lines += ["**Where it does not pay off, and why** (T and T_true: closed loop vs open loop, "
-                  "means over the repeats; xN: the closed loop's T over the open loop's):", ""]
+        lines += [
+            "**Where it does not pay off, and why** (T and T_true: closed loop vs open loop, "
+            "means over the repeats; xN: the closed loop's T over the open loop's):",
+            "",
+        ]
         gamma = document["config"]["control"]["target_stiffness_fraction"]
         lines += _verdict_groups(rest, gamma) + [""]
     alarms = findings["false_alarms"]
     chance = f"about {findings['chance_alarms']:.2g} such flags are expected by chance alone"
     if alarms:
-        lines += [f"**False alarms**: {len(alarms)} element(s) that the damage does not lower are "
-                  f"detected more often than the significance level {significance} allows (lower "
-                  f"Wilson bound above it); over all the elements tested {chance}:", ""]
-        lines += [f"- {_settings_text(a['settings'])}: {case_label(a['case'])} "
-                  f"{_element(a['element'])} {_rate(a['rate'], a['ci'])}" for a in alarms]
+        lines += [
+            f"**False alarms**: {len(alarms)} element(s) that the damage does not lower are "
+            f"detected more often than the significance level {significance} allows (lower "
+            f"Wilson bound above it); over all the elements tested {chance}:",
+            "",
+        ]
+        lines += [
+            f"- {_settings_text(a['settings'])}: {case_label(a['case'])} "
+            f"{_element(a['element'])} {_rate(a['rate'], a['ci'])}"
+            for a in alarms
+        ]
     else:
-        lines += ["**False alarms**: none. Every element the damage does not lower (every element "
-                  "at damage.fraction 0) has a Wilson interval reaching down to the significance "
-                  f"level {significance} ({chance})."]
-    lines += ["", f"*Rules:* detected = p < {significance} and T > 0 in a campaign; the rate is "
-              "over the repeats of a point. Pays off = closed-loop interval entirely above the "
-              "open loop's on K_ss of the damaged spring s. Open-loop T/T_true >= "
-              f"{SCATTER_CAPPED}: scatter-capped; < {IDENTIFICATION_CAPPED} or T_true infinite: "
-              "identification-limited."]
+        lines += [
+            "**False alarms**: none. Every element the damage does not lower (every element "
+            "at damage.fraction 0) has a Wilson interval reaching down to the significance "
+            f"level {significance} ({chance})."
+        ]
+    lines += [
+        "",
+        f"*Rules:* detected = p < {significance} and T > 0 in a campaign; the rate is "
+        "over the repeats of a point. Pays off = closed-loop interval entirely above the "
+        "open loop's on K_ss of the damaged spring s. Open-loop T/T_true >= "
+        f"{SCATTER_CAPPED}: scatter-capped; < {IDENTIFICATION_CAPPED} or T_true infinite: "
+        "identification-limited.",
+    ]
     return "\n".join(lines)
 
 

@@ -22,7 +22,11 @@ def results_table(document: dict) -> str:
         for i in range(healthy.shape[1]):
             h = f"{healthy[:, i].mean():.4f} ({healthy[:, i].std(ddof=1):.4f})"
             d = f"{damaged[:, i].mean():.4f} ({damaged[:, i].std(ddof=1):.4f})"
-            fallbacks = f"{result['healthy']['fallbacks']}/{result['damaged']['fallbacks']}" if i == 0 else ""
+            fallbacks = (
+                f"{result['healthy']['fallbacks']}/{result['damaged']['fallbacks']}"
+                if i == 0
+                else ""
+            )
             lines.append(
                 f"{case if i == 0 else '':<11} K{i + 1}{i + 1:<3} {h:>20} {d:>20} "
                 f"{_fmt(result['T'][i])} {_fmt(result['T_true'][i])} {_fmt(result['p'][i], digits=4)}  {fallbacks}"
