@@ -610,7 +610,8 @@ def run_pingpong(domain, rounds, workdir, when):
         elapsed = pingpong(domain, rounds, workdir, executor)
         rates[executor] = rounds / elapsed
         print(
-            f"ping-pong {when}, 2 rclpy processes, {EXECUTORS[executor].__name__} both sides, 3-joint JointState each way "
+            f"ping-pong {when}, 2 rclpy processes, {EXECUTORS[executor].__name__} both sides, "
+            "3-joint JointState each way "
             f"(reliable, keep-all): {rounds} round trips in {elapsed:.2f} s = {rates[executor]:.0f} round trips/s "
             f"({1e6 / rates[executor]:.0f} us each)",
             flush=True,
@@ -746,7 +747,8 @@ def main(argv=None):
             received, missed = graph.realtime(args.realtime_samples)
             if len(received) < 3:
                 print(
-                    f"realtime 5 Hz: only {len(received)} of {args.realtime_samples} samples arrived; no period figures",
+                    f"realtime 5 Hz: only {len(received)} of {args.realtime_samples} samples "
+                    "arrived; no period figures",
                     flush=True,
                 )
             else:
@@ -754,9 +756,12 @@ def main(argv=None):
                 deviation = np.abs(np.diff(arrivals) - 0.2) * 1e3
                 worst = int(np.argmax(deviation))
                 print(
-                    f"realtime 5 Hz, 3 processes, {len(received)} of {args.realtime_samples} samples: |period - 200 ms| at the probe "
-                    f"median {np.median(deviation):.2f} ms, p99 {np.percentile(deviation, 99):.2f} ms (targets < 2 and < 10 ms), "
-                    f"max {deviation.max():.2f} ms (samples {worst}-{worst + 1}); {int(np.sum(deviation > 10))} period(s) off by > 10 ms; "
+                    f"realtime 5 Hz, 3 processes, {len(received)} of {args.realtime_samples} "
+                    "samples: |period - 200 ms| at the probe "
+                    f"median {np.median(deviation):.2f} ms, p99 {np.percentile(deviation, 99):.2f} "
+                    "ms (targets < 2 and < 10 ms), "
+                    f"max {deviation.max():.2f} ms (samples {worst}-{worst + 1}); "
+                    f"{int(np.sum(deviation > 10))} period(s) off by > 10 ms; "
                     f"missed command deadlines {missed}",
                     flush=True,
                 )
@@ -769,7 +774,8 @@ def main(argv=None):
                     else "NOT in order"
                 )
                 print(
-                    f"realtime sim-time stamps: {exact} of {spacing.size} spacings exactly 200 ms (min {spacing.min() / 1e6:.3f}, "
+                    f"realtime sim-time stamps: {exact} of {spacing.size} spacings exactly 200 ms "
+                    f"(min {spacing.min() / 1e6:.3f}, "
                     f"max {spacing.max() / 1e6:.3f} ms); sample indices {order}",
                     flush=True,
                 )
@@ -780,9 +786,12 @@ def main(argv=None):
             domain + 2, workdir, args.campaign_trials, args.campaign_samples
         )
         print(
-            f"recorded graph campaign (paper setup, 7 populations x {args.campaign_trials} trials x {args.campaign_samples} samples, "
-            f"bags recorded): {overall:.0f} samples/s over the run ({total} samples, start-up included), {steady:.0f} samples/s "
-            f"from the first trial's end to the last's (target >= 2500); CPU per sample (us): {cpu}; node exit codes {campaign_codes}",
+            f"recorded graph campaign (paper setup, 7 populations x {args.campaign_trials} trials "
+            f"x {args.campaign_samples} samples, "
+            f"bags recorded): {overall:.0f} samples/s over the run ({total} samples, start-up "
+            f"included), {steady:.0f} samples/s "
+            "from the first trial's end to the last's (target >= 2500); CPU per sample (us): "
+            f"{cpu}; node exit codes {campaign_codes}",
             flush=True,
         )
     # once more after the graph: the machine is shared, so the limit is the best of the runs
@@ -794,7 +803,8 @@ def main(argv=None):
     limit = pingpong_rates[best]
     for name, rate in ratios:
         print(
-            f"ratio lockstep / ping-pong limit ({name}): {rate:.0f} / {limit:.0f} = {100 * rate / limit:.1f} % (target >= 55 % with the identifier; "
+            f"ratio lockstep / ping-pong limit ({name}): {rate:.0f} / {limit:.0f} = "
+            f"{100 * rate / limit:.1f} % (target >= 55 % with the identifier; "
             f"limit: best ping-pong, {EXECUTORS[best].__name__}; against the best {SingleThreadedExecutor.__name__} "
             f"ping-pong {100 * rate / pingpong_rates['single']:.1f} %)"
         )

@@ -117,7 +117,8 @@ def main(argv=None):
     ours_time, ours = _median_time(lambda: identify(u, y, dt, settings), args.repeats)
     ours_error = np.linalg.norm(ours.model.K - K_true) / np.linalg.norm(K_true)
     print(
-        f"trial: {config.trial.samples} samples, {u.shape[1]} inputs, {y.shape[1]} outputs; simulation {simulation * 1e3:.1f} ms"
+        f"trial: {config.trial.samples} samples, {u.shape[1]} inputs, {y.shape[1]} outputs; "
+        f"simulation {simulation * 1e3:.1f} ms"
     )
     print(
         f"OKID(p={settings.observer_order}) + robust ERA ({settings.era.rows}x{settings.era.cols}, orders "
@@ -145,7 +146,8 @@ def main(argv=None):
             times[simulation], trials, document = _campaign(config, jobs, simulation)
             print(
                 f"offline paper campaign, {simulation} simulation (cases {', '.join(document['cases'])}): "
-                f"{times[simulation]:.1f} s for {trials} trials of {config.trial.samples} samples with {jobs} worker(s), "
+                f"{times[simulation]:.1f} s for {trials} trials of {config.trial.samples} samples "
+                f"with {jobs} worker(s), "
                 f"{document['simulation']['stepper_fallbacks']} stepper fallback(s)"
             )
         print(

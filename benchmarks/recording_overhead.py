@@ -178,8 +178,10 @@ def main(argv=None):
         replay_rate = replay(bag, base + 2 * args.rounds)
     rate = {r: statistics.median(x for rates, _ in runs[r] for x in rates) for r in runs}
     print(
-        f"lockstep, 3 processes, {args.samples} samples x {args.trials} trials x {args.rounds} graphs each (after a warm-up trial): "
-        f"median {rate[False]:.0f} samples/s without recording, {rate[True]:.0f} with; slowdown {100 * (1 - rate[True] / rate[False]):.1f} %"
+        f"lockstep, 3 processes, {args.samples} samples x {args.trials} trials x {args.rounds} "
+        "graphs each (after a warm-up trial): "
+        f"median {rate[False]:.0f} samples/s without recording, {rate[True]:.0f} with; slowdown "
+        f"{100 * (1 - rate[True] / rate[False]):.1f} %"
     )
     for recording in runs:
         rates = ", ".join(f"{x:.0f}" for rates, _ in runs[recording] for x in rates)
@@ -190,7 +192,8 @@ def main(argv=None):
             f"  {'with' if recording else 'without'} recording: trials {rates} samples/s; CPU per sample (us): {cpu}"
         )
     print(
-        f"bag: {statistics.mean(sizes) / 1e6:.2f} MB and {statistics.mean(counts):.0f} messages per {args.samples}-sample trial "
+        f"bag: {statistics.mean(sizes) / 1e6:.2f} MB and {statistics.mean(counts):.0f} messages "
+        f"per {args.samples}-sample trial "
         f"({statistics.mean(sizes) / args.samples:.0f} B per sample)"
     )
     print(

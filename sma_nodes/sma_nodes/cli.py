@@ -71,7 +71,8 @@ def _identify(args) -> int:
             if population in result:
                 s = result[population]
                 print(
-                    f"{case}/{population}: {len(s['K_diag'])} trials identified, {s['fallbacks']} fallbacks, {s['failed']} failed"
+                    f"{case}/{population}: {len(s['K_diag'])} trials identified, {s['fallbacks']} "
+                    f"fallbacks, {s['failed']} failed"
                 )
     print(f"results in {out / 'results.json'}")
     return 0

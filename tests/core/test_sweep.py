@@ -136,12 +136,16 @@ def test_more_than_ten_thousand_campaigns_need_force():
 def _document(
     T, p, T_true, healthy_means=(10.0, 10.0, 10.0), damaged_means=(10.0, 9.9, 9.9), error=0.01
 ):
-    rows = lambda means: [list(means), list(means)]  # noqa: E731 - two identical trials
-    population = lambda means: {
-        "K_diag": rows(means),
-        "K_diag_true": rows(means),
-        "K_error_mean": error,
-    }  # noqa: E731
+    def rows(means):  # two identical trials
+        return [list(means), list(means)]
+
+    def population(means):
+        return {
+            "K_diag": rows(means),
+            "K_diag_true": rows(means),
+            "K_error_mean": error,
+        }
+
     return {
         "cases": {
             "open_loop": {

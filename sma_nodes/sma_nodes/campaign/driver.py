@@ -281,7 +281,8 @@ class GraphCampaign:
 
     def _missing(self, what: str, names) -> SmaError:
         return SmaError(
-            f"no {what + ' ' if what else ''}{' or '.join(names)} on ROS_DOMAIN_ID {self.domain_id} after {self.wait_s:g} s "
+            f"no {what + ' ' if what else ''}{' or '.join(names)} on ROS_DOMAIN_ID "
+            f"{self.domain_id} after {self.wait_s:g} s "
             f"(heard from: {', '.join(sorted(self.client.heard)) or 'no node'}): start it on its host "
             "(ros2 run sma_nodes NAME), or check ROS_AUTOMATIC_DISCOVERY_RANGE and ROS_STATIC_PEERS"
         )
@@ -480,7 +481,8 @@ class GraphCampaign:
         lost = {name: self.client.heard.get(name, (0.0, {}))[0] for name in self._lost_nodes()}
         for name, last in lost.items():
             self._say(
-                f"{name} is lost; waiting up to {self.wait_s:g} s for it to come back (it cannot be restarted from here)"
+                f"{name} is lost; waiting up to {self.wait_s:g} s for it to come back (it cannot "
+                "be restarted from here)"
             )
             try:
                 wait_until(

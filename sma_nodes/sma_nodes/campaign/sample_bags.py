@@ -92,7 +92,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     expected = record_samples(Path(args.out), args.samples, args.trials)
     print(
-        f"recorded {', '.join(expected['bags'])} into {args.out}; T (full state) = {expected['cases']['full_state'].get('T')}"
+        f"recorded {', '.join(expected['bags'])} into {args.out}; T (full state) = "
+        f"{expected['cases']['full_state'].get('T')}"
     )
     return 0
 

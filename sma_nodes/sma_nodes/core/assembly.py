@@ -66,7 +66,8 @@ class TrialAssembler:
                 )
             if higher is not None and stamp_ns >= stamps[higher]:
                 raise SampleOrderError(
-                    f"{stream} sample {index} is stamped {stamp_ns} ns, not before sample {higher} ({stamps[higher]} ns)"
+                    f"{stream} sample {index} is stamped {stamp_ns} ns, not before sample {higher} "
+                    f"({stamps[higher]} ns)"
                 )
             stamps[index] = stamp_ns
             self._stamped[stream][index] = True

@@ -281,7 +281,8 @@ def _check_consistency(config: CampaignConfig, source: str) -> None:
     needed = minimum_samples(ident.observer_order, dofs, dofs)
     if config.trial.samples < needed:
         raise ConfigError(
-            f"{source}: trial.samples: {config.trial.samples} is too few for observer order {ident.observer_order} (needs >= {needed})"
+            f"{source}: trial.samples: {config.trial.samples} is too few for observer order "
+            f"{ident.observer_order} (needs >= {needed})"
         )
 
 

@@ -384,7 +384,10 @@ class Identifier(Node):
             matrices_message(labels.gain_label(mode), {"F": design.gain}),
         )
         response.success = True
-        response.message = f"{mode} gain from {len(entries)} trials: stiffness error {design.stiffness_error():.2e}, spectral radius {design.spectral_radius:.4f}"
+        response.message = (
+            f"{mode} gain from {len(entries)} trials: stiffness error "
+            f"{design.stiffness_error():.2e}, spectral radius {design.spectral_radius:.4f}"
+        )
         self.get_logger().info(response.message)
         return response
 

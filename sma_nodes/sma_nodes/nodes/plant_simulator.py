@@ -91,7 +91,8 @@ class PlantSimulator(Node):
             ),
             "command_timeout_s": (
                 5.0,
-                "wall time without commands (lockstep) or of missed deadlines in a row (realtime) before the trial is aborted",
+                "wall time without commands (lockstep) or of missed deadlines in a row (realtime) "
+                "before the trial is aborted",
             ),
             "clock_every": (
                 50,

@@ -213,7 +213,8 @@ class SmaController(Node):
             if sample.key.index < index or sample.stamp_ns <= stamp:
                 return self.rejected(
                     "out_of_order",
-                    f"sample {sample.key.encode()} (stamp {sample.stamp_ns} ns) after sample {index} (stamp {stamp} ns)",
+                    f"sample {sample.key.encode()} (stamp {sample.stamp_ns} ns) after sample "
+                    f"{index} (stamp {stamp} ns)",
                 )
         self._answered = (sample.key.index, sample.stamp_ns)
         u_c, u = self.stepper.command(sample.values)

@@ -197,7 +197,8 @@ def k_diag_figure(document: dict, case: str) -> Figure:
                 ax.axvline(xh[-1] + 0.5 if xh.size else 0.5, color="0.6", lw=0.8, ls=":")
             T, T_true, p = result["T"][i], result["T_true"][i], result["p"][i]
             ax.set_xlabel(
-                f"trial (healthy | damaged)\n$T$ = {_fmt_t(T)}   $T_\\mathrm{{true}}$ = {_fmt_t(T_true)}   $p$ = {p:.2g}"
+                f"trial (healthy | damaged)\n$T$ = {_fmt_t(T)}   $T_\\mathrm{{true}}$ = "
+                f"{_fmt_t(T_true)}   $p$ = {p:.2g}"
             )
             ax.set_ylabel(f"$K_{{{i + 1}{i + 1}}}$ (N/m)")
             ax.set_title(f"K{i + 1}{i + 1}")

@@ -241,7 +241,8 @@ def _case_paragraph(document: dict, findings: dict) -> str:
         ]
     else:
         found = _join(
-            f"{_element(i)} (T = {_t(elements[i]['T'])}, p = {_p(elements[i]['p'])}, mean {_pct(elements[i]['change'], 1)})"
+            f"{_element(i)} (T = {_t(elements[i]['T'])}, p = {_p(elements[i]['p'])}, mean "
+            f"{_pct(elements[i]['change'], 1)})"
             for i in detected
         )
         rest = [
@@ -315,7 +316,10 @@ def _loop_comparison(document: dict, findings: dict) -> list:
         if gained:
             text += f" SMA makes {_join(_element(i) for i in gained)} significant, which the open loop does not."
         if lost:
-            text += f" {_join(_element(i) for i in lost)} {'are' if len(lost) > 1 else 'is'} significant in open loop only."
+            text += (
+                f" {_join(_element(i) for i in lost)} {'are' if len(lost) > 1 else 'is'} "
+                "significant in open loop only."
+            )
         finite = [
             i
             for i in elements
@@ -344,14 +348,16 @@ def _loop_comparison(document: dict, findings: dict) -> list:
                     for i in finite
                 )
                 text += (
-                    f" T_true is about the same in both loops ({pairs}): the structural scatter sets the ceiling, so SMA "
+                    f" T_true is about the same in both loops ({pairs}): the structural scatter "
+                    "sets the ceiling, so SMA "
                     f"can raise T only to about T_true, i.e. by {ceiling} over the open loop."
                 )
             else:
                 text += f" T_true differs between the loops ({pairs})."
         if infinite:
             text += (
-                f" With no structural scatter (T_true infinite on {_join(_element(i) for i in infinite)}), T is limited by "
+                " With no structural scatter (T_true infinite on "
+                f"{_join(_element(i) for i in infinite)}), T is limited by "
                 "identification error alone, and the factors above are the sensitivity enhancement SMA buys against it."
             )
         strongest = max(
@@ -361,7 +367,8 @@ def _loop_comparison(document: dict, findings: dict) -> list:
             ),
         )
         text += (
-            f" The relative change of the identified mean {_element(strongest)} is {_pct(f['elements'][strongest]['change'])} "
+            f" The relative change of the identified mean {_element(strongest)} is "
+            f"{_pct(f['elements'][strongest]['change'])} "
             f"against {_pct(base['elements'][strongest]['change'])} in open loop."
         )
         bullets.append(text)
@@ -390,19 +397,23 @@ def _caveats(document: dict) -> list:
                         indefinite.append(t["trial"])
             if indefinite:
                 out.append(
-                    f"{where}: the true effective stiffness of {len(indefinite)} of {len(trials)} trial(s) is not positive definite "
-                    f"(trial {_join(str(i) for i in indefinite)}): the loop keeps no static stiffness there (the structure's deviation "
+                    f"{where}: the true effective stiffness of {len(indefinite)} of {len(trials)} "
+                    "trial(s) is not positive definite "
+                    f"(trial {_join(str(i) for i in indefinite)}): the loop keeps no static "
+                    "stiffness there (the structure's deviation "
                     "exceeds the small stiffness SMA assigns), and its statistics are not meaningful."
                 )
             error = summary.get("K_error_mean")
             if error is not None and error > LARGE_K_ERROR:
                 out.append(
-                    f"{where}: mean identification error {_pct(error, 1).lstrip('+')} of ||K_true||: an identification outlier "
+                    f"{where}: mean identification error {_pct(error, 1).lstrip('+')} of "
+                    "||K_true||: an identification outlier "
                     "dominates this population, so its mean, std and T are not meaningful."
                 )
             if summary.get("failed"):
                 out.append(
-                    f"{where}: {summary['failed']} of {len(trials)} trial(s) failed identification and are left out of the statistics."
+                    f"{where}: {summary['failed']} of {len(trials)} trial(s) failed identification "
+                    "and are left out of the statistics."
                 )
             if (
                 trials
@@ -410,7 +421,8 @@ def _caveats(document: dict) -> list:
                 and summary.get("fallbacks", 0)
             ):
                 out.append(
-                    f"{where}: {summary['fallbacks']} of {len(trials)} trials are fallbacks (the ERA modes were not confirmed at the higher orders)."
+                    f"{where}: {summary['fallbacks']} of {len(trials)} trials are fallbacks (the "
+                    "ERA modes were not confirmed at the higher orders)."
                 )
     for mode, achieved in document.get("design", {}).get("achieved", {}).items():
         radius = achieved.get("spectral_radius")
@@ -428,7 +440,10 @@ def verdict_markdown(document: dict) -> str:
     lines = ["## Verdict", ""]
     detected_in = [c for c, f in findings.items() if f["detected"]]
     if detected_in:
-        summary = f"Damage (an element with p < {ALPHA} and T > 0, i.e. a lower mean stiffness) is detected in {_join(case_label(c) for c in detected_in)}"
+        summary = (
+            f"Damage (an element with p < {ALPHA} and T > 0, i.e. a lower mean stiffness) is "
+            f"detected in {_join(case_label(c) for c in detected_in)}"
+        )
         missed = [c for c in findings if c not in detected_in]
         summary += f", not in {_join(case_label(c) for c in missed)}." if missed else "."
         located = {}
@@ -448,9 +463,15 @@ def verdict_markdown(document: dict) -> str:
                 if findings[c]["location"]["exact"]
             }
             if exact == {damage["spring"]}:
-                summary += f" This matches the injected damage ({100 * damage['fraction']:g} % loss of spring {damage['spring']})."
+                summary += (
+                    f" This matches the injected damage ({100 * damage['fraction']:g} % loss of "
+                    f"spring {damage['spring']})."
+                )
             elif exact:
-                summary += f" The injected damage was a {100 * damage['fraction']:g} % loss of spring {damage['spring']}."
+                summary += (
+                    f" The injected damage was a {100 * damage['fraction']:g} % loss of spring "
+                    f"{damage['spring']}."
+                )
     else:
         summary = f"No damage is detected in any case (no element with p < {ALPHA} and T > 0)."
         if damage:
@@ -468,8 +489,10 @@ def verdict_markdown(document: dict) -> str:
         lines += [f"- {b}" for b in comparison]
     lines += [
         "",
-        f"*Rules:* detected = p < {ALPHA} and T > 0. A loss of spring s lowers K(s-1)(s-1) and Kss for s > 1, and K11 alone "
-        f"for s = 1. T/T_true >= {SCATTER_CAPPED} counts as capped by the structural scatter, < {IDENTIFICATION_CAPPED} as capped "
+        f"*Rules:* detected = p < {ALPHA} and T > 0. A loss of spring s lowers K(s-1)(s-1) and Kss "
+        "for s > 1, and K11 alone "
+        f"for s = 1. T/T_true >= {SCATTER_CAPPED} counts as capped by the structural scatter, < "
+        f"{IDENTIFICATION_CAPPED} as capped "
         "by identification error.",
     ]
     return "\n".join(lines)
@@ -481,7 +504,8 @@ def verdict_markdown(document: dict) -> str:
 def results_table_markdown(document: dict) -> str:
     """The results table of :func:`~sma_nodes.report.table.results_table`, in Markdown, plus the relative change."""
     lines = [
-        "| case | element | healthy mean (std), N/m | damaged mean (std), N/m | change | T | T_true | p | fallbacks h/d |",
+        "| case | element | healthy mean (std), N/m | damaged mean (std), N/m | change | T | "
+        "T_true | p | fallbacks h/d |",
         "|---|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for case, result in document["cases"].items():
@@ -498,7 +522,8 @@ def results_table_markdown(document: dict) -> str:
             T_true = "inf" if result["T_true"][i] is None else f"{result['T_true'][i]:.2f}"
             lines.append(
                 f"| {case_label(case) if i == 0 else ''} | {_element(i)} | {h.mean():.4f} ({h.std(ddof=1):.4f}) | "
-                f"{d.mean():.4f} ({d.std(ddof=1):.4f}) | {_pct((d.mean() - h.mean()) / h.mean())} | {T} | {T_true} | {_p(result['p'][i])} | {fallbacks} |"
+                f"{d.mean():.4f} ({d.std(ddof=1):.4f}) | {_pct((d.mean() - h.mean()) / h.mean())} "
+                f"| {T} | {T_true} | {_p(result['p'][i])} | {fallbacks} |"
             )
     return "\n".join(lines)
 
@@ -559,7 +584,8 @@ def _design_section(document: dict) -> list:
         if mode == "full_state" and gamma is not None and "D" in achieved:
             target = math.sqrt(gamma) * D
             facts.append(
-                f"damping error max|D_achieved - sqrt(gamma) D| / max|sqrt(gamma) D| = {np.abs(np.asarray(achieved['D']) - target).max() / np.abs(target).max():.2e}"
+                "damping error max|D_achieved - sqrt(gamma) D| / max|sqrt(gamma) D| = "
+                f"{np.abs(np.asarray(achieved['D']) - target).max() / np.abs(target).max():.2e}"
             )
         if "spectral_radius" in achieved:
             stable = "stable" if achieved["spectral_radius"] < 1 else "UNSTABLE"
@@ -576,7 +602,8 @@ def _quality_section(document: dict) -> list:
         "",
         "Fallback: the two higher ERA orders did not confirm every mode, the unconfirmed minimal-order model was used. "
         "Failed: the trial could not be identified and is left out of the statistics. "
-        "K error: mean over the identified trials of ||K_id - K_true||_F / ||K_true||_F (K_true: the true effective stiffness).",
+        "K error: mean over the identified trials of ||K_id - K_true||_F / ||K_true||_F (K_true: "
+        "the true effective stiffness).",
         "",
         "| case | population | trials | identified | fallbacks | failed | mean K error |",
         "|---|---|---:|---:|---:|---:|---:|",
@@ -599,7 +626,8 @@ def _quality_section(document: dict) -> list:
             else (f"{100 * error:.3f} %" if error < 100 else f"{100 * error:.1e} %")
         )
         lines.append(
-            f"| {case} | {pop} | {len(trials)} | {len(summary['K_diag'])} | {summary['fallbacks']} | {summary['failed']} | {error_text} |"
+            f"| {case} | {pop} | {len(trials)} | {len(summary['K_diag'])} | {summary['fallbacks']} "
+            f"| {summary['failed']} | {error_text} |"
         )
         for t in trials:
             if t.get("quality") == "failed" and t.get("note"):
@@ -704,11 +732,16 @@ def _era_section(example: dict, link: str) -> list:
     lines = ["### ERA stabilization (one trial)", ""]
     source = example.get("source")
     text = (
-        f"ERA realizations of order {orders[0]} to {orders[-1]} from one Hankel SVD{f' of {source}' if source else ''}. "
-        f"A mode is stable (filled) when it is matched at the next order (kind, eigenvalue, MAC, residue, as in the robust ERA)."
+        f"ERA realizations of order {orders[0]} to {orders[-1]} from one Hankel "
+        f"SVD{f' of {source}' if source else ''}. "
+        "A mode is stable (filled) when it is matched at the next order (kind, eigenvalue, MAC, "
+        "residue, as in the robust ERA)."
     )
     if len(sv) > true_order:
-        text += f" The Hankel singular values drop by a factor {sv[true_order - 1] / sv[true_order]:.3g} after the minimal order {true_order}."
+        text += (
+            " The Hankel singular values drop by a factor "
+            f"{sv[true_order - 1] / sv[true_order]:.3g} after the minimal order {true_order}."
+        )
     truth = example.get("true_frequencies_hz")
     if truth:
         text += " True natural frequencies: " + ", ".join(f"{f:.4f} Hz" for f in truth) + "."

@@ -14,7 +14,8 @@ def _fmt(value, width=8, digits=2):
 def results_table(document: dict) -> str:
     """Mean (std) of each identified K_ii, healthy and damaged, with T, T_true and p."""
     lines = [
-        f"{'case':<11} {'elem':<5} {'healthy mean (std)':>20} {'damaged mean (std)':>20} {'T':>8} {'T_true':>8} {'p':>8}  fallbacks h/d",
+        f"{'case':<11} {'elem':<5} {'healthy mean (std)':>20} {'damaged mean (std)':>20} {'T':>8} "
+        f"{'T_true':>8} {'p':>8}  fallbacks h/d",
     ]
     for case, result in document["cases"].items():
         healthy = np.asarray(result["healthy"]["K_diag"])
