@@ -1,6 +1,7 @@
 # SMA damage-identification test rig: venv + colcon workspace + tests.
 #
 #   make test   build everything from scratch if needed, then run pytest
+#   make lint   ruff check and ruff format --check (ruff.toml)
 #   make demo   build everything from scratch if needed, then run the paper campaign
 #   make venv   only (re)build .venv and ros2_ws/install
 #   make bags   re-record the sample bags in bags/
@@ -42,7 +43,7 @@ DEMO_OUT ?= out/paper
 DEMO_SAMPLES ?= 10000
 PYTEST_ARGS ?=
 
-.PHONY: venv demo test bags clean
+.PHONY: venv demo test lint bags clean
 
 venv: $(PIP_STAMP) $(COLCON_STAMP)
 
@@ -76,6 +77,10 @@ demo: venv
 # pytest exits 5 when it collects no test; make turns any non-zero into failure.
 test: venv
 	$(RUN_ENV) $(VPY) -m pytest $(PYTEST_ARGS)
+
+lint: $(PIP_STAMP)
+	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
 
 # re-record the sample bags in bags/ and their expected_results.json
 bags: venv
