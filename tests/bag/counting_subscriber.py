@@ -40,10 +40,8 @@ KEEP_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPol
 
 
 def digest(type_name: str, data) -> str:
-    """Digest of a message's content: re-serialized, since DDS may change the CDR padding bytes."""
-    from rclpy.serialization import serialize_message
-
-    return hashlib.blake2b(serialize_message(decode(type_name, data)), digest_size=8).hexdigest()
+    """Digest of a message's fields (not of its CDR bytes, whose padding DDS may rewrite)."""
+    return hashlib.blake2b(repr(decode(type_name, data)).encode(), digest_size=8).hexdigest()
 
 
 def recorded_digests(bag_dir) -> dict:

@@ -250,15 +250,15 @@ class AckWindow:
 
     def stalled(self, topic: str, waited_s: float) -> Optional[str]:
         """The one-time warning that a topic's readers are still not acknowledging."""
-        return self._once(topic, f"{topic}: {self.pending[topic]} message(s) not acknowledged "
-                                 f"after {waited_s:.0f} s; still waiting (a reader is dead or stuck?)")
+        return self._once(topic, f"{topic}: up to {self.pending[topic]} message(s) not acknowledged "
+                                 f"after {waited_s:.0f} s; still waiting (a reader is slow, stuck or dead)")
 
     def give_up(self, topic: str, timeout_ms: int) -> Optional[str]:
         """Stop waiting for a topic; the one-time warning, or None if already given."""
         count = self.pending[topic]
         self.unacknowledged[topic] += count
         self.pending[topic] = 0
-        return self._once(topic, f"{topic}: {count} message(s) not acknowledged within "
+        return self._once(topic, f"{topic}: up to {count} message(s) not acknowledged within "
                                  f"wait_for_all_acked_ms={timeout_ms}; going on, a reader may "
                                  "miss them (counted in the final report)")
 
