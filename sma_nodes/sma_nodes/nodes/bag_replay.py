@@ -208,6 +208,8 @@ class BagReplay(Node):
             return math.inf
         if now >= self._next_tick:
             stamp = self.timeline.bag_time_ns(now)
+            if self.plan.end_ns is not None:
+                stamp = min(stamp, self.plan.end_ns)
             msg = Clock()
             msg.clock.sec, msg.clock.nanosec = divmod(stamp, 1_000_000_000)
             self._publish(self.clock_publisher, msg)
