@@ -44,6 +44,7 @@ def test_a_slow_subscriber_gets_every_message_in_order_only_with_pacing(tmp_path
     ("remap:=[/rig/sensors]", "is not from:=to"),
     ("rate:=fast", "rate must be a number"),
     ("wait_for_all_acked_ms:=-5", "wait_for_all_acked_ms must be"),
+    ("trial:=first", "parameter trial"),
 ])
 def test_bad_replay_input_exits_2_with_one_line(parameter, message):
     run = subprocess.run([sys.executable, "-m", "sma_nodes.nodes.bag_replay", "--ros-args", "-p", f"bag:={BAG}", "-p", parameter],

@@ -305,7 +305,8 @@ class BagReplay(Node):
             self.get_logger().info(f"replayed {self.published} messages of {len(self.topics)} topics"
                                    + (f"; not acknowledged: {lost}" if lost else ""))
         except Exception as exc:  # a corrupt chunk found mid-replay: say so and stop
-            self.get_logger().error(f"replay stopped: {exc}")
+            if self._ok():  # not a publisher or context gone under Ctrl-C
+                self.get_logger().error(f"replay stopped: {exc}")
         finally:
             self.done.set()
             with self._wake:
