@@ -50,13 +50,16 @@ def main(argv=None):
                     runs[subscriber, pacing].append((received / span, expected - received))
     print(f"bag_replay rate:=0, {Path(args.bag).name} ({expected} messages, every topic), "
           f"subscriber in another process, median of {args.rounds} round(s)")
-    print(f"{'subscriber':<22}{'pacing on: msg/s':>18}{'lost':>7}{'pacing off: msg/s':>20}{'lost':>7}{'on/off rate':>13}")
+    print(f"{'subscriber':<22}{'pacing on: msg/s':>18}{'lost':>7}{'pacing off: msg/s':>20}"
+          f"{'lost':>7}{'on/off rate':>13}")
     for subscriber in SUBSCRIBERS:
         on = [statistics.median(x[i] for x in runs[subscriber, "on"]) for i in (0, 1)]
         off = [statistics.median(x[i] for x in runs[subscriber, "off"]) for i in (0, 1)]
-        print(f"{subscriber:<22}{on[0]:>18.0f}{on[1]:>7.0f}{off[0]:>20.0f}{off[1]:>7.0f}{on[0] / off[0]:>13.2f}")
+        print(f"{subscriber:<22}{on[0]:>18.0f}{on[1]:>7.0f}{off[0]:>20.0f}{off[1]:>7.0f}"
+              f"{on[0] / off[0]:>13.2f}")
     for key, values in runs.items():
-        print(f"  {key[0]}, pacing {key[1]}: " + ", ".join(f"{r:.0f} msg/s, {n} lost" for r, n in values))
+        runs_text = ", ".join(f"{r:.0f} msg/s, {n} lost" for r, n in values)
+        print(f"  {key[0]}, pacing {key[1]}: {runs_text}")
 
 
 if __name__ == "__main__":

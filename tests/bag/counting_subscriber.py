@@ -70,18 +70,20 @@ def replay_to_subscriber(bag_dir, work, domain, sleep_ms=0.0, parameters=None, t
     work = Path(work)
     out, log_path = work / f"received{domain}.json", work / f"replay{domain}.log"
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    subscriber = subprocess.Popen([sys.executable, "-m", "tests.bag.counting_subscriber", str(bag_dir), str(out),
-                                   "--sleep-ms", str(sleep_ms), "--timeout", str(timeout)],
+    command = [sys.executable, "-m", "tests.bag.counting_subscriber", str(bag_dir), str(out),
+               "--sleep-ms", str(sleep_ms), "--timeout", str(timeout)]
+    subscriber = subprocess.Popen(command,
                                   cwd=REPO, env=env, stdout=subprocess.PIPE, text=True)
     with open(log_path, "w") as log:
-        replay = start_node("bag_replay", parameters={"bag": str(bag_dir), "start_paused": True, **(parameters or {})},
-                            env=env, log=log)
+        parameters = {"bag": str(bag_dir), "start_paused": True, **(parameters or {})}
+        replay = start_node("bag_replay", parameters=parameters, env=env, log=log)
         graph = InProcessGraph(domain)
         client = graph.add(RigClient)
         graph.start()
         try:
-            topics = [t.name for t in open_bag(bag_dir, verify=False).topics.values() if t.message_count]
-            client.wait_connected({"bag_replay": {t: 1 for t in topics}}, 60, alive=lambda: replay.alive())
+            bag = open_bag(bag_dir, verify=False)
+            readers = {t.name: 1 for t in bag.topics.values() if t.message_count}
+            client.wait_connected({"bag_replay": readers}, 60, alive=lambda: replay.alive())
             assert subscriber.stdout.readline().strip() == "ready"
             assert client.call("/bag_replay/resume", alive=lambda: replay.alive()).success
             replay.popen.wait(timeout)
@@ -116,7 +118,8 @@ def main(argv=None) -> int:
             arrivals.append(time.monotonic())
             if args.sleep_ms:
                 time.sleep(args.sleep_ms / 1000)
-        return node.create_subscription(message_class(type_name), topic, on_message, KEEP_ALL, raw=True)
+        return node.create_subscription(message_class(type_name), topic, on_message, KEEP_ALL,
+                                        raw=True)
 
     subscriptions = [subscribe(t.name, t.type) for t in bag.topics.values() if t.message_count]
     executor = SingleThreadedExecutor()

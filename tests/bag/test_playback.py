@@ -34,17 +34,21 @@ def test_the_whole_bag_is_every_topic_and_message(bag):
 
 
 def test_selection_exclusion_remap_and_clock(bag):
-    plan = plan_playback(bag, topics=["/rig/sensors", "/clock", "/rig/trial"], exclude_topics=["/rig/trial"],
+    plan = plan_playback(bag, topics=["/rig/sensors", "/clock", "/rig/trial"],
+                         exclude_topics=["/rig/trial"],
                          remap=["/rig/sensors:=/replay/sensors"])
-    assert plan.topics == ("/rig/sensors", "/clock") and plan.names["/rig/sensors"] == "/replay/sensors"
+    assert plan.topics == ("/rig/sensors", "/clock")
+    assert plan.names["/rig/sensors"] == "/replay/sensors"
     assert plan.total == 12000
     assert "/clock" not in plan_playback(bag, clock_hz=10.0).topics
 
 
 def test_one_trial_and_a_time_window_count_what_they_hold(bag):
     trial = plan_playback(bag, trial=1)
-    assert trial.trial_ids == (bag.trials[1].trial_id,) and trial.total == bag.files[1].message_count
-    window = plan_playback(bag, topics=["/rig/sensors"], trial=1, start_offset=1.0, playback_duration=2.0)
+    assert trial.trial_ids == (bag.trials[1].trial_id,)
+    assert trial.total == bag.files[1].message_count
+    window = plan_playback(bag, topics=["/rig/sensors"], trial=1, start_offset=1.0,
+                           playback_duration=2.0)
     times = [m.log_time_ns for m in bag.messages(topics=["/rig/sensors"], trials=trial.trial_ids)]
     start = bag.files[1].starting_time_ns + 1_000_000_000
     assert window.origin_ns == start and window.end_ns == start + 2_000_000_000
@@ -74,7 +78,8 @@ def test_timeline_follows_rate_changes_pauses_and_steps():
     line.start(10_000_000_000, now=100.0)
     assert line.due(12_000_000_000) == pytest.approx(101.0)  # 2 s of bag time at twice the speed
     line.set_rate(1.0, now=100.5)  # bag time 11 s reached
-    assert line.bag_time_ns(100.5) == 11_000_000_000 and line.due(12_000_000_000) == pytest.approx(101.5)
+    assert line.bag_time_ns(100.5) == 11_000_000_000
+    assert line.due(12_000_000_000) == pytest.approx(101.5)
     line.set_paused(True, now=101.0)
     assert line.due(12_000_000_000) == math.inf and line.bag_time_ns(200.0) == 11_500_000_000
     line.played(12_000_000_000, now=201.0)  # play_next
@@ -85,12 +90,14 @@ def test_timeline_follows_rate_changes_pauses_and_steps():
 
 
 def test_the_window_is_what_the_writer_can_resend():
-    stream = {"history": "keep_last", "depth": 5000, "reliability": "reliable", "durability": "volatile"}
+    stream = {"history": "keep_last", "depth": 5000, "reliability": "reliable",
+              "durability": "volatile"}
     latched = {**stream, "depth": 1, "durability": "transient_local"}
     assert replay_profile(stream, 6000, pacing=True)["depth"] == 6000
     assert replay_profile(stream, 10**7, pacing=True)["depth"] == MAX_WINDOW
     assert replay_profile(stream, 6000, pacing=False) == stream
-    assert replay_profile(latched, 6000, pacing=True) == latched  # late joiners get what was recorded
+    # late joiners get what was recorded
+    assert replay_profile(latched, 6000, pacing=True) == latched
     assert ack_window(latched) == 1 and ack_window({**stream, "reliability": "best_effort"}) is None
     assert ack_window({"history": "keep_all", "reliability": "reliable"}) == MAX_WINDOW
 

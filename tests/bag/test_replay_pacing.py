@@ -20,18 +20,21 @@ BAG = Path(__file__).resolve().parents[2] / "bags" / "samples__design"
 
 @pytest.mark.slow
 @pytest.mark.parametrize("wait_for_all_acked_ms", [0, -1], ids=["pacing", "no_pacing"])
-def test_a_slow_subscriber_gets_every_message_in_order_only_with_pacing(tmp_path, wait_for_all_acked_ms):
+def test_a_slow_subscriber_gets_every_message_in_order_only_with_pacing(tmp_path,
+                                                                        wait_for_all_acked_ms):
     """Every topic of a shipped bag at rate 0 to a subscriber sleeping 1 ms per message."""
     expected = recorded_digests(BAG)
+    parameters = {"rate": 0.0, "wait_for_all_acked_ms": wait_for_all_acked_ms}
     received, log = replay_to_subscriber(BAG, tmp_path, fresh_domain(), sleep_ms=1.0,
-                                         parameters={"rate": 0.0, "wait_for_all_acked_ms": wait_for_all_acked_ms})
+                                         parameters=parameters)
     counts = {t: len(d) for t, d in received["topics"].items()}
-    print(f"wait_for_all_acked_ms={wait_for_all_acked_ms}: received {counts} of {({t: len(d) for t, d in expected.items()})}")
+    recorded = {t: len(d) for t, d in expected.items()}
+    print(f"wait_for_all_acked_ms={wait_for_all_acked_ms}: received {counts} of {recorded}")
     if wait_for_all_acked_ms >= 0:
         assert received["topics"] == expected, log
         assert sum(counts.values()) == 24015
     else:
-        assert sum(counts.values()) < sum(len(d) for d in expected.values()), "no loss without pacing"
+        assert sum(counts.values()) < sum(recorded.values()), "no loss without pacing"
     assert "Traceback" not in log
 
 
@@ -47,8 +50,10 @@ def test_a_slow_subscriber_gets_every_message_in_order_only_with_pacing(tmp_path
     ("trial:=first", "parameter trial"),
 ])
 def test_bad_replay_input_exits_2_with_one_line(parameter, message):
-    run = subprocess.run([sys.executable, "-m", "sma_nodes.nodes.bag_replay", "--ros-args", "-p", f"bag:={BAG}", "-p", parameter],
-                         capture_output=True, text=True, timeout=60, env={**os.environ, "ROS_DOMAIN_ID": str(fresh_domain())})
+    command = [sys.executable, "-m", "sma_nodes.nodes.bag_replay", "--ros-args",
+               "-p", f"bag:={BAG}", "-p", parameter]
+    env = {**os.environ, "ROS_DOMAIN_ID": str(fresh_domain())}
+    run = subprocess.run(command, capture_output=True, text=True, timeout=60, env=env)
     assert run.returncode == 2, run.stderr
     assert message in run.stderr and "Traceback" not in run.stderr
     assert len(run.stderr.strip().splitlines()) == 1, run.stderr
@@ -57,11 +62,13 @@ def test_bad_replay_input_exits_2_with_one_line(parameter, message):
 @pytest.mark.slow
 def test_pause_play_next_rate_and_resume_through_the_nodes_interfaces():
     graph = InProcessGraph()
-    replay = graph.add(BagReplay, {"bag": str(BAG), "topics": [topics.TRIAL], "rate": 0.0, "start_paused": True})
+    replay = graph.add(BagReplay, {"bag": str(BAG), "topics": [topics.TRIAL], "rate": 0.0,
+                                   "start_paused": True})
     probe = graph.add(Probe, subscriptions=[(DiagnosticArray, topics.TRIAL, topics.EVENT_QOS)])
     graph.start()
     try:
-        wait_until(lambda: replay.publishers_[topics.TRIAL].get_subscription_count() == 1, 30, "the probe to match")
+        writer = replay.publishers_[topics.TRIAL]
+        wait_until(lambda: writer.get_subscription_count() == 1, 30, "the probe to match")
         step = probe.call("/bag_replay/play_next")
         assert step.success, step.message
         wait_until(lambda: len(probe.received[topics.TRIAL]) == 1, 30, "the stepped message")
@@ -80,12 +87,14 @@ def test_pause_play_next_rate_and_resume_through_the_nodes_interfaces():
 @pytest.mark.slow
 def test_clock_is_published_from_bag_time_instead_of_the_recorded_one():
     graph = InProcessGraph()
-    replay = graph.add(BagReplay, {"bag": str(BAG), "topics": [topics.SENSORS, topics.CLOCK], "clock": 50.0, "rate": 4.0,
-                                   "start_offset": 1.0, "playback_duration": 1.0, "start_paused": True})
+    replay = graph.add(BagReplay, {"bag": str(BAG), "topics": [topics.SENSORS, topics.CLOCK],
+                                   "clock": 50.0, "rate": 4.0, "start_offset": 1.0,
+                                   "playback_duration": 1.0, "start_paused": True})
     probe = graph.add(Probe, subscriptions=[(Clock, topics.CLOCK, topics.CLOCK_QOS)])
     graph.start()
     try:
-        wait_until(lambda: replay.clock_publisher.get_subscription_count() == 1, 30, "the probe to match")
+        writer = replay.clock_publisher
+        wait_until(lambda: writer.get_subscription_count() == 1, 30, "the probe to match")
         assert probe.call("/bag_replay/resume").success
         wait_until(replay.done.is_set, 60, "the replay")
     finally:

@@ -233,7 +233,7 @@ class AckWindow:
         self._warned = set()
 
     def full(self, topic: str) -> bool:
-        """Whether one more message would leave the writer a message it cannot resend: wait first."""
+        """Whether one more message could overwrite one not yet acknowledged: wait first."""
         window = self.windows[topic]
         return window is not None and self.pending[topic] >= window
 
@@ -250,8 +250,9 @@ class AckWindow:
 
     def stalled(self, topic: str, waited_s: float) -> Optional[str]:
         """The one-time warning that a topic's readers are still not acknowledging."""
-        return self._once(topic, f"{topic}: up to {self.pending[topic]} message(s) not acknowledged "
-                                 f"after {waited_s:.0f} s; still waiting (a reader is slow, stuck or dead)")
+        return self._once(topic, f"{topic}: up to {self.pending[topic]} message(s) not "
+                                 f"acknowledged after {waited_s:.0f} s; still waiting "
+                                 "(a reader is slow, stuck or dead)")
 
     def give_up(self, topic: str, timeout_ms: int) -> Optional[str]:
         """Stop waiting for a topic; the one-time warning, or None if already given."""

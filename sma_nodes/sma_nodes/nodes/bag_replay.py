@@ -32,7 +32,8 @@ from std_srvs.srv import Trigger
 from sma_msgs_py import topics as rig_topics
 
 from ..bag import open_bag
-from ..bag.playback import AckWindow, Timeline, ack_window, plan_playback, progress_line, replay_profile
+from ..bag.playback import (AckWindow, Timeline, ack_window, plan_playback, progress_line,
+                             replay_profile)
 from ..bag.reader import message_class
 from ..core.errors import SmaError
 from .common import Diagnostics, run_node
@@ -59,8 +60,9 @@ _PARAMETERS = {
     "delay": (0.0, "s to wait before each pass", False),
     "start_paused": (False, "start paused (~/resume, ~/play_next)", False),
     "loop": (False, "start over at the end", False),
-    "clock": (0.0, "Hz: publish /clock from bag time instead of the recorded /clock; 0: off", False),
-    "wait_for_subscribers": (0, "wait until the sensor, excitation and trial topics have this many subscribers", False),
+    "clock": (0.0, "Hz: publish /clock from bag time, not the recorded /clock; 0: off", False),
+    "wait_for_subscribers": (0, "wait until the sensor, excitation and trial topics have this "
+                                "many subscribers", False),
     "wait_for_all_acked_ms": (0, "acknowledgement pacing: -1 off, 0 wait forever, N ms", False),
 }
 _NUMBERS = ("rate", "start_offset", "playback_duration", "delay", "clock")
@@ -99,30 +101,39 @@ class BagReplay(Node):
         if value["rate"] < 0 or value["delay"] < 0:
             raise SmaError(f"rate and delay must be >= 0, got {value['rate']} and {value['delay']}")
         if value["wait_for_all_acked_ms"] < -1:
-            raise SmaError(f"wait_for_all_acked_ms must be -1 (off), 0 (forever) or N ms, got {value['wait_for_all_acked_ms']}")
+            raise SmaError("wait_for_all_acked_ms must be -1 (off), 0 (forever) or N ms, "
+                           f"got {value['wait_for_all_acked_ms']}")
         self.bag = open_bag(value["bag"])
-        self.plan = plan_playback(self.bag, value["topics"], value["exclude_topics"], value["remap"], value["trial"],
+        self.plan = plan_playback(self.bag, value["topics"], value["exclude_topics"],
+                                  value["remap"], value["trial"],
                                   value["start_offset"], value["playback_duration"], value["clock"])
         self.topics = list(self.plan.topics)
         self.ack_timeout_ms = value["wait_for_all_acked_ms"]
         self.delay = value["delay"]
         self.clock_hz = value["clock"]
         pacing = self.ack_timeout_ms >= 0
-        profiles = {t: replay_profile((self.bag.topics[t].qos or [None])[0], self.plan.counts[t], pacing) for t in self.topics}
+        recorded = {t: (self.bag.topics[t].qos or [None])[0] for t in self.topics}
+        profiles = {t: replay_profile(recorded[t], self.plan.counts[t], pacing)
+                    for t in self.topics}
         self.publishers_ = {
-            t: self.create_publisher(message_class(self.bag.topics[t].type), self.plan.names[t], qos_from_bag([profiles[t]]))
+            t: self.create_publisher(message_class(self.bag.topics[t].type), self.plan.names[t],
+                                     qos_from_bag([profiles[t]]))
             for t in self.topics
         }
-        self.window = AckWindow({t: ack_window(profiles[t]) if pacing else None for t in self.topics})
-        self.clock_publisher = self.create_publisher(Clock, rig_topics.CLOCK, rig_topics.CLOCK_QOS) if self.clock_hz > 0 else None
+        self.window = AckWindow({t: ack_window(profiles[t]) if pacing else None
+                                 for t in self.topics})
+        self.clock_publisher = (self.create_publisher(Clock, rig_topics.CLOCK, rig_topics.CLOCK_QOS)
+                                if self.clock_hz > 0 else None)
         self.timeline = Timeline(value["rate"], paused=value["start_paused"])
         self.published = 0
         self._steps = 0  # play_next requests not yet served
         self._wake = threading.Condition()
         self.add_on_set_parameters_callback(self._on_set_parameters)
-        for name, handler in (("pause", self._pause), ("resume", self._resume), ("toggle_paused", self._toggle), ("play_next", self._play_next)):
+        for name, handler in (("pause", self._pause), ("resume", self._resume),
+                              ("toggle_paused", self._toggle), ("play_next", self._play_next)):
             self.create_service(Trigger, f"~/{name}", handler)
-        Diagnostics(self, lambda: {"unacknowledged": self.window.total_unacknowledged}, outputs=self.publishers_)
+        Diagnostics(self, lambda: {"unacknowledged": self.window.total_unacknowledged},
+                    outputs=self.publishers_)
         self.done = threading.Event()
         self._thread = threading.Thread(target=self._replay, daemon=True)
         self._thread.start()
@@ -141,8 +152,10 @@ class BagReplay(Node):
         for p in parameters:
             if p.name != "rate":
                 continue
-            if isinstance(p.value, bool) or not isinstance(p.value, (int, float)) or not p.value >= 0 or math.isinf(p.value):
-                return SetParametersResult(successful=False, reason=f"rate must be a finite number >= 0, got {p.value!r}")
+            number = isinstance(p.value, (int, float)) and not isinstance(p.value, bool)
+            if not number or not 0 <= p.value < math.inf:
+                reason = f"rate must be a finite number >= 0, got {p.value!r}"
+                return SetParametersResult(successful=False, reason=reason)
             with self._wake:
                 self.timeline.set_rate(float(p.value), time.monotonic())
                 self._wake.notify_all()
@@ -174,10 +187,12 @@ class BagReplay(Node):
             served = self.published
             self._steps += 1
             self._wake.notify_all()
-            played = self._wake.wait_for(lambda: self.published > served or self.done.is_set(), timeout=5.0)
+            played = self._wake.wait_for(lambda: self.published > served or self.done.is_set(),
+                                         timeout=5.0)
             self._steps = 0
         response.success = played and self.published > served
-        response.message = f"{self.published} messages played" if response.success else "no message played"
+        response.message = (f"{self.published} messages played" if response.success
+                            else "no message played")
         return response
 
     # -- replay (its own thread) --
@@ -198,7 +213,8 @@ class BagReplay(Node):
     def _wait_for_subscribers(self):
         wanted = self.get_parameter("wait_for_subscribers").value
         while wanted > 0 and self._ok():
-            if all(p.get_subscription_count() >= wanted for t, p in self.publishers_.items() if t in _DATA_TOPICS):
+            if all(p.get_subscription_count() >= wanted
+                   for t, p in self.publishers_.items() if t in _DATA_TOPICS):
                 return
             time.sleep(0.01)
 
@@ -238,7 +254,7 @@ class BagReplay(Node):
         return False
 
     def _await_acks(self, topics):
-        """Wait until every reader of ``topics`` acknowledged all; warn once per topic if it takes too long.
+        """Wait until every reader of ``topics`` acknowledged all; warn once per topic if slow.
 
         The topics are polled in turn, so their writers' heartbeats overlap.
         """
@@ -252,8 +268,12 @@ class BagReplay(Node):
                     waiting.remove(topic)
             now = time.monotonic()
             for topic in waiting:
-                warning = (self.window.give_up(topic, self.ack_timeout_ms) if now >= deadline
-                           else self.window.stalled(topic, now - start) if now - start >= _STALL_WARNING_S else None)
+                if now >= deadline:
+                    warning = self.window.give_up(topic, self.ack_timeout_ms)
+                elif now - start >= _STALL_WARNING_S:
+                    warning = self.window.stalled(topic, now - start)
+                else:
+                    warning = None
                 if warning:
                     self.get_logger().warning(warning)
             if now >= deadline:
@@ -262,20 +282,23 @@ class BagReplay(Node):
     def _progress(self, now: float, final: bool = False):
         if final or now >= self._next_progress:
             rate = self._pass_published / max(now - self._pass_start, 1e-9)
-            print(progress_line(self._pass_published, self.plan.total, (self.timeline.bag_time_ns(now) - self.plan.origin_ns) / 1e9, rate),
+            bag_time_s = (self.timeline.bag_time_ns(now) - self.plan.origin_ns) / 1e9
+            print(progress_line(self._pass_published, self.plan.total, bag_time_s, rate),
                   file=sys.stderr, flush=True)
             self._next_progress = now + _PROGRESS_PERIOD_S
 
     def _play_pass(self) -> bool:
         """One pass over the plan; False if stopped by shutdown."""
         now = time.monotonic()
-        self._pass_start, self._pass_published, self._next_progress = now, 0, now + _PROGRESS_PERIOD_S
+        self._pass_start, self._pass_published = now, 0
+        self._next_progress = now + _PROGRESS_PERIOD_S
         with self._wake:
             self.timeline.start(self.plan.origin_ns, now)
         for message in self.bag.messages(topics=self.topics, trials=self.plan.trial_ids):
             if message.log_time_ns < self.plan.origin_ns:
                 continue
-            if not self.plan.includes(message.log_time_ns) or not self._wait_until_due(message.log_time_ns):
+            in_window = self.plan.includes(message.log_time_ns)
+            if not in_window or not self._wait_until_due(message.log_time_ns):
                 break
             if self.window.full(message.topic):
                 self._await_acks([message.topic])
@@ -302,7 +325,8 @@ class BagReplay(Node):
                 if not self._play_pass() or not self.get_parameter("loop").value:
                     break
             lost = {t: n for t, n in self.window.unacknowledged.items() if n}
-            self.get_logger().info(f"replayed {self.published} messages of {len(self.topics)} topics"
+            self.get_logger().info(f"replayed {self.published} messages of {len(self.topics)} "
+                                   "topics"
                                    + (f"; not acknowledged: {lost}" if lost else ""))
         except Exception as exc:  # a corrupt chunk found mid-replay: say so and stop
             if self._ok():  # not a publisher or context gone under Ctrl-C
