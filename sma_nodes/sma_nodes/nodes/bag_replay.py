@@ -117,7 +117,7 @@ class BagReplay(Node):
                     for t in self.topics}
         self.publishers_ = {
             t: self.create_publisher(message_class(self.bag.topics[t].type), self.plan.names[t],
-                                     qos_from_bag([profiles[t]]))
+                                     qos_from_bag([profiles[t]] if profiles[t] else []))
             for t in self.topics
         }
         self.window = AckWindow({t: ack_window(profiles[t]) if pacing else None
