@@ -32,7 +32,7 @@ os.environ["AMENT_PREFIX_PATH"] = os.pathsep.join(_prefixes)
 
 import numpy as np  # noqa: E402
 
-from sma_nodes.campaign.launcher import installed_executable, write_params_file  # noqa: E402
+from sma_nodes.campaign.launcher import node_command, write_params_file  # noqa: E402
 from tests.graph.hosts import TestHosts, discovery_env  # noqa: E402
 
 PARAMS = _REPO / "sma_nodes" / "sma_nodes" / "config" / "paper_params.yaml"
@@ -89,14 +89,7 @@ def run_placement(hosts_of, samples, workdir):
             log = open(workdir / f"{name}.log", "w")
             hosts.popen(
                 host,
-                [
-                    installed_executable(name),
-                    "--ros-args",
-                    "--params-file",
-                    PARAMS,
-                    "--params-file",
-                    own,
-                ],
+                node_command(name, (PARAMS, own)),
                 env=env,
                 stdout=log,
                 stderr=log,

@@ -2,6 +2,7 @@
 
 import itertools
 import os
+import sys
 import time
 
 from sensor_msgs.msg import JointState
@@ -10,7 +11,14 @@ from sma_msgs_py import topics
 from sma_nodes.campaign.client import InProcessGraph as _Graph
 from sma_nodes.campaign.client import RigClient, wait_until
 
-__all__ = ["SAMPLE_STREAMS", "fresh_domain", "wait_until", "Probe", "InProcessGraph"]
+__all__ = [
+    "SAMPLE_STREAMS",
+    "fresh_domain",
+    "wait_until",
+    "Probe",
+    "InProcessGraph",
+    "graph_campaign_command",
+]
 
 #: Probe subscriptions to the three sample streams (sensors, excitation, actuator commands).
 SAMPLE_STREAMS = [
@@ -25,6 +33,12 @@ _domains = itertools.count()
 def fresh_domain() -> int:
     """A domain id for one test: the session's base plus a counter (ids stay below 233)."""
     return (int(os.environ.get("ROS_DOMAIN_ID", "1")) + next(_domains)) % 200 + 1
+
+
+def graph_campaign_command(config, out, *options) -> list:
+    """``sma-rig campaign --graph --config CONFIG --out OUT [options]`` as this interpreter runs it."""
+    command = [sys.executable, "-m", "sma_nodes.cli", "campaign", "--graph"]
+    return command + ["--config", str(config), "--out", str(out), *map(str, options)]
 
 
 class InProcessGraph(_Graph):

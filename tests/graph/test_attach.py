@@ -12,7 +12,7 @@ from sma_nodes.campaign.launcher import start_node, write_params_file
 from sma_nodes.core.campaign import run_campaign
 from sma_nodes.core.config import load_config
 
-from .harness import fresh_domain, wait_until
+from .harness import fresh_domain, graph_campaign_command, wait_until
 
 pytestmark = pytest.mark.slow
 
@@ -26,19 +26,7 @@ def _attach(tmp_path, domain, *extra):
     config = tmp_path / "small.yaml"
     config.write_text("trial: {samples: 300, trials: 2}\ncontrol: {cases: [open_loop]}\n")
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    args = [
-        sys.executable,
-        "-m",
-        "sma_nodes.cli",
-        "campaign",
-        "--graph",
-        "--attach",
-        "--config",
-        str(config),
-        "--out",
-        str(tmp_path / "out"),
-        *extra,
-    ]
+    args = graph_campaign_command(config, tmp_path / "out", "--attach", *extra)
     return subprocess.run(
         args, env=env, capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL
     )
@@ -127,20 +115,7 @@ def test_attached_driver_waits_for_a_lost_node_stops_after_its_wait_and_resumes(
     logs = {name: open(tmp_path / f"{name}.log", "a") for name in NODES}
     nodes = {name: start_node(name, (PARAMS, station), env=env, log=logs[name]) for name in NODES}
     out = tmp_path / "out"
-    args = [
-        sys.executable,
-        "-m",
-        "sma_nodes.cli",
-        "campaign",
-        "--graph",
-        "--attach",
-        "--config",
-        str(config),
-        "--out",
-        str(out),
-        "--wait-s",
-        "15",
-    ]
+    args = graph_campaign_command(config, out, "--attach", "--wait-s", 15)
 
     def stored(label):
         return len(list((out / "trials" / label).glob("trial_*.json")))

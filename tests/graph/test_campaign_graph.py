@@ -4,7 +4,6 @@ import json
 import os
 import signal
 import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -12,7 +11,7 @@ import pytest
 from sma_nodes.core.campaign import run_campaign
 from sma_nodes.core.config import load_config
 
-from .harness import fresh_domain, wait_until
+from .harness import fresh_domain, graph_campaign_command, wait_until
 
 pytestmark = pytest.mark.slow  # multi-node ROS graph
 
@@ -21,19 +20,7 @@ SMALL = "trial: {samples: 1500, trials: 3, seed: 9}\ncontrol: {cases: [open_loop
 
 def _campaign(config, out, **popen):
     env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    args = [
-        sys.executable,
-        "-m",
-        "sma_nodes.cli",
-        "campaign",
-        "--graph",
-        "--config",
-        str(config),
-        "--out",
-        str(out),
-        "--domain-id",
-        str(fresh_domain()),
-    ]
+    args = graph_campaign_command(config, out, "--domain-id", fresh_domain())
     return subprocess.Popen(
         args, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **popen
     )

@@ -5,7 +5,6 @@ discovery and with static peers, and through a 3 s cut of the plant host's link.
 
 import json
 import os
-import sys
 import time
 from pathlib import Path
 
@@ -14,11 +13,11 @@ from rosbags.highlevel import AnyReader
 
 from sma_msgs_py import topics
 from sma_nodes.bag import open_bag
-from sma_nodes.campaign.launcher import installed_executable, write_params_file
+from sma_nodes.campaign.launcher import node_command, write_params_file
 from sma_nodes.core.campaign import run_campaign
 from sma_nodes.core.config import load_config
 
-from .harness import fresh_domain, wait_until
+from .harness import fresh_domain, graph_campaign_command, wait_until
 from .hosts import HostsUnavailable, TestHosts, discovery_env
 from .test_campaign_graph import _assert_equal_to_offline
 
@@ -74,14 +73,7 @@ class SplitRig:
             ("identifier", LAB_HOST),
         ):
             self.logs[name] = open(tmp_path / f"{name}.log", "w")
-            args = [
-                installed_executable(name),
-                "--ros-args",
-                "--params-file",
-                PARAMS,
-                "--params-file",
-                own,
-            ]
+            args = node_command(name, (PARAMS, own))
             self.hosts.popen(
                 host,
                 args,
@@ -93,20 +85,7 @@ class SplitRig:
 
     def campaign(self, config, out, wait_s=60):
         """The attached driver on the lab host (a process there, as a user would run it)."""
-        args = [
-            sys.executable,
-            "-m",
-            "sma_nodes.cli",
-            "campaign",
-            "--graph",
-            "--attach",
-            "--config",
-            config,
-            "--out",
-            out,
-            "--wait-s",
-            str(wait_s),
-        ]
+        args = graph_campaign_command(config, out, "--attach", "--wait-s", wait_s)
         self.driver_log = open(self.tmp / "driver.log", "w")
         return self.hosts.popen(
             LAB_HOST, args, env=self.env[LAB_HOST], stdout=self.driver_log, stderr=self.driver_log

@@ -10,7 +10,14 @@ import signal
 import subprocess
 from pathlib import Path
 
-__all__ = ["installed_executable", "NodeProcess", "write_params_file", "start_node", "dead_report"]
+__all__ = [
+    "installed_executable",
+    "NodeProcess",
+    "write_params_file",
+    "node_command",
+    "start_node",
+    "dead_report",
+]
 
 _REPO = Path(__file__).resolve().parents[2]
 
@@ -104,21 +111,17 @@ def write_params_file(path, common=None, per_node=None) -> Path:
     return path
 
 
-def start_node(name: str, params_files=(), parameters=None, env=None, log=None) -> NodeProcess:
-    """Start ``name`` with ``--ros-args`` built from params files and ``-p key:=value`` pairs.
+def node_command(name: str, params_files=(), parameters=None) -> list:
+    """The command line of node ``name``: what ``ros2 run sma_nodes <name> --ros-args ...`` runs.
 
     Parameters
     ----------
     name : str
-        ``plant_simulator``, ``sma_controller`` or ``identifier``.
+        ``plant_simulator``, ``sma_controller``, ``identifier``, ``bag_replay`` or ``campaign``.
     params_files : sequence of paths
         Later files override earlier ones.
     parameters : dict, optional
-        Values are written in ROS's YAML syntax (lists as ``[a, b]``).
-    env : dict, optional
-        The environment (``ROS_DOMAIN_ID`` and so on); default this process's.
-    log : file, optional
-        Where the node's stdout and stderr go (default: inherited).
+        ``-p key:=value`` pairs, written in ROS's YAML syntax (lists as ``[a, b]``).
     """
     args = [str(installed_executable(name)), "--ros-args"]
     for params_file in params_files:
@@ -132,8 +135,21 @@ def start_node(name: str, params_files=(), parameters=None, env=None, log=None) 
             else str(value)
         )
         args += ["-p", f"{key}:={text}"]
+    return args
+
+
+def start_node(name: str, params_files=(), parameters=None, env=None, log=None) -> NodeProcess:
+    """Start node ``name`` (:func:`node_command`) as a process.
+
+    Parameters
+    ----------
+    env : dict, optional
+        The environment (``ROS_DOMAIN_ID`` and so on); default this process's.
+    log : file, optional
+        Where the node's stdout and stderr go (default: inherited).
+    """
     popen = subprocess.Popen(
-        args,
+        node_command(name, params_files, parameters),
         env=env,
         stdout=log,
         stderr=subprocess.STDOUT if log is not None else None,

@@ -24,6 +24,7 @@ from sma_msgs_py.convert import (
 
 from ..core.assembly import SampleOrderError, TrialAssembler
 from ..core.errors import SmaError
+from ..core.results import TrialResult, evaluate_trial
 from ..core.structure import Structure
 from .lifecycle import TrialLifecycle
 
@@ -40,6 +41,18 @@ class ReadyTrial:
     truth: Structure
     mode: str
     gain: np.ndarray
+
+    def evaluate(self, config) -> TrialResult:
+        """Identify the trial at its own sample rate and compare it with its truth."""
+        return evaluate_trial(
+            config.replace(sensors={"rate_hz": self.info.rate_hz}),
+            self.info.index,
+            self.excitation,
+            self.displacements,
+            self.truth,
+            self.mode,
+            self.gain,
+        )
 
 
 class _Open:

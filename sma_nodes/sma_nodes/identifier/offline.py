@@ -22,7 +22,6 @@ from ..core.results import (
     comparable,
     compare_populations,
     design_record,
-    evaluate_trial,
     population_summary,
 )
 from .assembly import TrialBook
@@ -79,17 +78,7 @@ def identify_bag(path, config: CampaignConfig, rejected=None):
         else:
             ready = getattr(book, _FEEDS[message.topic])(msg) or []
         for trial in ready:
-            trial_config = config.replace(sensors={"rate_hz": trial.info.rate_hz})
-            result = evaluate_trial(
-                trial_config,
-                trial.info.index,
-                trial.excitation,
-                trial.displacements,
-                trial.truth,
-                trial.mode,
-                trial.gain,
-            )
-            results.append((trial.info, result))
+            results.append((trial.info, trial.evaluate(config)))
     return label, results
 
 

@@ -42,7 +42,6 @@ from ..core.results import (
     average_model,
     comparable,
     compare_populations,
-    evaluate_trial,
     population_summary,
 )
 from ..identifier.assembly import TrialBook
@@ -262,17 +261,7 @@ class Identifier(Node):
     # --- identification -------------------------------------------------------
     def _submit(self, ready):
         for trial in ready:
-            config = self.settings.config.replace(sensors={"rate_hz": trial.info.rate_hz})
-            args = (
-                config,
-                trial.info.index,
-                trial.excitation,
-                trial.displacements,
-                trial.truth,
-                trial.mode,
-                trial.gain,
-            )
-            future = self._worker.submit(evaluate_trial, *args)
+            future = self._worker.submit(trial.evaluate, self.settings.config)
             future.add_done_callback(lambda f, info=trial.info: self._on_identified(info, f))
             self.pending.append(future)
 
