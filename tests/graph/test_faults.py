@@ -599,8 +599,10 @@ def test_fault_a_restarted_plant_makes_the_others_discard_the_partial_trial(faul
     try:
         assert graph.probe.call(topics.NEW_TRIAL).success
         wait_until(lambda: graph.plant.plant.sample > 200, 30, "the trial under way")
-        # the plant "restarts": a new process would announce a fresh trial id; do it in place
-        graph.plant.info = None
+        # the plant "restarts": a new process would announce a fresh trial id; do it in place,
+        # on the executor's thread, between two of the plant's callbacks
+        forget = graph.executor.create_task(lambda: setattr(graph.plant, "info", None))
+        wait_until(forget.done, 10, "the plant to forget its trial")
         assert graph.probe.call(topics.NEW_TRIAL).success
         wait_until(
             lambda: len(graph.identifier.book.discarded) == 1, 30, "the partial trial discarded"
