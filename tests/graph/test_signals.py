@@ -25,6 +25,8 @@ pytestmark = pytest.mark.slow
 REPO = Path(__file__).resolve().parents[2]
 SAMPLE_BAG = REPO / "bags" / "samples__design"
 ROUNDS = 5
+#: long enough that the plant is still mid-trial when a probe that lags it has seen 1800 samples
+TRIAL_SAMPLES = 8000
 
 
 def assert_clean_exit(name, code, log_path):
@@ -64,7 +66,7 @@ def test_rig_nodes_exit_cleanly_on_a_signal(tmp_path, number, moment):
     bags = tmp_path / "bags"
     rig = Rig(
         tmp_path,
-        common={"trial.samples": 2500},
+        common={"trial.samples": TRIAL_SAMPLES},
         identifier={"record_dir": str(bags), "campaign": "signals"},
     )
     try:
@@ -73,7 +75,7 @@ def test_rig_nodes_exit_cleanly_on_a_signal(tmp_path, number, moment):
             assert response.success, response.message
             if moment == "identifying":
                 # the plant's last sample is out: the identifier now assembles and identifies the trial
-                wait_until(lambda: sensors_received(rig) >= 2500, 60, "the whole trial")
+                wait_until(lambda: sensors_received(rig) >= TRIAL_SAMPLES, 60, "the whole trial")
             else:
                 wait_until(lambda: sensors_received(rig) >= moment, 60, f"{moment} samples")
         codes = signal_all(rig.processes, number)
