@@ -4,8 +4,9 @@
 
 1. Baseline: one campaign of the sweep's base point (the same samples,
    trials and cases), run in this process by
-   :func:`sma_nodes.core.campaign.run_campaign`, and what the sweep's
-   campaigns would take at that speed on ``--jobs`` workers.
+   :func:`sma_nodes.core.campaign.run_campaign` on the per-sample steppers,
+   and what the sweep's campaigns would take at that speed on ``--jobs``
+   workers (the sweep itself runs them on the block simulation).
 2. The whole sweep (default: ``sweep_example.yaml``, 10 points x 8 repeats of
    4,000 samples x 10 trials = 80 campaigns) through :func:`sma_nodes.campaign.sweep.run_sweep`
    on the local process pool, from scratch, against the target of 5 min.
@@ -63,7 +64,7 @@ def main() -> int:
     run_campaign(sweep.campaign_config(sweep.points[0], 0))
     one = time.monotonic() - start
     print(
-        f"baseline: one campaign in this process          {one:8.1f} s   "
+        f"baseline: one campaign, stepper simulation, here {one:7.1f} s   "
         f"(x {sweep.campaigns} / {args.jobs} workers = {one * sweep.campaigns / args.jobs:.1f} s)"
     )
     with tempfile.TemporaryDirectory() as scratch:
