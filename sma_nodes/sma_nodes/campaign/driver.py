@@ -209,7 +209,6 @@ class GraphCampaign:
                     f"two {name} nodes speak on ROS_DOMAIN_ID {self.domain_id} ({' and '.join(twins)}): "
                     "stop one, or give each rig its own domain"
                 )
-        return True
 
     def _lost_nodes(self) -> list:
         """Attached nodes whose last heartbeat is older than :data:`LOST_AFTER_S`."""
@@ -294,6 +293,7 @@ class GraphCampaign:
         (the node must be restarted with it); values already equal are not sent.
         """
         common, per_node = node_parameters(self.config, self.out, self.campaign)
+        settings = {}  # node name -> its parameters once pushed
         for name in NODES:
             wanted = {**common, **per_node[name], **self.node_overrides.get(name, {})}
             if not self.start_nodes and name == "identifier":
@@ -313,7 +313,8 @@ class GraphCampaign:
                     )
             if wanted:
                 self._set(name, **wanted)
-        storage = self.client.get_remote("identifier", alive=self._check_alive)
+            settings[name] = {**current, **wanted}
+        storage = settings["identifier"]
         if not storage["results_dir"]:
             raise SmaError(
                 "identifier: results_dir is empty, so it stores and publishes no results; "
@@ -447,7 +448,10 @@ class GraphCampaign:
         dead = [name for name, p in self.processes.items() if not p.alive()]
         if dead:
             raise _NodeDied(f"{', '.join(dead)} died")
-        lost = [] if self.start_nodes else self._check_unique() and self._lost_nodes()
+        if self.start_nodes:
+            return True
+        self._check_unique()
+        lost = self._lost_nodes()
         if lost:
             raise _NodeDied(f"{', '.join(lost)} lost (no heartbeat for {LOST_AFTER_S:g} s)")
         return True

@@ -148,23 +148,24 @@ def init_rclpy(args=None, context=None, domain_id=None) -> None:
     """
     if security_requested():
         os.environ["ROS_SECURITY_STRATEGY"] = "Enforce"
-    try:
-        rclpy.init(
-            args=args,
-            context=context,
-            domain_id=domain_id,
-            signal_handler_options=SignalHandlerOptions.NO,
-        )
-    except RCLError as exc:
-        if security_requested():
-            raise SmaError(f"{SECURITY_UNAVAILABLE} ({exc})") from None
-        raise
+    _unless_security_failed(
+        rclpy.init,
+        args=args,
+        context=context,
+        domain_id=domain_id,
+        signal_handler_options=SignalHandlerOptions.NO,
+    )
 
 
 def create_node(node_class, **kwargs):
     """``node_class(**kwargs)``; a node that security keeps from starting raises :class:`SmaError`."""
+    return _unless_security_failed(node_class, **kwargs)
+
+
+def _unless_security_failed(function, **kwargs):
+    """``function(**kwargs)``; an rcl failure with security requested becomes one :class:`SmaError`."""
     try:
-        return node_class(**kwargs)
+        return function(**kwargs)
     except RCLError as exc:
         if security_requested():
             raise SmaError(f"{SECURITY_UNAVAILABLE} ({exc})") from None
