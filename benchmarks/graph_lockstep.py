@@ -63,7 +63,6 @@ import subprocess  # noqa: E402
 import tempfile  # noqa: E402
 import threading  # noqa: E402
 import time  # noqa: E402
-import uuid  # noqa: E402
 
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
@@ -382,7 +381,9 @@ class Probe(Node):
             parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
         )
         result = self._call(
-            f"/{node_name}/set_parameters_atomically", SetParametersAtomically, request
+            f"/{topics.DEFAULT_RIG}/{node_name}/set_parameters_atomically",
+            SetParametersAtomically,
+            request,
         ).result
         if not result.successful:
             raise RuntimeError(f"setting {values} on {node_name} refused: {result.reason}")
@@ -400,10 +401,10 @@ class Graph:
     def __init__(self, domain, workdir, warmup_samples):
         self.domain = domain
         self.workdir = workdir
-        self.rig_id = f"bench-{uuid.uuid4().hex[:8]}"
+        self.rig_id = topics.DEFAULT_RIG
         self.overrides = write_params_file(
             workdir / "overrides.yaml",
-            {"rig_id": self.rig_id, "trial.samples": warmup_samples},
+            {"trial.samples": warmup_samples},
             {
                 "plant_simulator": {"mode": "lockstep"},
                 "sma_controller": {"mode": "position", "gain": GAIN},

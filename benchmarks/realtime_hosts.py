@@ -67,11 +67,11 @@ def probe_main(samples: int) -> None:
             lambda: len(arrivals) >= samples, samples * 0.2 + 30, f"{samples} realtime samples"
         )
         wait_until(
-            lambda: "missed_deadlines" in client.heard.get("plant_simulator", (0, {}))[1],
+            lambda: "missed_deadlines" in client.heard.get("rig/plant_simulator", (0, {}))[1],
             5,
             "a heartbeat",
         )
-        missed = int(client.heard["plant_simulator"][1]["missed_deadlines"])
+        missed = int(client.heard["rig/plant_simulator"][1]["missed_deadlines"])
     finally:
         graph.close()
     print(json.dumps({"arrivals": arrivals, "missed_deadlines": missed}))

@@ -2,11 +2,26 @@
 
 Every topic carries a standard message from common_interfaces, so any ROS
 tool (``ros2 topic echo``, Foxglove, PlotJuggler, a bag reader) reads it.
+
+The names below are those of the default rig, ``rig``: its nodes run in the
+namespace ``/rig``. A campaign with several rigs runs each rig's nodes in a
+namespace of their own, ``/<rig id>``; :func:`in_rig` gives a name there, and
+the nodes themselves use :func:`relative` names, which ROS resolves in their
+namespace. Sim time is the one name outside the namespace (``/clock``, where
+rclpy listens): every node of a rig other than ``rig`` remaps it to
+``/<rig id>/clock``, so that two rigs' clocks never mix.
 """
+
+import re
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 __all__ = [
+    "DEFAULT_RIG",
+    "check_rig_id",
+    "in_rig",
+    "relative",
+    "rig_arguments",
     "SENSORS",
     "EXCITATION",
     "ACTUATOR",
@@ -33,6 +48,10 @@ __all__ = [
     "LATCHED_TOPICS",
     "RECORDED_QOS",
 ]
+
+#: The rig of nodes started without a namespace of their own.
+DEFAULT_RIG = "rig"
+_RIG_ID = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
 
 #: ``sensor_msgs/JointState``: noisy displacement (position) and velocity of every mass.
 SENSORS = "/rig/sensors"
@@ -156,3 +175,44 @@ RECORDED_QOS = {
     DAMAGE_REPORT: REPORT_QOS,
     CLOCK: CLOCK_QOS,
 }
+
+
+def check_rig_id(rig: str) -> str:
+    """``rig`` if it can be a rig id (a one-level ROS namespace and a sample key's first part).
+
+    Raises
+    ------
+    ValueError
+        Otherwise, with a message that says what a rig id may hold.
+    """
+    if not isinstance(rig, str) or not _RIG_ID.fullmatch(rig):
+        raise ValueError(
+            f"rig id {rig!r} is not a one-level ROS namespace: a letter, then letters, digits or _"
+        )
+    return rig
+
+
+def in_rig(name: str, rig: str) -> str:
+    """The default rig's topic or service ``name`` in rig ``rig`` (``/rig/sensors`` -> ``/rig2/sensors``)."""
+    if name == CLOCK:
+        return name if rig == DEFAULT_RIG else f"/{rig}/clock"
+    if relative(name) == name:
+        raise ValueError(f"{name!r} is not a name of the default rig /{DEFAULT_RIG}")
+    return f"/{rig}/{relative(name)}"
+
+
+def relative(name: str) -> str:
+    """The default rig's ``name`` relative to its namespace (``/rig/sensors`` -> ``sensors``).
+
+    ``/clock`` stays absolute: rclpy's sim-time subscription uses it (see :func:`rig_arguments`).
+    """
+    prefix = f"/{DEFAULT_RIG}/"
+    return name[len(prefix) :] if name.startswith(prefix) else name
+
+
+def rig_arguments(rig: str) -> list:
+    """The ``--ros-args`` that put a node into rig ``rig``: its namespace, and its clock if not ``rig``."""
+    arguments = ["-r", f"__ns:=/{check_rig_id(rig)}"]
+    if rig != DEFAULT_RIG:
+        arguments += ["-r", f"{CLOCK}:={in_rig(CLOCK, rig)}"]
+    return arguments

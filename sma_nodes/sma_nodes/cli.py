@@ -35,6 +35,7 @@ def _campaign(args) -> int:
         raise SmaError("--attach drives a running node graph: give --graph too")
     if args.wait_s <= 0:
         raise SmaError(f"--wait-s must be positive, got {args.wait_s:g}")
+    rigs = _rigs(args)
     how = (
         ("through running nodes (attached)" if args.attach else "through the node graph")
         if args.graph
@@ -53,7 +54,25 @@ def _campaign(args) -> int:
         domain_id=args.domain_id,
         start_nodes=not args.attach,
         wait_s=args.wait_s,
+        rigs=rigs,
     )
+
+
+def _rigs(args):
+    """The rig ids ``--rigs`` and ``--rig-ids`` ask for; None: the default (attached: those found)."""
+    if args.rigs is None and args.rig_ids is None:
+        return None
+    if not args.graph:
+        raise SmaError("--rigs and --rig-ids are rigs of the node graph: give --graph too")
+    if args.attach and args.rig_ids is None:
+        raise SmaError(
+            "--rigs says how many rigs to start; with --attach name the running ones with "
+            "--rig-ids (default: every rig found on the domain)"
+        )
+    from .campaign.driver import rig_ids
+
+    names = None if args.rig_ids is None else [name.strip() for name in args.rig_ids.split(",")]
+    return rig_ids(args.rigs, names)
 
 
 def _identify(args) -> int:
@@ -141,6 +160,17 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=30.0,
         help="with --attach: how long to wait for a missing or lost node (default: %(default)s s)",
+    )
+    campaign.add_argument(
+        "--rigs",
+        type=int,
+        help="with --graph: rigs to start, the trials farmed out to whichever is free "
+        "(default 1, namespace /rig; more: /rig1, /rig2, ...)",
+    )
+    campaign.add_argument(
+        "--rig-ids",
+        help="with --graph: comma-separated rig ids, each the namespace of one rig's nodes; "
+        "with --attach the running rigs to drive (default: every rig found on the domain)",
     )
     campaign.add_argument(
         "--domain-id",

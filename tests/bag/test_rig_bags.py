@@ -240,7 +240,7 @@ def test_sigkill_of_the_recording_identifier_keeps_completed_trials(tmp_path):
     )
     overrides = write_params_file(
         tmp_path / "o.yaml",
-        {"trial": {"samples": SAMPLES}, "rig_id": "crash"},
+        {"trial": {"samples": SAMPLES}},
         {"identifier": {"record_dir": str(record), "campaign": "crash"}},
     )
     logs = {

@@ -18,6 +18,7 @@ __all__ = [
     "Probe",
     "InProcessGraph",
     "graph_campaign_command",
+    "wait_for_stored_trial",
 ]
 
 #: Probe subscriptions to the three sample streams (sensors, excitation, actuator commands).
@@ -39,6 +40,17 @@ def graph_campaign_command(config, out, *options) -> list:
     """``sma-rig campaign --graph --config CONFIG --out OUT [options]`` as this interpreter runs it."""
     command = [sys.executable, "-m", "sma_nodes.cli", "campaign", "--graph"]
     return command + ["--config", str(config), "--out", str(out), *map(str, options)]
+
+
+def wait_for_stored_trial(driver, out, log, label="open_loop_healthy", timeout=300):
+    """Wait until a driver process running into ``out`` has stored a trial of ``label``
+    (mid-campaign: the populations before it done); fail with its log's end if it exited."""
+    wait_until(
+        lambda: driver.poll() is not None or any((out / "trials" / label).glob("trial_*.json")),
+        timeout,
+        f"a stored {label} trial",
+    )
+    assert driver.poll() is None, log.read_text()[-3000:]
 
 
 class InProcessGraph(_Graph):

@@ -89,7 +89,7 @@ def test_attach_names_a_read_only_parameter_that_differs(tmp_path):
     finally:
         codes = [p.stop() for p in processes]
     assert "read-only parameter structure.dofs is 4 there but 3 in the config" in line, line
-    assert line.split("error: ")[1].split(":")[0] in NODES, line
+    assert line.split("error: ")[1].split(":")[0] in [f"rig/{name}" for name in NODES], line
     assert codes == [0, 0, 0]
 
 
@@ -200,4 +200,4 @@ def test_attach_refuses_two_nodes_of_one_name(tmp_path):
     finally:
         for process in processes:
             process.stop()
-    assert "two plant_simulator nodes speak on ROS_DOMAIN_ID" in line, line
+    assert "two plant_simulator nodes speak for rig rig on ROS_DOMAIN_ID" in line, line

@@ -49,7 +49,10 @@ def _rig(identifier_args=None, **plant):
 
 def _diagnostics(probe, node):
     """The last /diagnostics key-values a node published, as the probe heard them."""
-    return {key: int(value) for key, value in probe.heard.get(node, (0.0, {}))[1].items()}
+    return {
+        key: int(value)
+        for key, value in probe.heard.get(probe.qualified(node), (0.0, {}))[1].items()
+    }
 
 
 def _recorded_samples_lost(bag_dir, ok_trials):
@@ -435,9 +438,8 @@ def test_fault_killed_nodes_are_restarted_and_the_campaign_equals_an_uninterrupt
         codes = driver.stop()
     assert kills == ["sma_controller", "identifier", "plant_simulator"]
     reasons = [reason for _, _, reason in driver.retried]
-    assert {"sma_controller died", "identifier died", "plant_simulator died"} <= set(reasons), (
-        driver.retried
-    )
+    died = {f"rig/{name} died" for name in ("sma_controller", "identifier", "plant_simulator")}
+    assert died <= set(reasons), driver.retried
     cut = [
         json.loads(p.read_text())["reason"]
         for p in (tmp_path / "run" / "trials" / "open_loop_damaged").glob("invalid_*.json")
@@ -496,7 +498,7 @@ def test_fault_realtime_plant_stops_when_the_controller_is_lost(fault_tally, tmp
 
 def _mid_trial(driver):
     """True once the trial after the one just finished has started."""
-    log = open(driver._logs["plant_simulator"].name).read()
+    log = open(driver.processes["plant_simulator"].log.name).read()
     return log.count(" started:") > log.count(" complete at ") + log.count(" aborted at ")
 
 

@@ -17,7 +17,7 @@ from sma_nodes.campaign.launcher import node_command, write_params_file
 from sma_nodes.core.campaign import run_campaign
 from sma_nodes.core.config import load_config
 
-from .harness import fresh_domain, graph_campaign_command, wait_until
+from .harness import fresh_domain, graph_campaign_command, wait_for_stored_trial
 from .hosts import HostsUnavailable, TestHosts, discovery_env
 from .test_campaign_graph import _assert_equal_to_offline
 
@@ -152,15 +152,7 @@ def test_split_rig_survives_a_3_s_link_cut(tmp_path, split_rig, fault_tally):
     out = tmp_path / "driver"
     driver = rig.campaign(config, out)
     # mid-campaign: the design population done, a trial of the next one running
-    wait_until(
-        lambda: (
-            driver.poll() is not None
-            or len(list((out / "trials").glob("open_loop_healthy/trial_*.json"))) >= 1
-        ),
-        300,
-        "the first healthy trial",
-    )
-    assert driver.poll() is None, (tmp_path / "driver.log").read_text()[-3000:]
+    wait_for_stored_trial(driver, out, tmp_path / "driver.log")
     cut_ns = time.time_ns()
     rig.hosts.set_link(PLANT_HOST, up=False)
     time.sleep(3.0)

@@ -1,7 +1,6 @@
 """The colcon-installed executables as separate processes, talking over DDS."""
 
 import os
-import uuid
 from pathlib import Path
 
 import numpy as np
@@ -31,17 +30,17 @@ class Rig:
 
     def __init__(self, tmp_path, **parameters):
         self.domain = fresh_domain()
-        self.rig_id = f"test-{uuid.uuid4().hex[:8]}"
         env = {
             **os.environ,
             "ROS_DOMAIN_ID": str(self.domain),
             "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
         }
         self.logs = {name: open(tmp_path / f"{name}.log", "w") for name in NODES}
-        common = {"rig_id": self.rig_id, **parameters.pop("common", {})}
-        overrides = write_params_file(tmp_path / "overrides.yaml", common, parameters)
+        common = parameters.pop("common", {})
+        # its path is in every node's command line: how the test finds leftover processes
+        self.overrides = write_params_file(tmp_path / "overrides.yaml", common, parameters)
         self.processes = {
-            name: start_node(name, (PARAMS, overrides), env=env, log=self.logs[name])
+            name: start_node(name, (PARAMS, self.overrides), env=env, log=self.logs[name])
             for name in NODES
         }
         self.graph = InProcessGraph(self.domain)
@@ -245,7 +244,10 @@ def test_sigint_shuts_every_node_down_cleanly(make_rig):
     leftovers = []
     for entry in Path("/proc").iterdir():
         try:
-            if entry.name.isdigit() and rig.rig_id.encode() in (entry / "cmdline").read_bytes():
+            if (
+                entry.name.isdigit()
+                and str(rig.overrides).encode() in (entry / "cmdline").read_bytes()
+            ):
                 leftovers.append(entry.name)
         except OSError:
             pass

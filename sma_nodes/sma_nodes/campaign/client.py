@@ -23,6 +23,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 from std_srvs.srv import Trigger
 
+from sma_msgs_py import topics
+
 from ..nodes.common import init_rclpy
 
 __all__ = ["wait_until", "RigClient", "InProcessGraph"]
@@ -40,15 +42,21 @@ def wait_until(predicate, timeout=30.0, what="condition"):
 class RigClient(Node):
     """Calls services and sets parameters of the rig's nodes; must be spun by an executor.
 
-    It also keeps each node's last ``/diagnostics`` heartbeat in :attr:`heard`
-    (node name -> (monotonic time, key-values)).
+    Node names are those of rig ``rig`` unless qualified (``rig2/plant_simulator``).
+    It also keeps every node's last ``/diagnostics`` heartbeat in :attr:`heard`
+    (qualified node name -> (monotonic time, key-values)), whichever rig it is of.
     """
 
-    def __init__(self, context, name="rig_client"):
+    def __init__(self, context, name="rig_client", rig=topics.DEFAULT_RIG):
         super().__init__(name, context=context)
+        self.rig = topics.check_rig_id(rig)
         self.heard = {}
         self._instances = {}  # node name -> {instance: (first heard, last heard)}
         self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
+
+    def qualified(self, node_name: str) -> str:
+        """``node_name`` of this client's rig (``rig2/plant_simulator``) unless it names its rig."""
+        return node_name if "/" in node_name else f"{self.rig}/{node_name}"
 
     def call(self, service, srv_type=Trigger, request=None, timeout=30.0, alive=None):
         """Call ``service`` and return its response.
@@ -80,7 +88,7 @@ class RigClient(Node):
             parameters=[Parameter(k, value=v).to_parameter_msg() for k, v in values.items()]
         )
         return self.call(
-            f"/{node_name}/set_parameters_atomically",
+            f"/{self.qualified(node_name)}/set_parameters_atomically",
             SetParametersAtomically,
             request,
             timeout,
@@ -90,7 +98,7 @@ class RigClient(Node):
     def get_remote(self, node_name, timeout=30.0, alive=None) -> dict:
         """Every parameter of another node: ``{name: value}``."""
         listed = self.call(
-            f"/{node_name}/list_parameters",
+            f"/{self.qualified(node_name)}/list_parameters",
             ListParameters,
             ListParameters.Request(),
             timeout,
@@ -98,7 +106,7 @@ class RigClient(Node):
         )
         names = list(listed.result.names)
         values = self.call(
-            f"/{node_name}/get_parameters",
+            f"/{self.qualified(node_name)}/get_parameters",
             GetParameters,
             GetParameters.Request(names=names),
             timeout,
@@ -111,7 +119,7 @@ class RigClient(Node):
         if not names:
             return {}
         response = self.call(
-            f"/{node_name}/describe_parameters",
+            f"/{self.qualified(node_name)}/describe_parameters",
             DescribeParameters,
             DescribeParameters.Request(names=list(names)),
             timeout,
@@ -121,20 +129,20 @@ class RigClient(Node):
 
     def _on_diagnostics(self, msg):
         for status in msg.status:
-            if status.name.startswith("rig/"):
-                now = time.monotonic()
-                self.heard[status.name[4:]] = (now, {kv.key: kv.value for kv in status.values})
-                first, _ = self._instances.setdefault(status.name[4:], {}).get(
-                    status.hardware_id, (now, now)
-                )
-                self._instances[status.name[4:]][status.hardware_id] = (first, now)
+            now = time.monotonic()
+            self.heard[status.name] = (now, {kv.key: kv.value for kv in status.values})
+            instances = self._instances.setdefault(status.name, {})
+            first, _ = instances.get(status.hardware_id, (now, now))
+            instances[status.hardware_id] = (first, now)
 
     def duplicates(self, node_name, overlap=2.5) -> list:
         """Instances (``host:pid``) of ``node_name`` that have been speaking at the same time for ``overlap`` s.
 
         A restarted node is no duplicate: the dead instance fell silent before the new one spoke.
         """
-        spans = sorted(self._instances.get(node_name, {}).items(), key=lambda item: item[1])
+        spans = sorted(
+            self._instances.get(self.qualified(node_name), {}).items(), key=lambda item: item[1]
+        )
         for (a, (_, last_a)), (b, (first_b, _)) in zip(spans, spans[1:]):
             if last_a - first_b >= overlap:
                 return [a, b]
@@ -147,7 +155,7 @@ class RigClient(Node):
         Writer-side matching is what a publisher's next message depends on, and
         it lags what graph counts seen from here show.
         """
-        heard, values = self.heard.get(node_name, (0.0, {}))
+        heard, values = self.heard.get(self.qualified(node_name), (0.0, {}))
         if heard <= since or values.get("unmatched_inputs") != "0":
             return False
         return all(

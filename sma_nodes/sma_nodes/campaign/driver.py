@@ -1,43 +1,52 @@
 """The paper's campaign through the node graph: ``sma-rig campaign --graph``.
 
-It starts ``plant_simulator``, ``sma_controller`` and ``identifier`` as
-separate processes on a private DDS domain (or drives nodes already
-running) and walks them through the experiment with their own services and
-parameters:
+It starts one or more rigs (``plant_simulator``, ``sma_controller`` and
+``identifier`` as separate processes, each rig in its namespace ``/<rig id>``)
+on a private DDS domain, or drives rigs already running, and walks them
+through the experiment with their own services and parameters:
 
-1. the ``design`` population (healthy, open loop); the identifier averages it;
-2. for each closed-loop case, the identifier's ``design_gain`` service, whose
-   gain the controller takes from the topic;
+1. the ``design`` population (healthy, open loop);
+2. for each closed-loop case, the SMA gain designed here from every rig's
+   identified design trials (:func:`sma_nodes.core.campaign.design_case`,
+   the offline campaign's design step), given to each controller as its
+   ``gain`` parameter;
 3. each case's healthy and damaged populations, the damage injected through
    the plant's ``damage.fraction`` parameter.
 
-The identifier records the bags and stores every trial's result; it
-publishes each stored record, and the driver keeps a copy in ``DIR/trials``
-(the two may live on different hosts). A trial whose result is stored is
-never run again, so an interrupted campaign resumes where it stopped. The
-random streams are the offline campaign's, so the numbers equal
-``sma-rig campaign`` (offline) for the same config.
+The trials of a population are farmed out to whichever rig is free; a trial
+a rig loses (a node died, the plant aborted it, it has a gap) goes back to
+the queue, for any rig. The random streams are keyed by (seed, population,
+index), never by rig, so the numbers equal ``sma-rig campaign`` (offline)
+for the same config, whatever the number of rigs and whichever ran what.
 
-With ``start_nodes=False`` (``--attach``) the driver drives nodes that run
+Each rig's identifier records its bags and stores every trial's result; it
+publishes each stored record, and the driver keeps a copy of every rig's in
+``DIR/trials`` (the two may live on different hosts). A trial whose result
+is stored is never run again, so an interrupted campaign resumes where it
+stopped.
+
+With ``start_nodes=False`` (``--attach``) the driver drives rigs that run
 already, on this host or others, on the current ``ROS_DOMAIN_ID`` and with
 the user's discovery settings. It pushes the campaign's settings to them
 through their parameters; a node it loses (no heartbeat) cannot be restarted
 from here, so it waits for the node to come back, then runs the lost trial
-again.
+again. A rig that does not come back leaves the campaign, and the others
+finish it.
 """
 
 import os
 import sys
 import threading
 import time
+from collections import deque
 from pathlib import Path
 
-import numpy as np
 from std_msgs.msg import String
 
 from sma_msgs_py import topics
 from sma_msgs_py.convert import MessageError, read_record
 
+from ..core.campaign import design_case
 from ..core.config import CampaignConfig
 from ..core.errors import SmaError
 from ..core.results import build_document, case_entry
@@ -47,11 +56,15 @@ from ..nodes.common import StopSignals
 from .client import InProcessGraph, RigClient, wait_until
 from .launcher import dead_report, start_node, write_params_file
 
-__all__ = ["GraphCampaign", "node_parameters"]
+__all__ = ["GraphCampaign", "node_parameters", "rig_ids", "rig_directory"]
 
 
 class _NodeDied(Exception):
-    """A node process of the campaign died (its message says which)."""
+    """A node process of a rig died (its message says which)."""
+
+
+class _RigLost(Exception):
+    """An attached rig's node did not come back within the wait: the rig leaves the campaign."""
 
 
 NODES = ("plant_simulator", "sma_controller", "identifier")
@@ -63,11 +76,46 @@ UNIQUE_AFTER_S = 3.5
 IDENTIFIER_STORAGE = ("record_dir", "results_dir", "campaign")
 
 
-def node_parameters(config: CampaignConfig, out: Path, campaign: str):
-    """``(common, per_node)`` ROS parameters of the three nodes for a campaign.
+def rig_ids(rigs=None, names=None) -> list:
+    """The ids of the rigs a campaign starts: ``names``, else ``rig`` for one rig, ``rig1``... for more.
 
-    The identifier keeps its own store (``DIR/identifier``); the driver's copy
-    of it is ``DIR/trials``.
+    Raises
+    ------
+    SmaError
+        For fewer than one rig, a bad or repeated id, or ``rigs`` that disagrees with ``names``.
+    """
+    if names is not None:
+        names = list(names)
+        for name in names:
+            try:
+                topics.check_rig_id(name)
+            except ValueError as exc:
+                raise SmaError(str(exc)) from None
+        twice = sorted({name for name in names if names.count(name) > 1})
+        if twice:
+            raise SmaError(f"rig id {', '.join(twice)} given twice: every rig needs its own")
+        if not names:
+            raise SmaError("no rig id given")
+        if rigs is not None and rigs != len(names):
+            raise SmaError(f"--rigs {rigs} but {len(names)} rig id(s): give one or the other")
+        return names
+    rigs = 1 if rigs is None else rigs
+    if rigs < 1:
+        raise SmaError(f"--rigs must be at least 1, got {rigs}")
+    return [topics.DEFAULT_RIG] if rigs == 1 else [f"rig{i}" for i in range(1, rigs + 1)]
+
+
+def rig_directory(out: Path, rig: str) -> Path:
+    """Where a rig started by the driver keeps its bags, store and logs: ``DIR``, or ``DIR/<rig>``
+    for a rig other than the default one."""
+    return Path(out) if rig == topics.DEFAULT_RIG else Path(out) / rig
+
+
+def node_parameters(config: CampaignConfig, out: Path, campaign: str, rig=topics.DEFAULT_RIG):
+    """``(common, per_node)`` ROS parameters of one rig's three nodes for a campaign.
+
+    The identifier keeps its own store (``identifier/`` of :func:`rig_directory`);
+    the driver's copy of every rig's is ``DIR/trials``.
     """
     data = config.to_dict()
     common = {
@@ -76,13 +124,14 @@ def node_parameters(config: CampaignConfig, out: Path, campaign: str):
         if section != "damage"
         for key, value in values.items()
     }
+    home = rig_directory(out, rig)
     per_node = {
         "plant_simulator": {"damage.spring": config.damage.spring, "damage.fraction": 0.0},
         "sma_controller": {"use_sim_time": True},
         "identifier": {
             "use_sim_time": True,
-            "record_dir": str(out / "bags"),
-            "results_dir": str(out / "identifier"),
+            "record_dir": str(home / "bags"),
+            "results_dir": str(home / "identifier"),
             "campaign": campaign,
         },
     }
@@ -114,27 +163,52 @@ def _like(current, wanted):
     return wanted
 
 
+class _Rig:
+    """One rig of the campaign: its id, its client node, and its processes when started here."""
+
+    def __init__(self, rig_id: str, client: RigClient):
+        self.id = rig_id
+        self.client = client
+        self.processes = {}  # node name -> NodeProcess
+        self.logs = {}
+        self.records_received = 0
+        self.records_commands = 1  # readers of the controller's commands: the plant (+ recorder)
+        self.bags = ""
+        self.trials_run = 0
+
+    def node(self, name: str) -> str:
+        return f"{self.id}/{name}"
+
+    def name(self, topic: str) -> str:
+        return topics.in_rig(topic, self.id)
+
+
 class GraphCampaign:
-    """One campaign run through the node graph.
+    """One campaign run through the node graph, on one rig or several.
 
     Parameters
     ----------
     config : CampaignConfig
     out : path
-        Campaign directory: ``bags/``, ``trials/``, ``logs/``, ``results.json``.
+        Campaign directory: ``trials/``, ``results.json``, and each started rig's
+        ``bags/``, ``identifier/`` and ``logs/`` (:func:`rig_directory`).
     progress : callable, optional
-        ``progress(case, population, trial, trials, samples_per_s, eta_s, done, total)``.
+        ``progress(case, population, done, trials, samples_per_s, eta_s, finished, total)``.
     start_nodes : bool
-        Start the three nodes as processes (else attach: drive nodes already running).
+        Start each rig's three nodes as processes (else attach: drive rigs already running).
     domain_id : int, optional
         DDS domain of the started nodes and of the driver (attached: default
         ``$ROS_DOMAIN_ID`` or 0, as every ROS node).
+    rigs : list of str, optional
+        The rig ids (:func:`rig_ids`). Default: one rig, ``rig``; attached,
+        every complete rig heard on the domain.
     wait_s : float
-        Attached: how long to wait for a node that is missing or lost.
+        Attached: how long to wait for a rig or node that is missing or lost.
     trial_timeout : float
         Longest wall time one trial may take before the campaign stops.
     node_overrides : dict, optional
-        Extra parameters by node name (e.g. ``{"plant_simulator": {"command_timeout_s": 1.0}}``).
+        Extra parameters by node name, for every rig
+        (e.g. ``{"plant_simulator": {"command_timeout_s": 1.0}}``).
     attempts : int
         Runs of a trial that is lost (a node died, the plant aborted it, it
         has a gap) before the campaign stops; dead nodes are restarted.
@@ -152,12 +226,21 @@ class GraphCampaign:
         attempts=5,
         node_overrides=None,
         wait_s=30.0,
+        rigs=None,
     ):
         self.config = config
         self.out = Path(out)
         self.progress = progress
         self.start_nodes = start_nodes
         self.wait_s = wait_s
+        # attached with no ids given: the rigs found on the domain
+        self.rig_ids = (
+            rig_ids(names=rigs)
+            if rigs is not None
+            else [topics.DEFAULT_RIG]
+            if start_nodes
+            else None
+        )
         default_domain = 100 + os.getpid() % 100 if start_nodes else 0
         self.domain_id = (
             domain_id
@@ -170,265 +253,355 @@ class GraphCampaign:
         self.attempts = attempts
         self.node_overrides = node_overrides or {}
         self.retried = []  # (label, index, reason) of every lost and retried trial
+        self.rigs = []  # the rigs still in the campaign
+        self._every_rig = []  # and those that left it
+        self.dropped = {}  # rig id -> why it left the campaign
         self._interrupted = threading.Event()
-        self.processes = {}
-        self._logs = {}
+        self._progress_lock = threading.Lock()
         self._done_samples = 0
         self._start = None
 
+    @property
+    def processes(self) -> dict:
+        """Every started node process, by name (``rig2/plant_simulator`` for a rig other than ``rig``)."""
+        return {p.name: p for rig in self._every_rig for p in rig.processes.values()}
+
     # --- processes --------------------------------------------------------------
-    def _start_processes(self):
-        (self.out / "logs").mkdir(parents=True, exist_ok=True)
-        common, per_node = node_parameters(self.config, self.out, self.campaign)
+    def _start_processes(self, rig):
+        home = rig_directory(self.out, rig.id)
+        (home / "logs").mkdir(parents=True, exist_ok=True)
+        common, per_node = node_parameters(self.config, self.out, self.campaign, rig.id)
         for name, values in self.node_overrides.items():
             per_node.setdefault(name, {}).update(values)
-        self._params = write_params_file(self.out / "logs" / "params.yaml", common, per_node)
-        self._env = {**os.environ, "ROS_DOMAIN_ID": str(self.domain_id)}
-        self._env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        rig.params = write_params_file(home / "logs" / "params.yaml", common, per_node)
         for name in NODES:
-            self._logs[name] = open(self.out / "logs" / f"{name}.log", "a")
-            self.processes[name] = start_node(
-                name, (self._params,), env=self._env, log=self._logs[name]
-            )
+            rig.logs[name] = open(home / "logs" / f"{name}.log", "a")
+            rig.processes[name] = self._start_node(rig, name)
 
-    def _check_alive(self):
+    def _start_node(self, rig, name):
+        return start_node(name, (rig.params,), env=self._env, log=rig.logs[name], rig=rig.id)
+
+    def _check_alive(self, rig=None):
+        """Raise if a started node died or (attached) two nodes speak for one; ``rig``: that rig only."""
         self._check_interrupted()
-        if not self.start_nodes:
-            self._check_unique()
-        dead = dead_report(self.processes.values())
-        if dead is not None:
-            raise SmaError(dead)
+        for each in [rig] if rig is not None else self.rigs:
+            if not self.start_nodes:
+                self._check_unique(each)
+            dead = dead_report(each.processes.values())
+            if dead is not None:
+                raise SmaError(dead)
         return True
 
-    def _check_unique(self):
-        """Two nodes of one name on the domain (two rigs with one ``rig_id``) stop the campaign."""
+    def _check_unique(self, rig):
+        """Two nodes of one name on the domain (two rigs with one id) stop the campaign."""
         for name in NODES:
-            twins = self.client.duplicates(name)
+            twins = rig.client.duplicates(name)
             if twins:
                 raise SmaError(
-                    f"two {name} nodes speak on ROS_DOMAIN_ID {self.domain_id} ({' and '.join(twins)}): "
-                    "stop one, or give each rig its own domain"
+                    f"two {name} nodes speak for rig {rig.id} on ROS_DOMAIN_ID {self.domain_id} "
+                    f"({' and '.join(twins)}): stop one, or give each rig its own id "
+                    f"(--ros-args {' '.join(topics.rig_arguments('rig2'))}, say)"
                 )
 
-    def _lost_nodes(self) -> list:
-        """Attached nodes whose last heartbeat is older than :data:`LOST_AFTER_S`."""
+    def _lost_nodes(self, rig) -> list:
+        """Attached nodes of ``rig`` whose last heartbeat is older than :data:`LOST_AFTER_S`."""
         now = time.monotonic()
         return [
-            name for name in NODES if now - self.client.heard.get(name, (0.0, {}))[0] > LOST_AFTER_S
+            name
+            for name in NODES
+            if now - rig.client.heard.get(rig.node(name), (0.0, {}))[0] > LOST_AFTER_S
         ]
 
     def stop(self) -> dict:
+        """Stop every started node; returns their exit codes by name."""
         codes = {name: p.stop() for name, p in self.processes.items()}
-        for log in self._logs.values():
-            log.close()
-        self.processes.clear()
+        for rig in self._every_rig:
+            for log in rig.logs.values():
+                log.close()
+            rig.processes.clear()
         return codes
 
-    def _wait_for_graph(self):
-        """Every node connected, as its own heartbeat on ``/diagnostics`` says.
+    def _wait_for_graph(self, rig):
+        """Every node of ``rig`` connected, as its own heartbeat on ``/diagnostics`` says.
 
         Readers matched at the plant's and the controller's writers, and no
         node with an unmatched subscription: a sample published now reaches
         every node. Attached, a node missing after ``wait_s`` stops the
         campaign with a message that says which.
         """
-        commands = (
-            2 if self._identifier_records else 1
-        )  # the plant, and the identifier recording them
         wanted = {
             "plant_simulator": {"sensors": 2, "trial": 2},
-            "sma_controller": {"excitation": 1, "commands": commands},
+            "sma_controller": {"excitation": 1, "commands": rig.records_commands},
             "identifier": {},
         }
+        alive = lambda: self._check_alive(rig)  # noqa: E731
         if self.start_nodes:
-            self.client.wait_connected(wanted, 60.0, self._check_alive)
+            rig.client.wait_connected(wanted, 60.0, alive)
             return
         try:
-            self.client.wait_connected(wanted, self.wait_s, self._check_alive)
+            rig.client.wait_connected(wanted, self.wait_s, alive)
         except TimeoutError:
             raise self._missing(
                 "connected",
                 [
-                    name
+                    rig.node(name)
                     for name, readers in wanted.items()
-                    if not self.client.connected(name, **readers)
+                    if not rig.client.connected(name, **readers)
                 ],
             ) from None
 
-    def _wait_for_heartbeats(self):
-        """Every node heard from at least once (attached: within ``wait_s``, else a message that says which)."""
+    def _heard_rigs(self, client) -> dict:
+        """Rig id -> the names of its nodes heard on the domain."""
+        found = {}
+        for qualified in client.heard:
+            rig, _, name = qualified.rpartition("/")
+            if name in NODES and "/" not in rig and rig:
+                found.setdefault(rig, set()).add(name)
+        return found
+
+    def _find_rigs(self, client) -> list:
+        """Attached, no ids given: every rig whose three nodes are heard within ``wait_s``."""
+
+        def complete():
+            self._check_interrupted()
+            return [rig for rig, names in self._heard_rigs(client).items() if len(names) == 3]
+
+        try:
+            wait_until(complete, self.wait_s, "a rig's heartbeats")
+        except TimeoutError:
+            raise self._missing("", list(NODES), client) from None
+        # rigs that speak a little later than the first one are still found
+        listened = time.monotonic() + UNIQUE_AFTER_S
+        wait_until(lambda: time.monotonic() > listened, UNIQUE_AFTER_S + 5, "more heartbeats")
+        for rig, names in sorted(self._heard_rigs(client).items()):
+            if len(names) < 3:
+                self._say(
+                    f"ignoring rig {rig}: no {' or '.join(n for n in NODES if n not in names)} heard"
+                )
+        found = sorted(complete())
+        self._say(
+            f"found {len(found)} rig(s) on ROS_DOMAIN_ID {self.domain_id}: {', '.join(found)}"
+        )
+        return found
+
+    def _wait_for_heartbeats(self, rig):
+        """Every node of ``rig`` heard from (attached: within ``wait_s``, else a message that says which)."""
         try:
             wait_until(
-                lambda: self._check_alive() and all(name in self.client.heard for name in NODES),
+                lambda: (
+                    self._check_alive(rig)
+                    and all(rig.node(name) in rig.client.heard for name in NODES)
+                ),
                 60.0 if self.start_nodes else self.wait_s,
-                "the nodes' heartbeats",
+                f"rig {rig.id}'s heartbeats",
             )
         except TimeoutError:
             if self.start_nodes:
                 raise
             raise self._missing(
-                "", [name for name in NODES if name not in self.client.heard]
+                "", [rig.node(n) for n in NODES if rig.node(n) not in rig.client.heard]
             ) from None
-        if not self.start_nodes:
-            # a few heartbeats each, so that two nodes of one name show as two instances
-            listened = time.monotonic() + UNIQUE_AFTER_S
-            wait_until(
-                lambda: self._check_alive() and time.monotonic() > listened,
-                UNIQUE_AFTER_S + 5,
-                "more heartbeats",
-            )
 
-    def _missing(self, what: str, names) -> SmaError:
+    def _missing(self, what: str, names, client=None) -> SmaError:
+        heard = sorted((client or self.rigs[0].client).heard)
         return SmaError(
             f"no {what + ' ' if what else ''}{' or '.join(names)} on ROS_DOMAIN_ID "
             f"{self.domain_id} after {self.wait_s:g} s "
-            f"(heard from: {', '.join(sorted(self.client.heard)) or 'no node'}): start it on its host "
+            f"(heard from: {', '.join(heard) or 'no node'}): start it on its host "
             "(ros2 run sma_nodes NAME), or check ROS_AUTOMATIC_DISCOVERY_RANGE and ROS_STATIC_PEERS"
         )
 
-    def _push_settings(self):
-        """Every campaign setting to the nodes, through their parameters.
+    def _push_settings(self, rig):
+        """Every campaign setting to ``rig``'s nodes, through their parameters.
 
         A read-only parameter that differs from the config stops the campaign
         (the node must be restarted with it); values already equal are not sent.
         """
-        common, per_node = node_parameters(self.config, self.out, self.campaign)
+        common, per_node = node_parameters(self.config, self.out, self.campaign, rig.id)
         settings = {}  # node name -> its parameters once pushed
+        alive = lambda: self._check_alive(rig)  # noqa: E731
         for name in NODES:
             wanted = {**common, **per_node[name], **self.node_overrides.get(name, {})}
             if not self.start_nodes and name == "identifier":
                 wanted = {k: v for k, v in wanted.items() if k not in IDENTIFIER_STORAGE}
-            current = self.client.get_remote(name, alive=self._check_alive)
+            current = rig.client.get_remote(name, alive=alive)
             wanted = {
                 k: _like(current[k], v)
                 for k, v in wanted.items()
                 if k in current and not _same(current[k], v)
             }
-            read_only = self.client.read_only_remote(name, list(wanted), alive=self._check_alive)
+            read_only = rig.client.read_only_remote(name, list(wanted), alive=alive)
             for key, value in wanted.items():
                 if read_only[key]:
                     raise SmaError(
-                        f"{name}: read-only parameter {key} is {current[key]!r} there but {value!r} in the config; "
-                        f"restart {name} with {key}:={value}"
+                        f"{rig.node(name)}: read-only parameter {key} is {current[key]!r} there "
+                        f"but {value!r} in the config; restart {name} with {key}:={value}"
                     )
             if wanted:
-                self._set(name, **wanted)
+                self._set(rig, name, **wanted)
             settings[name] = {**current, **wanted}
         storage = settings["identifier"]
         if not storage["results_dir"]:
             raise SmaError(
-                "identifier: results_dir is empty, so it stores and publishes no results; "
-                "set results_dir (and record_dir for bags) on the identifier's host"
+                f"{rig.node('identifier')}: results_dir is empty, so it stores and publishes no "
+                "results; set results_dir (and record_dir for bags) on the identifier's host"
             )
-        self._bags = storage["record_dir"]
-        self._identifier_records = bool(storage["record_dir"])
+        rig.bags = storage["record_dir"]
+        rig.records_commands = 2 if storage["record_dir"] else 1
 
-    def _on_record(self, msg):
+    def _on_record(self, rig, msg):
         try:
             name, document = read_record(msg)
             self.store.write_record(name, document)
         except (MessageError, ValueError) as exc:
-            self._say(f"ignoring a malformed result record: {exc}")
-        self._records_received += 1
+            self._say(f"ignoring a malformed result record from rig {rig.id}: {exc}")
+        rig.records_received += 1
 
-    def _wait_for_records(self):
-        """Until the copy in ``DIR/trials`` holds every record the identifier has published."""
+    def _wait_for_records(self, rig):
+        """Until the copy in ``DIR/trials`` holds every record ``rig``'s identifier has published."""
 
         def caught_up():
-            self._check_alive()
-            heard = self.client.heard.get("identifier", (0.0, {}))[1]
-            return "records" in heard and self._records_received >= int(heard["records"])
+            self._check_alive(rig)
+            heard = rig.client.heard.get(rig.node("identifier"), (0.0, {}))[1]
+            return "records" in heard and rig.records_received >= int(heard["records"])
 
-        wait_until(caught_up, max(self.wait_s, 30.0), "the identifier's stored records")
+        wait_until(caught_up, max(self.wait_s, 30.0), f"rig {rig.id}'s stored records")
 
     # --- driving ------------------------------------------------------------------
-    def _set(self, node, alive=None, **values):
-        result = self.client.set_remote(node, alive=alive or self._check_alive, **values)
+    def _set(self, rig, node, alive=None, **values):
+        result = rig.client.set_remote(
+            node, alive=alive or (lambda: self._check_alive(rig)), **values
+        )
         if not result.successful:
-            raise SmaError(f"{node} refused {values}: {result.reason}")
+            raise SmaError(f"{rig.node(node)} refused {values}: {result.reason}")
 
-    def _use_gain(self, mode):
-        """Design the case's gain with the identifier and switch the controller to it."""
+    def _design(self, mode):
+        """The case's gain, designed from every rig's identified design trials; None in open loop."""
         if mode == "open_loop":
-            self._set("sma_controller", mode="open_loop", gain_source="parameter")
             return None
-        self._set("identifier", design_mode=mode)
-        self.store.forget_design(mode)
-        response = self.client.call(topics.DESIGN_GAIN, alive=self._check_alive)
-        if not response.success:
-            raise SmaError(f"the identifier could not design the {mode} gain: {response.message}")
-        wait_until(
-            lambda: self._check_alive() and self.store.load_design(mode) is not None,
-            30,
-            f"the identifier's {mode} design record",
+        trials = [result for _, result in self.store.load_trials().get("design", [])]
+        design = design_case(self.config, trials, mode)
+        self.store.save_design(mode, design, sum(r.ok for r in trials))
+        self._say(
+            f"{mode} gain from {sum(r.ok for r in trials)} design trials: stiffness error "
+            f"{design.stiffness_error():.2e}, spectral radius {design.spectral_radius:.4f}"
         )
+        return design.gain
 
-        def switched():
-            return self.client.set_remote(
-                "sma_controller", alive=self._check_alive, mode=mode, gain_source="topic"
-            ).successful
-
-        wait_until(
-            lambda: self._check_alive() and switched(),
-            30,
-            f"the controller to take the designed {mode} gain",
-        )
-        return np.asarray(self.store.load_design(mode)["gain"])
-
-    def _run_population(self, mode, gain, population, label):
-        trials = self.config.trial.trials
-        done = self.store.done_indices(label)
+    def _setups(self, mode, gain, population, label) -> dict:
+        """What every rig's nodes are set to for one population: node name -> parameters."""
         measurement, process = noise_levels(self.config, mode, gain)
         damage = campaign_damage(self.config, population)
-        plant_setup = {
-            "label": label,
-            "population": population,
-            "damage.fraction": damage[1] if damage else 0.0,
-            "measurement_noise_std": measurement.tolist(),
-            "process_noise_std": process.tolist(),
+        return {
+            "plant_simulator": {
+                "label": label,
+                "population": population,
+                "damage.fraction": damage[1] if damage else 0.0,
+                "measurement_noise_std": measurement.tolist(),
+                "process_noise_std": process.tolist(),
+            },
+            "sma_controller": {
+                "mode": mode,
+                "gain_source": "parameter",
+                **({} if gain is None else {"gain": gain.ravel().tolist()}),
+            },
         }
-        self._set("plant_simulator", **plant_setup)
-        for index in range(trials):
-            if index in done:
-                self._tick(mode, label, index, trials, skipped=True)
-                continue
-            for attempt in range(1, self.attempts + 1):
-                reason = self._run_trial(label, index)
-                if reason is None:
-                    break
-                self.retried.append((label, index, reason))
-                self._say(
-                    f"{label} trial {index} attempt {attempt} lost ({reason}); "
-                    + ("retrying" if attempt < self.attempts else "giving up")
-                )
-                self._recover()
-                # DDS discovery of a restarted node finishes at the writers a little later than at its
-                # readers, which is all a heartbeat shows: back off before the next attempt
-                time.sleep(min(2.0 ** (attempt - 1), 8.0))
-                self._set(
-                    "plant_simulator", **plant_setup
-                )  # a restarted plant starts from its params file
-            else:
-                raise SmaError(
-                    f"{label} trial {index} failed {self.attempts} times; last: {reason}"
-                )
-            self._tick(mode, label, index, trials)
 
-    def _run_trial(self, label, index):
-        """Run one trial; None when its result is stored, else why it was lost."""
+    def _run_population(self, mode, gain, population, label):
+        """Every trial of a population not stored yet, on whichever rig is free."""
+        trials = self.config.trial.trials
+        done = self.store.done_indices(label)
+        self._population_done = 0
+        for _ in sorted(done):
+            self._tick(mode, label, trials, skipped=True)
+        queue = deque(index for index in range(trials) if index not in done)
+        if not queue:
+            return
+        setups = self._setups(mode, gain, population, label)
+        lock = threading.Lock()
+        attempts = {}
+        failures = []
+
+        def work(rig):
+            try:
+                self._apply(rig, setups)
+                while not failures:
+                    with lock:
+                        if not queue:
+                            return
+                        index = queue.popleft()
+                    reason = self._run_trial(rig, label, index)
+                    if reason is None:
+                        rig.trials_run += 1
+                        self._tick(mode, label, trials)
+                        continue
+                    with lock:
+                        attempts[index] = attempts.get(index, 0) + 1
+                        self.retried.append((label, index, reason))
+                        last = attempts[index] >= self.attempts
+                        if last:
+                            failures.append(
+                                SmaError(
+                                    f"{label} trial {index} failed {self.attempts} times; "
+                                    f"last: {reason}"
+                                )
+                            )
+                        else:
+                            queue.appendleft(index)  # for whichever rig is free first
+                    self._say(
+                        f"{label} trial {index} attempt {attempts[index]} lost on /{rig.id} "
+                        f"({reason}); " + ("giving up" if last else "retrying")
+                    )
+                    if last:
+                        return
+                    self._recover(rig)
+                    # DDS discovery of a restarted node finishes at the writers a little later than
+                    # at its readers, which is all a heartbeat shows: back off before the next attempt
+                    time.sleep(min(2.0 ** (attempts[index] - 1), 8.0))
+                    self._apply(rig, setups)  # a restarted node starts from its params file
+            except _RigLost as exc:
+                self.dropped[rig.id] = str(exc)
+                self._say(f"rig /{rig.id} leaves the campaign: {exc}")
+            except BaseException as exc:  # Ctrl-C included: the main thread raises it
+                failures.append(exc)
+
+        workers = [
+            threading.Thread(target=work, args=(rig,), name=f"rig {rig.id}", daemon=True)
+            for rig in self.rigs
+        ]
+        for worker in workers:
+            worker.start()
+        for worker in workers:
+            worker.join()
+        self.rigs = [rig for rig in self.rigs if rig.id not in self.dropped]
+        if failures:
+            raise failures[0]
+        if queue:
+            raise SmaError(
+                f"every rig left the campaign ({'; '.join(self.dropped.values())}); the stored "
+                "trials are kept: run the same command again to resume"
+            )
+
+    def _apply(self, rig, setups):
+        for name, values in setups.items():
+            self._set(rig, name, **values)
+
+    def _run_trial(self, rig, label, index):
+        """Run one trial on ``rig``; None when its result is stored, else why it was lost."""
+        alive = lambda: self._none_died(rig)  # noqa: E731
         try:
-            self._set("plant_simulator", alive=self._none_died, trial_index=index)
-            response = self.client.call(topics.NEW_TRIAL, alive=self._none_died)
+            self._set(rig, "plant_simulator", alive=alive, trial_index=index)
+            response = rig.client.call(rig.name(topics.NEW_TRIAL), alive=alive)
         except _NodeDied as exc:
             return str(exc)
         if not response.success:
-            raise SmaError(f"the plant refused a new trial: {response.message}")
+            raise SmaError(f"{rig.node('plant_simulator')} refused a new trial: {response.message}")
         trial_id = int(response.message)
         outcome = {}
 
         def settled():
             try:
-                self._none_died()
+                self._none_died(rig)
             except _NodeDied as exc:
                 outcome["reason"] = str(exc)
                 return True
@@ -440,20 +613,22 @@ class GraphCampaign:
                     outcome["reason"] = invalid
             return "reason" in outcome
 
-        wait_until(settled, self.trial_timeout, f"{label} trial {index}")
+        wait_until(settled, self.trial_timeout, f"{label} trial {index} on rig {rig.id}")
         return outcome["reason"]
 
-    def _none_died(self):
+    def _none_died(self, rig):
         self._check_interrupted()
-        dead = [name for name, p in self.processes.items() if not p.alive()]
+        dead = [rig.node(name) for name, p in rig.processes.items() if not p.alive()]
         if dead:
             raise _NodeDied(f"{', '.join(dead)} died")
         if self.start_nodes:
             return True
-        self._check_unique()
-        lost = self._lost_nodes()
+        self._check_unique(rig)
+        lost = self._lost_nodes(rig)
         if lost:
-            raise _NodeDied(f"{', '.join(lost)} lost (no heartbeat for {LOST_AFTER_S:g} s)")
+            raise _NodeDied(
+                f"{', '.join(map(rig.node, lost))} lost (no heartbeat for {LOST_AFTER_S:g} s)"
+            )
         return True
 
     def _check_interrupted(self):
@@ -461,63 +636,68 @@ class GraphCampaign:
         if self._interrupted.is_set():
             raise KeyboardInterrupt
 
-    def _recover(self):
-        """Restart the nodes that died (attached: wait for them), then wait for the graph to be connected again."""
+    def _recover(self, rig):
+        """Restart ``rig``'s nodes that died (attached: wait for them), then wait for it to be connected."""
         if not self.start_nodes:
-            return self._wait_for_return()
-        for name, process in list(self.processes.items()):
+            return self._wait_for_return(rig)
+        for name, process in list(rig.processes.items()):
             if not process.alive():
-                self._say(f"restarting {name} (exit code {process.popen.returncode})")
+                self._say(f"restarting {rig.node(name)} (exit code {process.popen.returncode})")
                 restarted = time.monotonic()
-                self.processes[name] = start_node(
-                    name, (self._params,), env=self._env, log=self._logs[name]
-                )
+                rig.processes[name] = self._start_node(rig, name)
                 # a killed node stays in DDS discovery for a while: wait for the new one to speak
                 wait_until(
-                    lambda: self._check_alive() and self.client.connected(name, since=restarted),
+                    lambda: self._check_alive(rig) and rig.client.connected(name, since=restarted),
                     60,
-                    f"the restarted {name} to connect",
+                    f"the restarted {rig.node(name)} to connect",
                 )
-        self._wait_for_graph()
+        self._wait_for_graph(rig)
 
-    def _wait_for_return(self):
-        """Attached: wait for every lost node to speak again (a supervisor restarts it), then set it up again."""
-        lost = {name: self.client.heard.get(name, (0.0, {}))[0] for name in self._lost_nodes()}
+    def _wait_for_return(self, rig):
+        """Attached: wait for every lost node of ``rig`` to speak again (a supervisor restarts it),
+        then set it up again. One that does not come back raises :class:`_RigLost`."""
+        lost = {
+            name: rig.client.heard.get(rig.node(name), (0.0, {}))[0]
+            for name in self._lost_nodes(rig)
+        }
         for name, last in lost.items():
             self._say(
-                f"{name} is lost; waiting up to {self.wait_s:g} s for it to come back (it cannot "
-                "be restarted from here)"
+                f"{rig.node(name)} is lost; waiting up to {self.wait_s:g} s for it to come back "
+                "(it cannot be restarted from here)"
             )
             try:
                 wait_until(
-                    lambda: self._check_alive() and self.client.connected(name, since=last),
+                    lambda: self._check_alive(rig) and rig.client.connected(name, since=last),
                     self.wait_s,
-                    f"{name} to come back",
+                    f"{rig.node(name)} to come back",
                 )
             except TimeoutError:
-                raise SmaError(
-                    f"{name} did not come back within {self.wait_s:g} s; the stored trials are kept: "
-                    "run the same command again to resume"
+                raise _RigLost(
+                    f"{rig.node(name)} did not come back within {self.wait_s:g} s; the stored "
+                    "trials are kept: run the same command again to resume"
                 ) from None
-        self._push_settings()  # a restarted node starts from its own parameters
-        self._wait_for_graph()
+        self._push_settings(rig)  # a restarted node starts from its own parameters
+        self._wait_for_graph(rig)
 
     def _say(self, text):
         print(f"campaign: {text}", file=sys.stderr, flush=True)
 
-    def _tick(self, case, label, index, trials, skipped=False):
-        self._finished += 1
-        if not skipped:
-            self._done_samples += self.config.trial.samples
-            self._ran += 1
-        if self.progress is not None:
+    def _tick(self, case, label, trials, skipped=False):
+        with self._progress_lock:
+            self._finished += 1
+            self._population_done += 1
+            if not skipped:
+                self._done_samples += self.config.trial.samples
+                self._ran += 1
+            if self.progress is None:
+                return
             elapsed = max(time.monotonic() - self._start, 1e-9)
             rate = self._done_samples / elapsed
             eta = (self._total - self._finished) * (elapsed / self._ran if self._ran else 0.0)
             self.progress(
                 case,
                 label.split("/")[-1],
-                index + 1,
+                self._population_done,
                 trials,
                 rate,
                 eta,
@@ -537,29 +717,53 @@ class GraphCampaign:
             self._interrupted = signals.stopped
             return self._run()
 
+    def _add_rig(self, rig_id):
+        client = self.graph.add(RigClient, name=f"campaign_driver_{rig_id}", rig=rig_id)
+        rig = _Rig(rig_id, client)
+        client.create_subscription(
+            String,
+            rig.name(topics.RESULT_RECORDS),
+            lambda msg: self._on_record(rig, msg),
+            topics.RECORDS_QOS,
+        )
+        self.rigs.append(rig)
+        self._every_rig.append(rig)
+        return rig
+
     def _run(self) -> dict:
         cases = list(self.config.control.cases)
         self._total = self.config.trial.trials * (1 + 2 * len(cases))
         self._finished = self._ran = 0
         self._start = time.monotonic()
-        if self.start_nodes:
-            self._start_processes()
+        self._env = {**os.environ, "ROS_DOMAIN_ID": str(self.domain_id)}
+        self._env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         self.graph = InProcessGraph(self.domain_id)
-        self.client = self.graph.add(RigClient, name="campaign_driver")
-        self._records_received = 0
-        self.client.create_subscription(
-            String, topics.RESULT_RECORDS, self._on_record, topics.RECORDS_QOS
-        )
-        self.graph.start()
+        self.graph.start()  # nodes added later join the spinning executor
         try:
-            self._wait_for_heartbeats()
-            self._push_settings()
-            self._wait_for_graph()
-            self._wait_for_records()
+            if self.rig_ids is None:
+                self.rig_ids = self._find_rigs(self.graph.add(RigClient, name="campaign_driver"))
+            for rig_id in self.rig_ids:
+                rig = self._add_rig(rig_id)
+                if self.start_nodes:
+                    self._start_processes(rig)
+            for rig in self.rigs:
+                self._wait_for_heartbeats(rig)
+            if not self.start_nodes:
+                # a few heartbeats each, so that two nodes of one name show as two instances
+                listened = time.monotonic() + UNIQUE_AFTER_S
+                wait_until(
+                    lambda: self._check_alive() and time.monotonic() > listened,
+                    UNIQUE_AFTER_S + 5,
+                    "more heartbeats",
+                )
+            for rig in self.rigs:
+                self._push_settings(rig)
+                self._wait_for_graph(rig)
+                self._wait_for_records(rig)
             self._run_population("open_loop", None, "design", "design")
             gains = {}
             for mode in cases:
-                gains[mode] = self._use_gain(mode)
+                gains[mode] = self._design(mode)
                 for population in ("healthy", "damaged"):
                     self._run_population(mode, gains[mode], population, f"{mode}/{population}")
             return self.document(gains)
@@ -583,8 +787,9 @@ class GraphCampaign:
         }
         document = build_document(self.config, results("design"), designs, cases)
         document["graph"] = {
-            "bags": self._bags,
             "domain_id": self.domain_id,
             "attached": not self.start_nodes,
+            "rigs": {rig.id: {"bags": rig.bags, "trials_run": rig.trials_run} for rig in self.rigs},
+            "left": dict(self.dropped),
         }
         return document

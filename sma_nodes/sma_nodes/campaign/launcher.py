@@ -10,6 +10,8 @@ import signal
 import subprocess
 from pathlib import Path
 
+from sma_msgs_py import topics
+
 __all__ = [
     "installed_executable",
     "NodeProcess",
@@ -48,7 +50,7 @@ class NodeProcess:
     """One node process; :meth:`stop` sends SIGINT and waits for a clean exit."""
 
     def __init__(self, name: str, popen: subprocess.Popen, log=None):
-        self.name = name
+        self.name = name  # qualified for a rig other than the default: rig2/plant_simulator
         self.popen = popen
         self.log = log  # the file its output goes to, if any
 
@@ -87,6 +89,9 @@ class NodeProcess:
 def write_params_file(path, common=None, per_node=None) -> Path:
     """A ROS params file: ``common`` for every node (``/**``), ``per_node`` by node name.
 
+    A node name applies in every namespace (``/**/plant_simulator``: every rig's plant)
+    unless it is a fully qualified one (``/rig2/plant_simulator``).
+
     Dotted keys (``trial.samples``) are nested as ROS expects. Give it after
     the shipped params file: a later file overrides an earlier one, while
     ``-p`` cannot override a node-specific entry of a file.
@@ -105,13 +110,14 @@ def write_params_file(path, common=None, per_node=None) -> Path:
 
     document = {"/**": {"ros__parameters": nested(common or {})}}
     for node, values in (per_node or {}).items():
-        document[node] = {"ros__parameters": nested(values)}
+        key = node if node.startswith("/") else f"/**/{node}"
+        document[key] = {"ros__parameters": nested(values)}
     path = Path(path)
     path.write_text(yaml.safe_dump(document, sort_keys=False))
     return path
 
 
-def node_command(name: str, params_files=(), parameters=None) -> list:
+def node_command(name: str, params_files=(), parameters=None, rig=None) -> list:
     """The command line of node ``name``: what ``ros2 run sma_nodes <name> --ros-args ...`` runs.
 
     Parameters
@@ -122,8 +128,13 @@ def node_command(name: str, params_files=(), parameters=None) -> list:
         Later files override earlier ones.
     parameters : dict, optional
         ``-p key:=value`` pairs, written in ROS's YAML syntax (lists as ``[a, b]``).
+    rig : str, optional
+        The rig the node belongs to (:func:`sma_msgs_py.topics.rig_arguments`); default: the
+        node's own default, ``rig``.
     """
     args = [str(installed_executable(name)), "--ros-args"]
+    if rig is not None:
+        args += topics.rig_arguments(rig)
     for params_file in params_files:
         args += ["--params-file", str(params_file)]
     for key, value in (parameters or {}).items():
@@ -138,24 +149,28 @@ def node_command(name: str, params_files=(), parameters=None) -> list:
     return args
 
 
-def start_node(name: str, params_files=(), parameters=None, env=None, log=None) -> NodeProcess:
+def start_node(
+    name: str, params_files=(), parameters=None, env=None, log=None, rig=None
+) -> NodeProcess:
     """Start node ``name`` (:func:`node_command`) as a process.
 
     Parameters
     ----------
+    rig : str, optional
+        The rig the node belongs to (default: ``rig``).
     env : dict, optional
         The environment (``ROS_DOMAIN_ID`` and so on); default this process's.
     log : file, optional
         Where the node's stdout and stderr go (default: inherited).
     """
     popen = subprocess.Popen(
-        node_command(name, params_files, parameters),
+        node_command(name, params_files, parameters, rig),
         env=env,
         stdout=log,
         stderr=subprocess.STDOUT if log is not None else None,
         stdin=subprocess.DEVNULL,
     )
-    return NodeProcess(name, popen, log)
+    return NodeProcess(name if rig in (None, topics.DEFAULT_RIG) else f"{rig}/{name}", popen, log)
 
 
 def dead_report(processes):

@@ -47,6 +47,7 @@ def run_and_report(
     domain_id=None,
     start_nodes: bool = True,
     wait_s: float = 30.0,
+    rigs=None,
 ) -> int:
     """Run a campaign (offline or through the graph), write results.json and the report, print the table."""
     start = time.monotonic()
@@ -60,6 +61,7 @@ def run_and_report(
             domain_id=domain_id,
             start_nodes=start_nodes,
             wait_s=wait_s,
+            rigs=rigs,
         )
         try:
             document = driver.run()

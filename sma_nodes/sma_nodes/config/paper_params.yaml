@@ -2,9 +2,9 @@
 #   ros2 run sma_nodes plant_simulator --ros-args --params-file paper_params.yaml
 # The section keys are the campaign config's (paper.yaml): one schema for the
 # nodes and the offline campaign. force_limit 0.0 means no limit (ROS has no null).
+# A rig's nodes run in its namespace (default /rig): /**/NAME applies in every rig.
 /**:
   ros__parameters:
-    rig_id: rig
     structure:
       dofs: 3
       mass: 1.0
@@ -37,17 +37,17 @@
       mac_threshold: 0.9
       residue_tolerance: 0.2
       cbsi: general
-plant_simulator:
+/**/plant_simulator:
   ros__parameters:
     mode: lockstep
     damage:
       spring: 3
       fraction: 0.0
-sma_controller:
+/**/sma_controller:
   ros__parameters:
     mode: open_loop
     gain_source: parameter
-identifier:
+/**/identifier:
   ros__parameters:
     reference_population: open_loop/healthy
     present_population: open_loop/damaged

@@ -32,7 +32,7 @@ from .results import (
 from .statespace import sampled_structure
 from .trial import campaign_damage, make_controller, make_plant, noise_levels, trial_structure
 
-__all__ = ["run_population_trial", "run_campaign", "default_jobs"]
+__all__ = ["run_population_trial", "design_case", "run_campaign", "default_jobs"]
 
 
 def run_population_trial(
@@ -59,6 +59,44 @@ def run_population_trial(
         config, trial, record.excitation, record.displacements, truth, mode, gain
     )
     return dataclasses.replace(result, simulation=simulation)
+
+
+def _nominal_model(config: CampaignConfig):
+    springs = np.broadcast_to(config.structure.stiffness, (config.structure.dofs,))
+    return sampled_structure(trial_structure(config, springs), config.dt)
+
+
+def design_case(config: CampaignConfig, design_trials, mode: str):
+    """The ``mode`` gain designed from the design population (its :func:`average_model`).
+
+    The one design step of the offline campaign and the graph driver.
+
+    Parameters
+    ----------
+    config : CampaignConfig
+    design_trials : list of TrialResult
+        The design population, in any order (it is averaged in index order).
+    mode : str
+        ``full_state`` or ``position``.
+
+    Returns
+    -------
+    GainDesign
+
+    Raises
+    ------
+    SmaError
+        If no design trial was identified.
+    DesignError
+        If the gain cannot be designed or would destabilise the nominal loop.
+    """
+    model = average_model(design_trials)
+    if model is None:
+        reason = design_trials[0].note if design_trials else "the design population is empty"
+        raise SmaError(f"no design trial could be identified: {reason}")
+    design = design_gain(model, config.dt, mode, config.control.target_stiffness_fraction)
+    check_loop(_nominal_model(config), design.gain, mode)
+    return design
 
 
 class _Progress:
@@ -123,21 +161,15 @@ def run_campaign(
         design_trials = _run_population(
             pool, config, "open_loop", None, "design", open_noise, tracker, "design", simulation
         )
-        model = average_model(design_trials)
-        if model is None:
-            raise SmaError("no design trial could be identified: " + design_trials[0].note)
         designs = {
-            mode: design_gain(model, config.dt, mode, config.control.target_stiffness_fraction)
-            for mode in cases
-            if mode != "open_loop"
+            mode: design_case(config, design_trials, mode) for mode in cases if mode != "open_loop"
         }
         entries = {}
         trial_results = list(design_trials)
         for mode in cases:
             gain = designs[mode].gain if mode in designs else None
-            nominal_springs = np.broadcast_to(config.structure.stiffness, (config.structure.dofs,))
-            nominal = sampled_structure(trial_structure(config, nominal_springs), config.dt)
-            check_loop(nominal, gain, mode)
+            if gain is None:
+                check_loop(_nominal_model(config), None, mode)
             noise = noise_levels(config, mode, gain)
             healthy, damaged = (
                 _run_population(pool, config, mode, gain, pop, noise, tracker, mode, simulation)

@@ -65,18 +65,22 @@ def identify_bag(path, config: CampaignConfig, rejected=None):
         if rejected is not None:
             rejected(kind, reason)
 
-    book = TrialBook(bag.custom_data.get("rig_id", "rig"), count)
+    rig = bag.custom_data.get("rig_id", topics.DEFAULT_RIG)
+    book = TrialBook(rig, count)
+    # the bag holds its rig's names (/rig2/sensors), the feeds know the default rig's
+    names = {
+        topics.in_rig(name, rig): name for name in (*_FEEDS, topics.SENSORS, topics.EXCITATION)
+    }
     results = []
-    for message in bag.messages(
-        topics=[topics.TRIAL, topics.TRUTH, topics.ACTIVE_GAIN, topics.SENSORS, topics.EXCITATION]
-    ):
+    for message in bag.messages(topics=list(names)):
         msg = bag.decode(message)
-        if message.topic == topics.SENSORS:
+        topic = names[message.topic]
+        if topic == topics.SENSORS:
             ready = book.on_sample("measured", msg)
-        elif message.topic == topics.EXCITATION:
+        elif topic == topics.EXCITATION:
             ready = book.on_sample("excitation", msg)
         else:
-            ready = getattr(book, _FEEDS[message.topic])(msg) or []
+            ready = getattr(book, _FEEDS[topic])(msg) or []
         for trial in ready:
             results.append((trial.info, trial.evaluate(config)))
     return label, results

@@ -57,9 +57,11 @@ class TrialRecorder:
         self._lock = threading.Lock()  # the identification worker records its results too
         self.late = 0
         self.recorded = 0
+        # the default rig's names in, this rig's names in the bag
+        self._names = {name: topics.in_rig(name, rig_id) for name in topics.TOPIC_TYPES}
         self._topics = [
-            TopicInfo(name, TOPIC_TYPE, topics.RECORDED_QOS[name])
-            for name, TOPIC_TYPE in topics.TOPIC_TYPES.items()
+            TopicInfo(self._names[name], topic_type, topics.RECORDED_QOS[name])
+            for name, topic_type in topics.TOPIC_TYPES.items()
         ]
 
     def _writer(self, label):
@@ -73,7 +75,8 @@ class TrialRecorder:
         return self._writers[label]
 
     def record(self, topic: str, msg, log_ns: int, key=None) -> None:
-        """Record ``msg`` received at ``log_ns``; ``key`` is a sample's ``(trial, index)``.
+        """Record ``msg`` of the default rig's ``topic`` (:data:`sma_msgs_py.topics.SENSORS`, ...)
+        received at ``log_ns``; ``key`` is a sample's ``(trial, index)``.
 
         ``msg`` is a message (serialized here), or the bytes of a raw
         subscription's take, exactly as DDS delivered them.
@@ -98,7 +101,7 @@ class TrialRecorder:
             self._write(topic, data, log_ns, taken, key)
 
     def _write(self, topic, data, log_ns, taken, key):
-        self._writers[self._current[1]].write(topic, data, log_ns, exact_length=taken)
+        self._writers[self._current[1]].write(self._names[topic], data, log_ns, exact_length=taken)
         self.recorded += 1
         if key is not None and 0 <= key[1] < self._samples and topic in self._received:
             received = self._received[topic]
@@ -128,7 +131,7 @@ class TrialRecorder:
             self._current = (info.trial, info.label)
             # latched state (the gains) as it stands at the trial's start, so each file is self-contained
             for topic, (data, taken) in self._latched.items():
-                writer.write(topic, data, self._announced_ns, exact_length=taken)
+                writer.write(self._names[topic], data, self._announced_ns, exact_length=taken)
             self._samples, self._finish_when_commands = info.samples, False
             self._received = {
                 topic: np.zeros(info.samples, dtype=bool) for topic in topics.SAMPLE_TOPICS

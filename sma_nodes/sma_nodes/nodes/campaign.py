@@ -38,6 +38,13 @@ class CampaignParameters(Node):
                 "start plant_simulator, sma_controller and identifier as processes; false: attach to running ones",
             ),
             ("wait_s", 30.0, "attached: how long to wait for a missing or lost node"),
+            ("rigs", 0, "rigs to start, the trials farmed out to them (0: one, /rig)"),
+            (
+                "rig_ids",
+                "",
+                "comma-separated rig ids (namespaces); attached: the rigs to drive "
+                "(empty: every rig found)",
+            ),
         ):
             self.declare_parameter(
                 name, default, ParameterDescriptor(description=doc, read_only=True)
@@ -45,6 +52,7 @@ class CampaignParameters(Node):
 
 
 def main(args=None) -> int:
+    from ..campaign.driver import rig_ids
     from ..campaign.run import guarded, run_and_report
 
     try:
@@ -54,7 +62,13 @@ def main(args=None) -> int:
         out = Path(node.get_parameter("out").value)
         start_nodes = node.get_parameter("start_nodes").value
         wait_s = node.get_parameter("wait_s").value
+        count, names = node.get_parameter("rigs").value, node.get_parameter("rig_ids").value
         node.destroy_node()
+        rigs = (
+            rig_ids(count or None, [n.strip() for n in names.split(",")] if names else None)
+            if count or names
+            else None
+        )
     except SmaError as exc:
         print(f"campaign: error: {exc}", file=sys.stderr)
         return 2
@@ -62,7 +76,9 @@ def main(args=None) -> int:
         rclpy.try_shutdown()
     # a ROS node exits 0 on Ctrl-C, as every other rig node does; sma-rig keeps the shell's 130
     return guarded(
-        lambda: run_and_report(config, out, graph=True, start_nodes=start_nodes, wait_s=wait_s),
+        lambda: run_and_report(
+            config, out, graph=True, start_nodes=start_nodes, wait_s=wait_s, rigs=rigs
+        ),
         prog="campaign",
         interrupted=0,
     )

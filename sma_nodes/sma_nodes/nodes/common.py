@@ -1,4 +1,4 @@
-"""What every rig node shares: counting rejected messages, and ``main``."""
+"""What every rig node shares: its rig, counting rejected messages, heartbeats, and ``main``."""
 
 import os
 import signal
@@ -13,9 +13,12 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
+from sma_msgs_py import topics
+
 from ..core.errors import SmaError
 
 __all__ = [
+    "rig_of",
     "Rejections",
     "Diagnostics",
     "steady_timer",
@@ -25,6 +28,32 @@ __all__ = [
     "security_requested",
     "run_node",
 ]
+
+
+def rig_of(node) -> str:
+    """The rig ``node`` belongs to: the id of its namespace ``/<rig id>``.
+
+    Raises
+    ------
+    SmaError
+        If the namespace cannot be a rig's, or if the node would hear
+        another rig's sim time (``/clock`` not remapped into its rig).
+    """
+    namespace = node.get_namespace()
+    try:
+        rig = topics.check_rig_id(namespace[1:])
+    except ValueError as exc:
+        raise SmaError(
+            f"{node.get_name()} runs in namespace {namespace!r}, and {exc}; "
+            "start it with -r __ns:=/rig2, say"
+        ) from None
+    clock, own = node.resolve_topic_name(topics.CLOCK), topics.in_rig(topics.CLOCK, rig)
+    if clock != own:
+        raise SmaError(
+            f"{node.get_name()} of rig {rig} would use sim time on {clock}, not its rig's {own}: "
+            f"start it with --ros-args {' '.join(topics.rig_arguments(rig))}"
+        )
+    return rig
 
 
 class Rejections:
@@ -78,7 +107,7 @@ class Diagnostics:
         level = DiagnosticStatus.WARN if any(values.values()) else DiagnosticStatus.OK
         status = DiagnosticStatus(
             level=level,
-            name=f"rig/{self._node.get_name()}",
+            name=self._node.get_fully_qualified_name().lstrip("/"),
             message=f"{sum(values.values())} fault(s) counted",
         )
         # readers matched at this node's writers: what a driver must wait for before publishing matters

@@ -47,7 +47,7 @@ from ..core.results import (
 from ..identifier.assembly import TrialBook
 from ..identifier.recorder import TrialRecorder
 from ..identifier.store import ResultStore
-from .common import Diagnostics, Rejections, run_node, steady_timer
+from .common import Diagnostics, Rejections, rig_of, run_node, steady_timer
 from .parameters import ConfigParameters
 
 __all__ = ["Identifier", "main"]
@@ -60,10 +60,10 @@ class Identifier(Node):
     executor_class = EventsExecutor
 
     def __init__(self, **kwargs):
+        kwargs.setdefault("namespace", topics.DEFAULT_RIG)  # -r __ns:=/rig2 puts it into rig2
         super().__init__("identifier", **kwargs)
         self.settings = ConfigParameters(self, ("identification", "control"))
         own = {
-            "rig_id": ("rig", "rig identity; samples of another rig are refused"),
             "reference_population": (
                 "open_loop/healthy",
                 "label of the healthy population of the damage test",
@@ -103,11 +103,9 @@ class Identifier(Node):
             self.declare_parameter(
                 name,
                 default,
-                ParameterDescriptor(
-                    description=doc, read_only=name in ("rig_id", "sample_reliability")
-                ),
+                ParameterDescriptor(description=doc, read_only=name == "sample_reliability"),
             )
-        self.rig_id = self.get_parameter("rig_id").value
+        self.rig_id = rig_of(self)
         reliability = self.get_parameter("sample_reliability").value
         if reliability not in topics.SAMPLE_QOS:
             raise SmaError(
@@ -116,13 +114,13 @@ class Identifier(Node):
         sample_qos = topics.SAMPLE_QOS[reliability]
 
         self._identified_pub = self.create_publisher(
-            Float64MultiArray, topics.IDENTIFIED, topics.REPORT_QOS
+            Float64MultiArray, topics.relative(topics.IDENTIFIED), topics.REPORT_QOS
         )
         self._report_pub = self.create_publisher(
-            DiagnosticArray, topics.DAMAGE_REPORT, topics.REPORT_QOS
+            DiagnosticArray, topics.relative(topics.DAMAGE_REPORT), topics.REPORT_QOS
         )
         self._designed_pub = self.create_publisher(
-            Float64MultiArray, topics.DESIGNED_GAIN, topics.LATCHED_QOS
+            Float64MultiArray, topics.relative(topics.DESIGNED_GAIN), topics.LATCHED_QOS
         )
         subscriptions = (
             (DiagnosticArray, topics.TRIAL, self._on_trial, topics.EVENT_QOS),
@@ -143,7 +141,11 @@ class Identifier(Node):
             # samples taken serialized: the trial book reads their bytes, no message objects per sample
             inputs = [
                 self.create_subscription(
-                    msg_type, topic, callback, qos, raw=topic in topics.SAMPLE_TOPICS
+                    msg_type,
+                    topics.relative(topic),
+                    callback,
+                    qos,
+                    raw=topic in topics.SAMPLE_TOPICS,
                 )
                 for msg_type, topic, callback, qos in subscriptions
             ]
@@ -151,7 +153,11 @@ class Identifier(Node):
             # taken serialized: recorded as DDS delivered them, decoded once for the trial book
             inputs = [
                 self.create_subscription(
-                    msg_type, topic, self._recording(msg_type, topic, callback), qos, raw=True
+                    msg_type,
+                    topics.relative(topic),
+                    self._recording(msg_type, topic, callback),
+                    qos,
+                    raw=True,
                 )
                 for msg_type, topic, callback, qos in subscriptions
             ]
@@ -163,12 +169,16 @@ class Identifier(Node):
             ):
                 inputs.append(
                     self.create_subscription(
-                        msg_type, topic, self._recording(msg_type, topic, None), qos, raw=True
+                        msg_type,
+                        topics.relative(topic),
+                        self._recording(msg_type, topic, None),
+                        qos,
+                        raw=True,
                     )
                 )
         self.create_service(
             Trigger,
-            topics.DESIGN_GAIN,
+            topics.relative(topics.DESIGN_GAIN),
             self._on_design_gain,
             callback_group=MutuallyExclusiveCallbackGroup(),
         )
@@ -178,7 +188,9 @@ class Identifier(Node):
         self._discarded_reported = 0
         self._lock = threading.Lock()  # guards populations (worker thread vs service)
         results_dir = self.get_parameter("results_dir").value
-        self._records_pub = self.create_publisher(String, topics.RESULT_RECORDS, topics.RECORDS_QOS)
+        self._records_pub = self.create_publisher(
+            String, topics.relative(topics.RESULT_RECORDS), topics.RECORDS_QOS
+        )
         self._records_published = 0
         self._records_lock = threading.Lock()
         self.store = (

@@ -42,7 +42,7 @@ from sma_msgs_py.convert import (
 
 from ..core.errors import SmaError
 from ..core.trial import POPULATIONS, make_plant, noise_levels
-from .common import Diagnostics, Rejections, run_node, steady_timer
+from .common import Diagnostics, Rejections, rig_of, run_node, steady_timer
 from .parameters import ConfigParameters
 
 __all__ = ["PlantSimulator", "main"]
@@ -57,6 +57,7 @@ class PlantSimulator(Node):
     executor_class = EventsExecutor
 
     def __init__(self, **kwargs):
+        kwargs.setdefault("namespace", topics.DEFAULT_RIG)  # -r __ns:=/rig2 puts it into rig2
         super().__init__("plant_simulator", **kwargs)
         self.settings = ConfigParameters(
             self,
@@ -66,7 +67,6 @@ class PlantSimulator(Node):
         )
         own = {
             "mode": ("lockstep", "lockstep (step on each command) or realtime (wall-clock rate)"),
-            "rig_id": ("rig", "rig identity; commands from another rig are refused"),
             "population": (
                 "healthy",
                 f"random-stream key of the next trial: {', '.join(POPULATIONS)}",
@@ -100,21 +100,31 @@ class PlantSimulator(Node):
             ),
         }
         for name, (default, doc) in own.items():
-            self.declare_parameter(
-                name, default, ParameterDescriptor(description=doc, read_only=name == "rig_id")
-            )
+            self.declare_parameter(name, default, ParameterDescriptor(description=doc))
         self.add_on_set_parameters_callback(self._validate_own)
-        self.rig_id = self.get_parameter("rig_id").value
+        self.rig_id = rig_of(self)
 
-        self._sensor_pub = self.create_publisher(JointState, topics.SENSORS, topics.STREAM_QOS)
-        self._clock_pub = self.create_publisher(Clock, topics.CLOCK, topics.CLOCK_QOS)
-        self._trial_pub = self.create_publisher(DiagnosticArray, topics.TRIAL, topics.EVENT_QOS)
-        self._truth_pub = self.create_publisher(Float64MultiArray, topics.TRUTH, topics.EVENT_QOS)
+        self._sensor_pub = self.create_publisher(
+            JointState, topics.relative(topics.SENSORS), topics.STREAM_QOS
+        )
+        self._clock_pub = self.create_publisher(
+            Clock, topics.relative(topics.CLOCK), topics.CLOCK_QOS
+        )
+        self._trial_pub = self.create_publisher(
+            DiagnosticArray, topics.relative(topics.TRIAL), topics.EVENT_QOS
+        )
+        self._truth_pub = self.create_publisher(
+            Float64MultiArray, topics.relative(topics.TRUTH), topics.EVENT_QOS
+        )
         # taken serialized and read by the sample codec: no message object per command
         commands = self.create_subscription(
-            JointState, topics.ACTUATOR, self._on_command, topics.STREAM_QOS, raw=True
+            JointState,
+            topics.relative(topics.ACTUATOR),
+            self._on_command,
+            topics.STREAM_QOS,
+            raw=True,
         )
-        self.create_service(Trigger, topics.NEW_TRIAL, self._on_new_trial)
+        self.create_service(Trigger, topics.relative(topics.NEW_TRIAL), self._on_new_trial)
 
         self.now_ns = 0  # sim time, continuous across trials
         # trial ids continue from the wall clock, so a restarted plant never reuses one

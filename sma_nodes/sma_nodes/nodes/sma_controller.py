@@ -29,7 +29,7 @@ from sma_msgs_py.convert import (
 from ..core.controller import FEEDBACK_MODES, feedback_outputs
 from ..core.errors import SmaError
 from ..core.trial import make_controller
-from .common import Diagnostics, Rejections, run_node
+from .common import Diagnostics, Rejections, rig_of, run_node
 from .parameters import ConfigParameters
 
 __all__ = ["SmaController", "main"]
@@ -45,6 +45,7 @@ class SmaController(Node):
     executor_class = EventsExecutor
 
     def __init__(self, **kwargs):
+        kwargs.setdefault("namespace", topics.DEFAULT_RIG)  # -r __ns:=/rig2 puts it into rig2
         super().__init__("sma_controller", **kwargs)
         self.settings = ConfigParameters(
             self, ("structure", "trial", "control"), read_only={"structure.dofs"}
@@ -59,13 +60,10 @@ class SmaController(Node):
                 "parameter",
                 "parameter (the gain parameter) or topic (the identifier's designed gain)",
             ),
-            "rig_id": ("rig", "rig identity; samples of another rig are refused"),
         }
         for name, (default, doc) in own.items():
-            self.declare_parameter(
-                name, default, ParameterDescriptor(description=doc, read_only=name == "rig_id")
-            )
-        self.rig_id = self.get_parameter("rig_id").value
+            self.declare_parameter(name, default, ParameterDescriptor(description=doc))
+        self.rig_id = rig_of(self)
         self.dofs = self.settings.config.structure.dofs
         self._sensor_codec, self._force_codec = (
             SampleCodec(self.dofs, "sensor"),
@@ -78,23 +76,32 @@ class SmaController(Node):
         self.add_on_set_parameters_callback(self._validate_own)
 
         self._excitation_pub = self.create_publisher(
-            JointState, topics.EXCITATION, topics.STREAM_QOS
+            JointState, topics.relative(topics.EXCITATION), topics.STREAM_QOS
         )
-        self._command_pub = self.create_publisher(JointState, topics.ACTUATOR, topics.STREAM_QOS)
+        self._command_pub = self.create_publisher(
+            JointState, topics.relative(topics.ACTUATOR), topics.STREAM_QOS
+        )
         self._active_gain_pub = self.create_publisher(
-            Float64MultiArray, topics.ACTIVE_GAIN, topics.LATCHED_QOS
+            Float64MultiArray, topics.relative(topics.ACTIVE_GAIN), topics.LATCHED_QOS
         )
         inputs = [
             self.create_subscription(
-                DiagnosticArray, topics.TRIAL, self._on_trial, topics.EVENT_QOS
+                DiagnosticArray, topics.relative(topics.TRIAL), self._on_trial, topics.EVENT_QOS
             ),
             # taken serialized and read by the sample codec: no message objects per sample
             self.create_subscription(
-                JointState, topics.SENSORS, self._on_sensor, topics.STREAM_QOS, raw=True
+                JointState,
+                topics.relative(topics.SENSORS),
+                self._on_sensor,
+                topics.STREAM_QOS,
+                raw=True,
             ),
         ]
         self.create_subscription(
-            Float64MultiArray, topics.DESIGNED_GAIN, self._on_designed_gain, topics.LATCHED_QOS
+            Float64MultiArray,
+            topics.relative(topics.DESIGNED_GAIN),
+            self._on_designed_gain,
+            topics.LATCHED_QOS,
         )
 
         self.trial = None
