@@ -94,7 +94,7 @@ def replay_to_subscriber(bag_dir, work, domain, sleep_ms=0.0, parameters=None, t
         try:
             bag = open_bag(bag_dir, verify=False)
             readers = {t.name: 1 for t in bag.topics.values() if t.message_count}
-            client.wait_connected({"bag_replay": readers}, 60, alive=lambda: replay.alive())
+            client.wait_connected({"/bag_replay": readers}, 60, alive=lambda: replay.alive())
             assert subscriber.stdout.readline().strip() == "ready"
             assert client.call("/bag_replay/resume", alive=lambda: replay.alive()).success
             replay.popen.wait(timeout)

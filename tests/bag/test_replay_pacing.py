@@ -86,9 +86,9 @@ def test_pause_play_next_rate_and_resume_through_the_nodes_interfaces():
         step = probe.call("/bag_replay/play_next")
         assert step.success, step.message
         wait_until(lambda: len(probe.received[topics.TRIAL]) == 1, 30, "the stepped message")
-        refused = probe.set_remote("bag_replay", rate=-1.0)
+        refused = probe.set_remote("/bag_replay", rate=-1.0)
         assert not refused.successful and "rate must be" in refused.reason
-        assert probe.set_remote("bag_replay", rate=100.0).successful
+        assert probe.set_remote("/bag_replay", rate=100.0).successful
         assert probe.call("/bag_replay/toggle_paused").message == "playing"
         assert not probe.call("/bag_replay/play_next").success  # not paused
         wait_until(replay.done.is_set, 60, "the replay")

@@ -16,7 +16,7 @@ from rosbags.highlevel import AnyReader
 from sma_msgs_py import topics
 from sma_nodes.bag import open_bag
 from sma_nodes.campaign.driver import GraphCampaign
-from sma_nodes.campaign.launcher import node_command, write_params_file
+from sma_nodes.campaign.launcher import node_command, start_node, write_params_file
 from sma_nodes.core.campaign import run_campaign
 from sma_nodes.core.config import load_config
 
@@ -25,6 +25,7 @@ from .hosts import HostsUnavailable, TestHosts, discovery_env
 from .test_attach import _one_error_line
 from .test_campaign_graph import SMALL, _assert_equal_to_offline
 
+NODES = ("plant_simulator", "sma_controller", "identifier")
 PARAMS = (
     Path(__file__).resolve().parents[2] / "sma_nodes" / "sma_nodes" / "config" / "paper_params.yaml"
 )
@@ -156,6 +157,64 @@ def test_a_killed_rig_node_hands_its_trial_to_another_rig(tmp_path, fault_tally)
     fault_tally["faults survived"] += 1
 
 
+def _own_parameters(tmp_path, station, rigs):
+    """Each rig's identifier storage on its own host (an attached driver never pushes it)."""
+    identifiers = {
+        f"/{rig}/identifier": {
+            "record_dir": str(station / rig / "bags"),
+            "results_dir": str(station / rig / "trials"),
+            "campaign": "rigs",
+        }
+        for rig in rigs
+    }
+    return write_params_file(
+        tmp_path / "own.yaml",
+        per_node={**identifiers, "plant_simulator": {"command_timeout_s": 15.0}},
+    )
+
+
+@pytest.mark.slow
+def test_an_attached_rig_that_does_not_come_back_leaves_and_the_others_finish(
+    tmp_path, fault_tally
+):
+    """Two attached rigs; rig2's plant is killed for good: after --wait-s rig2 leaves the
+    campaign, rig1 runs the rest, and the results equal the offline campaign."""
+    config, offline = _small(tmp_path)
+    env = {**os.environ, "ROS_DOMAIN_ID": str(fresh_domain())}
+    own = _own_parameters(tmp_path, tmp_path / "station", ("rig1", "rig2"))
+    nodes, logs = {}, []
+    try:
+        for rig in ("rig1", "rig2"):
+            for name in NODES:
+                logs.append(open(tmp_path / f"{rig}_{name}.log", "w"))
+                nodes[f"{rig}/{name}"] = start_node(
+                    name, (PARAMS, own), env=env, log=logs[-1], rig=rig
+                )
+        out = tmp_path / "driver"
+        driver_log = tmp_path / "driver.log"
+        args = graph_campaign_command(
+            config, out, "--attach", "--rig-ids", "rig1,rig2", "--wait-s", 5
+        )
+        with open(driver_log, "w") as log:
+            driver = subprocess.Popen(args, env=env, stdout=log, stderr=log)
+            wait_for_stored_trial(driver, out, driver_log)
+            nodes["rig2/plant_simulator"].kill()
+            code = driver.wait(600)
+    finally:
+        codes = {name: process.stop() for name, process in nodes.items()}
+        for log in logs:
+            log.close()
+    text = driver_log.read_text()
+    assert code == 0, text[-3000:]
+    assert "rig /rig2 leaves the campaign: rig2/plant_simulator did not come back" in text, text
+    document = json.loads((out / "results.json").read_text())
+    _assert_equal_to_offline(document, offline)
+    assert sorted(document["graph"]["rigs"]) == ["rig1"], document["graph"]
+    assert "rig2/plant_simulator did not come back" in document["graph"]["left"]["rig2"]
+    assert all(c == 0 for name, c in codes.items() if name != "rig2/plant_simulator"), codes
+    fault_tally["faults survived"] += 1
+
+
 @pytest.mark.slow
 def test_two_rigs_on_two_hosts_equal_offline_through_a_rig_host_cut(tmp_path, fault_tally):
     """Host 0 runs rig1's plant and controller, host 1 rig2's; host 2 (the workstation) both
@@ -173,20 +232,7 @@ def test_two_rigs_on_two_hosts_equal_offline_through_a_rig_host_cut(tmp_path, fa
     }
     env = {**base, "ROS_DOMAIN_ID": str(fresh_domain()), **discovery_env("default")}
     station = tmp_path / "workstation"
-    own = write_params_file(
-        tmp_path / "own.yaml",
-        per_node={
-            **{
-                f"/{rig}/identifier": {
-                    "record_dir": str(station / rig / "bags"),
-                    "results_dir": str(station / rig / "trials"),
-                    "campaign": "hosts",
-                }
-                for rig in ("rig1", "rig2")
-            },
-            "plant_simulator": {"command_timeout_s": 15.0},
-        },
-    )
+    own = _own_parameters(tmp_path, station, ("rig1", "rig2"))
     logs = []
     try:
         for host, rig, name in (

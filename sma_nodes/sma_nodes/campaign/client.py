@@ -42,7 +42,7 @@ def wait_until(predicate, timeout=30.0, what="condition"):
 class RigClient(Node):
     """Calls services and sets parameters of the rig's nodes; must be spun by an executor.
 
-    Node names are those of rig ``rig`` unless qualified (``rig2/plant_simulator``).
+    Node names are those of rig ``rig`` unless qualified (see :meth:`qualified`).
     It also keeps every node's last ``/diagnostics`` heartbeat in :attr:`heard`
     (qualified node name -> (monotonic time, key-values)), whichever rig it is of.
     """
@@ -55,7 +55,11 @@ class RigClient(Node):
         self.create_subscription(DiagnosticArray, "/diagnostics", self._on_diagnostics, 10)
 
     def qualified(self, node_name: str) -> str:
-        """``node_name`` of this client's rig (``rig2/plant_simulator``) unless it names its rig."""
+        """``node_name`` as the heartbeats name it: in this client's rig (``plant_simulator`` ->
+        ``rig2/plant_simulator``) unless it names its rig (``rig1/identifier``) or is absolute
+        (``/bag_replay``, a node outside every rig)."""
+        if node_name.startswith("/"):
+            return node_name[1:]
         return node_name if "/" in node_name else f"{self.rig}/{node_name}"
 
     def call(self, service, srv_type=Trigger, request=None, timeout=30.0, alive=None):

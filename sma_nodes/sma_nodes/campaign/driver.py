@@ -183,6 +183,59 @@ class _Rig:
         return topics.in_rig(topic, self.id)
 
 
+class _TrialQueue:
+    """A population's trials not stored yet, shared by the rigs' workers.
+
+    A worker takes a trial and gives it back if it is lost, for whichever rig is
+    free first. :meth:`take` waits while another rig's trial is running (it may
+    come back), and returns None once every trial is stored or the campaign fails.
+    """
+
+    def __init__(self, indices, attempts: int):
+        self._pending = deque(indices)
+        self._running = 0
+        self._lost = {}  # index -> how many times it was lost
+        self._attempts = attempts
+        self.failures = []
+        self._changed = threading.Condition()
+
+    def take(self, check):
+        """The next trial index, or None; ``check()`` is called while waiting and may raise."""
+        with self._changed:
+            while not self._pending and self._running and not self.failures:
+                self._changed.wait(0.2)
+                check()
+            if self.failures or not self._pending:
+                return None
+            self._running += 1
+            return self._pending.popleft()
+
+    def done(self) -> None:
+        with self._changed:
+            self._running -= 1
+            self._changed.notify_all()
+
+    def lost(self, index) -> int:
+        """Give a lost trial back, first in line; returns how often it was lost (once it has been
+        lost ``attempts`` times it is not given back)."""
+        with self._changed:
+            self._running -= 1
+            self._lost[index] = self._lost.get(index, 0) + 1
+            if self._lost[index] < self._attempts:
+                self._pending.appendleft(index)
+            self._changed.notify_all()
+            return self._lost[index]
+
+    def fail(self, exc) -> None:
+        with self._changed:
+            self.failures.append(exc)
+            self._changed.notify_all()
+
+    @property
+    def unfinished(self) -> bool:
+        return bool(self._pending)
+
+
 class GraphCampaign:
     """One campaign run through the node graph, on one rig or several.
 
@@ -514,59 +567,47 @@ class GraphCampaign:
         self._population_done = 0
         for _ in sorted(done):
             self._tick(mode, label, trials, skipped=True)
-        queue = deque(index for index in range(trials) if index not in done)
+        queue = [index for index in range(trials) if index not in done]
         if not queue:
             return
         setups = self._setups(mode, gain, population, label)
-        lock = threading.Lock()
-        attempts = {}
-        failures = []
+        work = _TrialQueue(queue, self.attempts)
 
-        def work(rig):
+        def run_on(rig):
             try:
-                self._apply(rig, setups)
-                while not failures:
-                    with lock:
-                        if not queue:
-                            return
-                        index = queue.popleft()
+                self._ready(rig, setups)
+                while (index := work.take(self._check_interrupted)) is not None:
                     reason = self._run_trial(rig, label, index)
                     if reason is None:
+                        work.done()
                         rig.trials_run += 1
                         self._tick(mode, label, trials)
                         continue
-                    with lock:
-                        attempts[index] = attempts.get(index, 0) + 1
-                        self.retried.append((label, index, reason))
-                        last = attempts[index] >= self.attempts
-                        if last:
-                            failures.append(
-                                SmaError(
-                                    f"{label} trial {index} failed {self.attempts} times; "
-                                    f"last: {reason}"
-                                )
-                            )
-                        else:
-                            queue.appendleft(index)  # for whichever rig is free first
+                    self.retried.append((label, index, reason))
+                    lost = work.lost(index)
+                    last = lost >= self.attempts
                     self._say(
-                        f"{label} trial {index} attempt {attempts[index]} lost on /{rig.id} "
+                        f"{label} trial {index} attempt {lost} lost on /{rig.id} "
                         f"({reason}); " + ("giving up" if last else "retrying")
                     )
                     if last:
+                        work.fail(
+                            SmaError(f"{label} trial {index} failed {lost} times; last: {reason}")
+                        )
                         return
                     self._recover(rig)
                     # DDS discovery of a restarted node finishes at the writers a little later than
                     # at its readers, which is all a heartbeat shows: back off before the next attempt
-                    time.sleep(min(2.0 ** (attempts[index] - 1), 8.0))
-                    self._apply(rig, setups)  # a restarted node starts from its params file
+                    time.sleep(min(2.0 ** (lost - 1), 8.0))
+                    self._ready(rig, setups)  # a restarted node starts from its params file
             except _RigLost as exc:
                 self.dropped[rig.id] = str(exc)
                 self._say(f"rig /{rig.id} leaves the campaign: {exc}")
             except BaseException as exc:  # Ctrl-C included: the main thread raises it
-                failures.append(exc)
+                work.fail(exc)
 
         workers = [
-            threading.Thread(target=work, args=(rig,), name=f"rig {rig.id}", daemon=True)
+            threading.Thread(target=run_on, args=(rig,), name=f"rig {rig.id}", daemon=True)
             for rig in self.rigs
         ]
         for worker in workers:
@@ -574,17 +615,31 @@ class GraphCampaign:
         for worker in workers:
             worker.join()
         self.rigs = [rig for rig in self.rigs if rig.id not in self.dropped]
-        if failures:
-            raise failures[0]
-        if queue:
+        if work.failures:
+            raise work.failures[0]
+        if work.unfinished:
+            reasons = "; ".join(self.dropped.values())
             raise SmaError(
-                f"every rig left the campaign ({'; '.join(self.dropped.values())}); the stored "
-                "trials are kept: run the same command again to resume"
+                (
+                    reasons
+                    if len(self._every_rig) == 1
+                    else f"every rig left the campaign ({reasons})"
+                )
+                + "; the stored trials are kept: run the same command again to resume"
             )
 
-    def _apply(self, rig, setups):
-        for name, values in setups.items():
-            self._set(rig, name, **values)
+    def _ready(self, rig, setups):
+        """Set ``rig``'s nodes up for a population; a node lost meanwhile is waited for (attached)
+        or restarted, then set up again."""
+        for _ in range(self.attempts):
+            try:
+                for name, values in setups.items():
+                    self._set(rig, name, alive=lambda: self._none_died(rig), **values)
+                return
+            except _NodeDied as exc:
+                self._say(f"/{rig.id} lost a node while being set up ({exc})")
+                self._recover(rig)
+        raise SmaError(f"/{rig.id} lost a node every time it was set up ({self.attempts} times)")
 
     def _run_trial(self, rig, label, index):
         """Run one trial on ``rig``; None when its result is stored, else why it was lost."""
@@ -673,8 +728,7 @@ class GraphCampaign:
                 )
             except TimeoutError:
                 raise _RigLost(
-                    f"{rig.node(name)} did not come back within {self.wait_s:g} s; the stored "
-                    "trials are kept: run the same command again to resume"
+                    f"{rig.node(name)} did not come back within {self.wait_s:g} s"
                 ) from None
         self._push_settings(rig)  # a restarted node starts from its own parameters
         self._wait_for_graph(rig)
