@@ -44,11 +44,6 @@ def test_a_positive_integer_clock_every_is_taken(plant, value):
     assert plant.get_parameter("clock_every").value == value
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the plant checks its own parameters only on a change, not at start-up: "
-    "clock_every 0 from a params file is taken and its first trial divides by zero",
-)
 @pytest.mark.parametrize("value", [0, -1])
 def test_a_bad_clock_every_at_start_up_fails_the_node_with_its_reason(rclpy_context, value):
     with pytest.raises(SmaError, match=f"clock_every must be an integer >= 1, got {value}"):

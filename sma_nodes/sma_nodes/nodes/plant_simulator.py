@@ -102,6 +102,10 @@ class PlantSimulator(Node):
         for name, (default, doc) in own.items():
             self.declare_parameter(name, default, ParameterDescriptor(description=doc))
         self.add_on_set_parameters_callback(self._validate_own)
+        # a bad params file or -p override fails at start-up with the reason a change gets
+        checked = self._validate_own([self.get_parameter(name) for name in own])
+        if not checked.successful:
+            raise SmaError(checked.reason)
         self.rig_id = rig_of(self)
 
         self._sensor_pub = self.create_publisher(
