@@ -41,6 +41,7 @@ RUN_ENV := OMP_NUM_THREADS=1 \
 DEMO_CONFIG ?= sma_nodes/sma_nodes/config/paper.yaml
 DEMO_OUT ?= out/paper
 DEMO_SAMPLES ?= 10000
+DEMO_RIGS ?= 3
 PYTEST_ARGS ?=
 
 .PHONY: venv demo test lint bags clean
@@ -67,12 +68,15 @@ $(COLCON_STAMP): $(PIP_STAMP) $(PKG_SETUP) $(PKG_META)
 	test -x $(WS)/install/sma_nodes/lib/sma_nodes/sma-rig
 	touch $@
 
-# The paper's campaign through the node graph (3 processes over DDS, sim time,
-# bags recorded), at the paper's full 10,000 samples per trial; DEMO_SAMPLES
-# overrides it (`make demo DEMO_SAMPLES=4000` for a shorter run).
+# The paper's campaign through the node graph (each rig 3 processes over DDS, sim
+# time, bags recorded), at the paper's full 10,000 samples per trial; DEMO_SAMPLES
+# overrides it (`make demo DEMO_SAMPLES=4000` for a shorter run). Three rigs share
+# the trials: one rig's lockstep loop leaves a third of the 2 cores idle.
+# DEMO_RIGS=1 runs one rig.
 demo: venv
 	$(RUN_ENV) ROS_AUTOMATIC_DISCOVERY_RANGE=$${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST} \
-		$(VENV)/bin/sma-rig campaign --graph --config $(DEMO_CONFIG) --samples $(DEMO_SAMPLES) --out $(DEMO_OUT)
+		$(VENV)/bin/sma-rig campaign --graph --config $(DEMO_CONFIG) --samples $(DEMO_SAMPLES) \
+		--rigs $(DEMO_RIGS) --out $(DEMO_OUT)
 
 # pytest exits 5 when it collects no test; make turns any non-zero into failure.
 test: venv
