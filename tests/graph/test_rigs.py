@@ -19,6 +19,7 @@ from sma_nodes.campaign.driver import GraphCampaign
 from sma_nodes.campaign.launcher import node_command, start_node, write_params_file
 from sma_nodes.core.campaign import run_campaign
 from sma_nodes.core.config import load_config
+from sma_nodes.identifier.offline import identify_bags
 
 from .harness import fresh_domain, graph_campaign_command, wait_for_stored_trial
 from .hosts import HostsUnavailable, TestHosts, discovery_env
@@ -122,6 +123,11 @@ def test_three_rigs_equal_the_offline_campaign(tmp_path):
     assert sorted(ran) == ["rig1", "rig2", "rig3"] and sum(ran.values()) == 15, ran
     assert all(count >= 1 for count in ran.values()), ran
     _assert_rig_bags(out, ran)
+    # offline, every rig's bags together: the campaign's numbers again
+    reidentified = identify_bags([out / rig / "bags" for rig in ran], load_config(config))
+    for case, entry in document["cases"].items():
+        for population in ("healthy", "damaged"):
+            assert reidentified["cases"][case][population]["K_diag"] == entry[population]["K_diag"]
 
 
 @pytest.mark.slow
