@@ -173,6 +173,7 @@ class _Rig:
         self.logs = {}
         self.records_received = 0
         self.records_commands = 1  # readers of the controller's commands: the plant (+ recorder)
+        self.params = None  # its params file, when the driver starts its nodes
         self.bags = ""
         self.trials_run = 0
 
@@ -406,7 +407,7 @@ class GraphCampaign:
     def _heard_rigs(self, client) -> dict:
         """Rig id -> the names of its nodes heard on the domain."""
         found = {}
-        for qualified in client.heard:
+        for qualified in list(client.heard):  # the executor thread adds to it
             rig, _, name = qualified.rpartition("/")
             if name in NODES and "/" not in rig and rig:
                 found.setdefault(rig, set()).add(name)
