@@ -19,8 +19,8 @@ def _announce(recorder, info, state):
     recorder.record(topics.TRIAL, trial_message(dataclasses.replace(info, state=state), 0), 0)
 
 
-def _sample(recorder, trial, index, topics_=topics.SAMPLE_TOPICS):
-    key = SampleKey("rig", trial, index)
+def _sample(recorder, trial, index, topics_=topics.SAMPLE_TOPICS, rig="rig"):
+    key = SampleKey(rig, trial, index)
     for topic in topics_:
         msg = (
             sensor_message(key, index * PERIOD, np.zeros(6))
@@ -32,9 +32,9 @@ def _sample(recorder, trial, index, topics_=topics.SAMPLE_TOPICS):
         recorder.record(topic, data, index + 1, (trial, index))
 
 
-def _info(trial):
+def _info(trial, rig="rig"):
     return TrialInfo(
-        rig="rig",
+        rig=rig,
         trial=trial,
         population="healthy",
         index=0,
@@ -83,3 +83,30 @@ def test_a_file_closed_with_samples_missing_is_invalid_and_says_how_many(tmp_pat
     assert [(t.trial_id, t.status) for t in trials] == [("7", "invalid"), ("8", "aborted")]
     assert trials[0].info["reason"] == "closed with samples missing {'/rig/excitation': 1}"
     assert recorder.late == 1
+
+
+def test_a_trial_whose_last_samples_are_on_their_way_at_shutdown_is_aborted(tmp_path):
+    """The plant completed the trial, but the recorder stops before its last command is in."""
+    recorder = TrialRecorder(tmp_path, "unit", "rig2", logging.getLogger("recorder"))
+    info = _info(7, rig="rig2")
+    _announce(recorder, info, "running")
+    for index in range(SAMPLES):
+        _sample(
+            recorder,
+            7,
+            index,
+            topics.SAMPLE_TOPICS if index < SAMPLES - 1 else (topics.SENSORS, topics.EXCITATION),
+            rig="rig2",
+        )
+    _announce(recorder, info, "complete")
+    recorder.close()
+    (trial,) = open_bag(tmp_path / bag_name("unit", info.label)).trials
+    assert trial.status == "aborted"
+    assert trial.info["reason"] == (
+        "recorder stopped with samples missing {'/rig2/actuator_command': 1}"
+    )
+    # the file holds the rig's own names
+    assert open_bag(tmp_path / bag_name("unit", info.label)).topics.keys() >= {
+        "/rig2/sensors",
+        "/rig2/actuator_command",
+    }

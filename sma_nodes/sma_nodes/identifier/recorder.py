@@ -140,17 +140,25 @@ class TrialRecorder:
             for _, message in change.early:
                 self._write(*message)
 
-    def _end(self, trial_id, status=None, **info):
+    def _end(self, trial_id, status=None, stopping=False, **info):
         label = self._current[1]
         # a trial it cut off was closed by the one that started: it never completed
         announced = self.lifecycle.open.get(trial_id)
         state = announced.state if announced is not None else "aborted"
         if status is None:
             missing = {
-                topic: self._samples - n for topic, n in self._distinct.items() if n < self._samples
+                self._names[topic]: self._samples - n
+                for topic, n in self._distinct.items()
+                if n < self._samples
             }
             status = "aborted" if state != "complete" else "invalid" if missing else "ok"
-            if status == "invalid":
+            if status == "invalid" and stopping:
+                # its last samples were still on their way: the recording was cut, not the trial
+                status, info["reason"] = (
+                    "aborted",
+                    f"recorder stopped with samples missing {missing}",
+                )
+            elif status == "invalid":
                 info["reason"] = f"closed with samples missing {missing}"
         self._writers[label].end_trial(status, **info)
         self.lifecycle.close(trial_id)
@@ -176,10 +184,10 @@ class TrialRecorder:
                 self._end(trial_id, "aborted" if aborted else "invalid", reason=reason)
 
     def close(self) -> None:
-        """Close every bag; a trial still open is ended as aborted."""
+        """Close every bag; a trial still open is ended as aborted, or ok if it is whole."""
         with self._lock:
             if self._current is not None:
-                self._end(self._current[0])
+                self._end(self._current[0], stopping=True)
             for writer in self._writers.values():
                 writer.close()
             self._writers.clear()
