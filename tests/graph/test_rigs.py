@@ -280,7 +280,10 @@ def test_two_rigs_on_two_hosts_equal_offline_through_a_rig_host_cut(tmp_path, fa
     _assert_equal_to_offline(document, offline)
     ran = {rig: entry["trials_run"] for rig, entry in document["graph"]["rigs"].items()}
     assert sorted(ran) == ["rig1", "rig2"] and all(n >= 1 for n in ran.values()), ran
-    assert "lost on /rig1" in text and not document["graph"]["left"], text[-3000:]
+    # the cut was seen, in a trial or while rig1 was being set up, and rig1 came back
+    lost = [line for line in text.splitlines() if "is lost; waiting" in line]
+    assert lost and all("rig1/" in line for line in lost), text[-3000:]
+    assert not document["graph"]["left"], text[-3000:]
     for rig in ("rig1", "rig2"):
         directories = sorted(p.parent for p in (station / rig / "bags").glob("*/metadata.yaml"))
         with AnyReader(directories) as reader:
