@@ -71,8 +71,7 @@ def _rigs(args):
         )
     from .campaign.driver import rig_ids
 
-    names = None if args.rig_ids is None else [name.strip() for name in args.rig_ids.split(",")]
-    return rig_ids(args.rigs, names)
+    return rig_ids(args.rigs, args.rig_ids)
 
 
 def _identify(args) -> int:

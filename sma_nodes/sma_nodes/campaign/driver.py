@@ -79,13 +79,17 @@ IDENTIFIER_STORAGE = ("record_dir", "results_dir", "campaign")
 def rig_ids(rigs=None, names=None) -> list:
     """The ids of the rigs a campaign starts: ``names``, else ``rig`` for one rig, ``rig1``... for more.
 
+    ``names`` is a sequence of ids or one comma-separated string of them (``rig1,rig2``).
+
     Raises
     ------
     SmaError
         For fewer than one rig, a bad or repeated id, or ``rigs`` that disagrees with ``names``.
     """
     if names is not None:
-        names = list(names)
+        names = [n.strip() for n in names.split(",")] if isinstance(names, str) else list(names)
+        if not names:
+            raise SmaError("no rig id given")
         for name in names:
             try:
                 topics.check_rig_id(name)
@@ -94,8 +98,6 @@ def rig_ids(rigs=None, names=None) -> list:
         twice = sorted({name for name in names if names.count(name) > 1})
         if twice:
             raise SmaError(f"rig id {', '.join(twice)} given twice: every rig needs its own")
-        if not names:
-            raise SmaError("no rig id given")
         if rigs is not None and rigs != len(names):
             raise SmaError(f"--rigs {rigs} but {len(names)} rig id(s): give one or the other")
         return names
@@ -172,13 +174,14 @@ class _Rig:
         self.processes = {}  # node name -> NodeProcess
         self.logs = {}
         self.records_received = 0
-        self.records_commands = 1  # readers of the controller's commands: the plant (+ recorder)
+        self.command_readers = 1  # readers of the controller's commands: the plant (+ recorder)
         self.params = None  # its params file, when the driver starts its nodes
         self.bags = ""
         self.trials_run = 0
 
     def node(self, name: str) -> str:
-        return f"{self.id}/{name}"
+        """``rig2/plant_simulator``: the name its heartbeats and messages give the node."""
+        return self.client.qualified(name)
 
     def name(self, topic: str) -> str:
         return topics.in_rig(topic, self.id)
@@ -385,7 +388,7 @@ class GraphCampaign:
         """
         wanted = {
             "plant_simulator": {"sensors": 2, "trial": 2},
-            "sma_controller": {"excitation": 1, "commands": rig.records_commands},
+            "sma_controller": {"excitation": 1, "commands": rig.command_readers},
             "identifier": {},
         }
         alive = lambda: self._check_alive(rig)  # noqa: E731
@@ -501,7 +504,7 @@ class GraphCampaign:
                 "results; set results_dir (and record_dir for bags) on the identifier's host"
             )
         rig.bags = storage["record_dir"]
-        rig.records_commands = 2 if storage["record_dir"] else 1
+        rig.command_readers = 2 if storage["record_dir"] else 1
 
     def _on_record(self, rig, msg):
         try:
@@ -535,9 +538,10 @@ class GraphCampaign:
             return None
         trials = [result for _, result in self.store.load_trials().get("design", [])]
         design = design_case(self.config, trials, mode)
-        self.store.save_design(mode, design, sum(r.ok for r in trials))
+        identified = sum(r.ok for r in trials)
+        self.store.save_design(mode, design, identified)
         self._say(
-            f"{mode} gain from {sum(r.ok for r in trials)} design trials: stiffness error "
+            f"{mode} gain from {identified} design trials: stiffness error "
             f"{design.stiffness_error():.2e}, spectral radius {design.spectral_radius:.4f}"
         )
         return design.gain

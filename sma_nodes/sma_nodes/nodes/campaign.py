@@ -64,11 +64,7 @@ def main(args=None) -> int:
         wait_s = node.get_parameter("wait_s").value
         count, names = node.get_parameter("rigs").value, node.get_parameter("rig_ids").value
         node.destroy_node()
-        rigs = (
-            rig_ids(count or None, [n.strip() for n in names.split(",")] if names else None)
-            if count or names
-            else None
-        )
+        rigs = rig_ids(count or None, names or None) if count or names else None
     except SmaError as exc:
         print(f"campaign: error: {exc}", file=sys.stderr)
         return 2

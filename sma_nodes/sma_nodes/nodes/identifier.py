@@ -137,45 +137,27 @@ class Identifier(Node):
             if record_dir
             else None
         )
-        if self.recorder is None:
-            # samples taken serialized: the trial book reads their bytes, no message objects per sample
-            inputs = [
-                self.create_subscription(
-                    msg_type,
-                    topics.relative(topic),
-                    callback,
-                    qos,
-                    raw=topic in topics.SAMPLE_TOPICS,
-                )
-                for msg_type, topic, callback, qos in subscriptions
-            ]
-        else:
-            # taken serialized: recorded as DDS delivered them, decoded once for the trial book
-            inputs = [
-                self.create_subscription(
-                    msg_type,
-                    topics.relative(topic),
-                    self._recording(msg_type, topic, callback),
-                    qos,
-                    raw=True,
-                )
-                for msg_type, topic, callback, qos in subscriptions
-            ]
-            # recorded, never decoded; inputs too, so the heartbeat says when they are matched
-            for msg_type, topic, qos in (
-                (JointState, topics.ACTUATOR, sample_qos),
-                (Clock, topics.CLOCK, topics.CLOCK_QOS),
-                (Float64MultiArray, topics.DESIGNED_GAIN, topics.LATCHED_QOS),
-            ):
-                inputs.append(
-                    self.create_subscription(
-                        msg_type,
-                        topics.relative(topic),
-                        self._recording(msg_type, topic, None),
-                        qos,
-                        raw=True,
-                    )
-                )
+        recording = self.recorder is not None
+        # recording: these too, recorded but never decoded (inputs, so the heartbeat says when
+        # they match)
+        recorded_only = (
+            (JointState, topics.ACTUATOR, None, sample_qos),
+            (Clock, topics.CLOCK, None, topics.CLOCK_QOS),
+            (Float64MultiArray, topics.DESIGNED_GAIN, None, topics.LATCHED_QOS),
+        )
+        # taken serialized: the trial book reads sample bytes (no message object per sample), and
+        # a recorder records what DDS delivered, decoded once for the trial book
+        inputs = [
+            self.create_subscription(
+                msg_type,
+                topics.relative(topic),
+                self._recording(msg_type, topic, callback) if recording else callback,
+                qos,
+                raw=recording or topic in topics.SAMPLE_TOPICS,
+            )
+            for msg_type, topic, callback, qos in subscriptions
+            + (recorded_only if recording else ())
+        ]
         self.create_service(
             Trigger,
             topics.relative(topics.DESIGN_GAIN),
