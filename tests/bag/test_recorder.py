@@ -64,25 +64,100 @@ def test_samples_before_their_announcement_are_kept_and_a_whole_trial_is_ok(tmp_
     assert recorder.late == 0
 
 
-def test_a_file_closed_with_samples_missing_is_invalid_and_says_how_many(tmp_path):
-    recorder = TrialRecorder(tmp_path, "unit", "rig", logging.getLogger("recorder"))
-    first, second = _info(7), _info(8)
-    _announce(recorder, first, "running")
+def _complete_trial_but(recorder, info, lagging):
+    """Trial ``info`` run to completion, its samples ``lagging`` ((topic, index) pairs) not yet in."""
+    _announce(recorder, info, "running")
     for index in range(SAMPLES):
         _sample(
             recorder,
-            7,
+            info.trial,
             index,
-            topics.SAMPLE_TOPICS if index != 5 else (topics.SENSORS, topics.ACTUATOR),
+            tuple(t for t in topics.SAMPLE_TOPICS if (t, index) not in lagging),
         )
-    _announce(recorder, first, "complete")
-    _announce(recorder, second, "running")  # the next trial starts before the first is identified
-    _sample(recorder, 7, 5, (topics.EXCITATION,))  # too late for its closed file
+    _announce(recorder, info, "complete")
+
+
+def _messages_per_file(directory):
+    """``{file name: {topic: count}}`` read by foxglove's mcap reader, not the rig's own."""
+    from mcap.reader import make_reader
+
+    counts = {}
+    for path in sorted(directory.glob("*.mcap")):
+        with open(path, "rb") as stream:
+            per_topic = counts.setdefault(path.name, {})
+            for _, channel, _ in make_reader(stream).iter_messages():
+                per_topic[channel.topic] = per_topic.get(channel.topic, 0) + 1
+    return counts
+
+
+def test_a_complete_trial_stays_open_for_its_late_samples_after_the_next_trial_begins(tmp_path):
+    """One stream lags (the identifier's command callback behind): the next trial waits for the first to close."""
+    recorder = TrialRecorder(tmp_path, "unit", "rig", logging.getLogger("recorder"))
+    first, second = _info(7), _info(8)
+    lagging = {(topics.EXCITATION, 5)} | {(topics.ACTUATOR, i) for i in range(SAMPLES - 3, SAMPLES)}
+    _complete_trial_but(recorder, first, lagging)
+    _announce(recorder, second, "running")  # the next trial starts before the first's file is whole
+    for index in range(4):
+        _sample(recorder, 8, index)
+    for topic, index in sorted(lagging):
+        _sample(recorder, 7, index, (topic,))
+    for index in range(4, SAMPLES):
+        _sample(recorder, 8, index)
+    _announce(recorder, second, "complete")
+    recorder.finish_trial(8)
     recorder.close()
-    trials = open_bag(tmp_path / bag_name("unit", first.label)).trials
+    directory = tmp_path / bag_name("unit", first.label)
+    trials = open_bag(directory).trials
+    assert [(t.trial_id, t.status) for t in trials] == [("7", "ok"), ("8", "ok")]
+    assert recorder.late == 0
+    files = _messages_per_file(directory)
+    assert [files[trial.file] for trial in trials] == [
+        {topics.TRIAL: 2, **dict.fromkeys(topics.SAMPLE_TOPICS, SAMPLES)},
+        {topics.TRIAL: 2, **dict.fromkeys(topics.SAMPLE_TOPICS, SAMPLES)},
+    ]
+
+
+def test_a_trial_whose_late_samples_never_come_is_closed_after_the_grace_and_says_how_many(
+    tmp_path,
+):
+    recorder = TrialRecorder(tmp_path, "unit", "rig", logging.getLogger("recorder"))
+    first, second = _info(7), _info(8)
+    _complete_trial_but(recorder, first, {(topics.EXCITATION, 5)})
+    _announce(recorder, second, "running")
+    _sample(recorder, 8, 0)
+    recorder.expire(60.0)  # its grace has not passed: still waiting
+    assert open_bag(tmp_path / bag_name("unit", first.label)).trials == []
+    recorder.expire(0.0)
+    _sample(recorder, 7, 5, (topics.EXCITATION,))  # too late for its closed file
+    _sample(recorder, 8, 1)
+    recorder.close()
+    directory = tmp_path / bag_name("unit", first.label)
+    trials = open_bag(directory).trials
     assert [(t.trial_id, t.status) for t in trials] == [("7", "invalid"), ("8", "aborted")]
     assert trials[0].info["reason"] == "closed with samples missing {'/rig/excitation': 1}"
     assert recorder.late == 1
+    # the next trial's samples that waited in memory are in its own file, with the later ones
+    assert _messages_per_file(directory)[trials[1].file][topics.SENSORS] == 2
+
+
+def test_a_third_trial_ends_the_wait_and_the_trial_it_cut_off_keeps_its_samples(tmp_path):
+    recorder = TrialRecorder(tmp_path, "unit", "rig", logging.getLogger("recorder"))
+    first, second, third = _info(7), _info(8), _info(9)
+    _complete_trial_but(recorder, first, {(topics.ACTUATOR, 0)})
+    _announce(recorder, second, "running")
+    _sample(recorder, 8, 0)
+    _announce(recorder, third, "running")  # a restarted plant: trial 8 never completes
+    _sample(recorder, 9, 0)
+    recorder.close()
+    directory = tmp_path / bag_name("unit", first.label)
+    trials = open_bag(directory).trials
+    assert [(t.trial_id, t.status) for t in trials] == [
+        ("7", "invalid"),
+        ("8", "aborted"),
+        ("9", "aborted"),
+    ]
+    files = _messages_per_file(directory)
+    assert [files[t.file].get(topics.SENSORS, 0) for t in trials] == [SAMPLES, 1, 1]
 
 
 def test_a_trial_whose_last_samples_are_on_their_way_at_shutdown_is_aborted(tmp_path):

@@ -4,7 +4,10 @@ import os
 import signal
 import subprocess
 import sys
+import threading
+import time
 from pathlib import Path
+from queue import SimpleQueue
 
 import numpy as np
 import pytest
@@ -192,6 +195,61 @@ def test_replay_through_the_graph_re_identifies_exactly(recorded):
     )
     for a, b in zip(replayed["trials"], live["open_loop/healthy"]["trials"]):
         np.testing.assert_allclose(a["M"], b["M"], rtol=0, atol=1e-12)
+
+
+class _LaggingCommandsIdentifier(Identifier):
+    """The identifier whose commands reach its recorder a second late, as from a controller whose
+    writer lags behind the plant's under load; its other topics come as they come."""
+
+    LAG_S = 1.0
+
+    def _recording(self, msg_type, topic, callback):
+        receive = super()._recording(msg_type, topic, callback)
+        if topic != topics.ACTUATOR:
+            return receive
+        queue = SimpleQueue()
+
+        def deliver():  # commands are recorded only, under the recorder's lock: any thread may
+            while True:
+                due, data = queue.get()
+                time.sleep(max(0.0, due - time.monotonic()))
+                receive(data)
+
+        threading.Thread(target=deliver, daemon=True).start()
+        return lambda data: queue.put((time.monotonic() + self.LAG_S, data))
+
+
+def test_trials_that_follow_each_other_at_once_keep_every_sample_of_a_lagging_stream(tmp_path):
+    """The next trial begins while the identifier's commands still lag behind: every bag is whole."""
+    graph = InProcessGraph()
+    plant = graph.add(PlantSimulator, {"trial.samples": SAMPLES, "trial.seed": 5})
+    graph.add(SmaController, {"trial.samples": SAMPLES, "trial.seed": 5})
+    identifier = graph.add(
+        _LaggingCommandsIdentifier,
+        {"record_dir": str(tmp_path), "campaign": "lag", "gap_grace_s": 60.0},
+    )
+    probe = graph.add(Probe)
+    graph.start()
+    try:
+        for _ in range(3):
+            assert probe.call(topics.NEW_TRIAL).success
+            wait_until(lambda: plant.info.state != "running", 120, "the trial")
+        wait_until(
+            lambda: len(open_bag(tmp_path / bag_name("lag", "open_loop/healthy")).trials) == 3,
+            300,
+            "three trials' files closed",
+        )
+        late = identifier.recorder.late
+    finally:
+        graph.close()
+    bag = open_bag(tmp_path / bag_name("lag", "open_loop/healthy"))
+    assert [t.status for t in bag.trials] == ["ok"] * 3
+    assert late == 0
+    for summary in bag.files:
+        counted = {}
+        for channel, _, _ in read_with_mcap_ros2(summary.path, topics=list(topics.SAMPLE_TOPICS)):
+            counted[channel.topic] = counted.get(channel.topic, 0) + 1
+        assert counted == dict.fromkeys(topics.SAMPLE_TOPICS, SAMPLES), summary.path
 
 
 @pytest.mark.parametrize("command", ["replay", "identify"])

@@ -237,7 +237,10 @@ class Identifier(Node):
         self._submit(self.book.on_sample(stream, msg))
 
     def _expire_gaps(self):
-        self.book.expire(self.get_parameter("gap_grace_s").value)
+        grace = self.get_parameter("gap_grace_s").value
+        self.book.expire(grace)
+        if self.recorder is not None:
+            self.recorder.expire(grace)
         self._report_discarded()
 
     def _report_discarded(self):
