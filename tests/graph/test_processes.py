@@ -29,19 +29,26 @@ NODES = ("plant_simulator", "sma_controller", "identifier")
 class Rig:
     """The three node processes plus an in-process probe on one private domain."""
 
-    def __init__(self, tmp_path, **parameters):
+    def __init__(self, tmp_path, env_of=None, **parameters):
+        """``env_of``: extra environment variables of some nodes, by node name."""
         self.domain = fresh_domain()
         env = {
             **os.environ,
             "ROS_DOMAIN_ID": str(self.domain),
             "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
         }
+        env_of = env_of or {}
         self.logs = {name: open(tmp_path / f"{name}.log", "w") for name in NODES}
         common = parameters.pop("common", {})
         # its path is in every node's command line: how the test finds leftover processes
         self.overrides = write_params_file(tmp_path / "overrides.yaml", common, parameters)
         self.processes = {
-            name: start_node(name, (PARAMS, self.overrides), env=env, log=self.logs[name])
+            name: start_node(
+                name,
+                (PARAMS, self.overrides),
+                env={**env, **env_of.get(name, {})},
+                log=self.logs[name],
+            )
             for name in NODES
         }
         self.graph = InProcessGraph(self.domain)

@@ -27,9 +27,9 @@ SAMPLE_BAG = REPO / "bags" / "samples__design"
 ROUNDS = 5
 #: long enough that the plant is still mid-trial when a probe that lags it has seen 1800 samples
 TRIAL_SAMPLES = 8000
-#: ERA on 300 x 300 blocks: identifying a trial takes 0.75 s here (60 x 60: 50 ms), a window the
-#: "identifying" moment's signal lands in
-SLOW_IDENTIFICATION = {"identification.hankel_rows": 300, "identification.hankel_cols": 300}
+#: on the identifier's PYTHONPATH, it holds every identification until a file appears: the
+#: "identifying" moment's signal lands in that hold whatever the machine's load
+HELD_IDENTIFICATION = Path(__file__).resolve().parent / "held_identification"
 
 
 def assert_clean_exit(name, code, log_path):
@@ -39,10 +39,15 @@ def assert_clean_exit(name, code, log_path):
         assert marker not in text, f"{name} printed {marker!r}:\n{text[-2000:]}"
 
 
-def signal_all(processes, number):
-    """Signal every process first, then wait for each: as a terminal's Ctrl-C does."""
+def signal_all(processes, number, sent=None):
+    """Signal every process first, then wait for each: as a terminal's Ctrl-C does.
+
+    ``sent``: called once every signal is sent, before the wait.
+    """
     for process in processes.values():
         process.popen.send_signal(number)
+    if sent is not None:
+        sent()
     return {name: process.popen.wait(20) for name, process in processes.items()}
 
 
@@ -68,14 +73,18 @@ MOMENTS = [
 def test_rig_nodes_exit_cleanly_on_a_signal(tmp_path, number, moment):
     bags = tmp_path / "bags"
     identifying = moment == "identifying"
+    release = tmp_path / "release_identification"
+    held = {
+        "PYTHONPATH": os.pathsep.join(
+            [str(HELD_IDENTIFICATION), *filter(None, [os.environ.get("PYTHONPATH")])]
+        ),
+        "SMA_TEST_RELEASE_IDENTIFICATION": str(release),
+    }
     rig = Rig(
         tmp_path,
+        env_of={"identifier": held} if identifying else None,
         common={"trial.samples": TRIAL_SAMPLES},
-        identifier={
-            "record_dir": str(bags),
-            "campaign": "signals",
-            **(SLOW_IDENTIFICATION if identifying else {}),
-        },
+        identifier={"record_dir": str(bags), "campaign": "signals"},
     )
     identifier_log = Path(rig.logs["identifier"].name)
     try:
@@ -92,7 +101,7 @@ def test_rig_nodes_exit_cleanly_on_a_signal(tmp_path, number, moment):
                 before = identifier_log.read_text()
             else:
                 wait_until(lambda: sensors_received(rig) >= moment, 60, f"{moment} samples")
-        codes = signal_all(rig.processes, number)
+        codes = signal_all(rig.processes, number, sent=release.touch if identifying else None)
     finally:
         rig.close()
     for name in NODES:
