@@ -64,3 +64,8 @@ def test_short_or_headerless_bytes_are_refused():
         length(raw[:40])
     with pytest.raises(CdrError, match="encapsulation"):
         length(b"\x07\x07" + raw[2:])
+
+
+def test_a_definition_rosbags_cannot_read_leaves_the_length_as_given():
+    assert length_function("p/msg/T", "wstring text\n") is None
+    assert length_function("p/msg/T", "no such definition !!\n") is None
