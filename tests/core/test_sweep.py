@@ -223,3 +223,10 @@ def test_point_summary_rates_intervals_and_moments():
     assert result["T_std"][2] == pytest.approx(np.std([5.0, 6.0, 1.0, 7.0], ddof=1))
     assert result["T_true_mean"] == [0.0, None, 4.0]  # None: infinite
     assert result["K_error_mean"] == pytest.approx(0.01)
+
+
+def test_wilson_interval_holds_a_rate_of_0_or_1_exactly():
+    """statsmodels alone leaves 0 and 1 a few ulps outside their own intervals (n = 7, 12, ...)."""
+    for trials in range(1, 200):
+        assert wilson_interval(0, trials)[0] == 0.0
+        assert wilson_interval(trials, trials)[1] == 1.0

@@ -29,12 +29,11 @@ Everything here is pure: the running and storing is :mod:`sma_nodes.campaign.swe
 import hashlib
 import itertools
 import json
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy import stats as _stats
+from statsmodels.stats.proportion import proportion_confint
 
 from .config import (
     CampaignConfig,
@@ -228,18 +227,13 @@ def load_sweep(path: str | Path, force: bool = False) -> Sweep:
 
 
 def wilson_interval(successes: int, trials: int, confidence: float = _CONFIDENCE) -> tuple:
-    """Wilson score interval ``(low, high)`` of a binomial proportion; ``(0, 1)`` for no trials."""
+    """Wilson score interval ``(low, high)`` of a binomial proportion (statsmodels'
+    ``proportion_confint``); ``(0, 1)`` for no trials."""
     if trials == 0:
         return 0.0, 1.0
-    z = float(_stats.norm.isf((1 - confidence) / 2))
-    rate = successes / trials
-    denominator = 1 + z * z / trials
-    centre = (rate + z * z / (2 * trials)) / denominator
-    half = z * math.sqrt(rate * (1 - rate) / trials + z * z / (4 * trials * trials)) / denominator
-    # exact bounds at the ends: rounding must not put a 0 (1) rate outside its own interval
-    low = 0.0 if successes == 0 else max(0.0, centre - half)
-    high = 1.0 if successes == trials else min(1.0, centre + half)
-    return low, high
+    low, high = proportion_confint(successes, trials, alpha=1 - confidence, method="wilson")
+    # exact bounds at the ends: statsmodels' rounding puts a 0 (1) rate ulps outside its interval
+    return (0.0 if successes == 0 else float(low)), (1.0 if successes == trials else float(high))
 
 
 def campaign_detections(document: dict, significance: float) -> dict:
