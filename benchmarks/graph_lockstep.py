@@ -79,11 +79,11 @@ from sensor_msgs.msg import JointState  # noqa: E402
 
 from sma_msgs_py import topics  # noqa: E402
 from sma_msgs_py.convert import MessageError, SampleKey, read_sensor, read_trial, sensor_message  # noqa: E402
-from sma_nodes.campaign.client import RigClient, wait_until  # noqa: E402
 from sma_nodes.campaign.driver import GraphCampaign  # noqa: E402
 from sma_nodes.campaign.launcher import dead_report, start_node, write_params_file  # noqa: E402
-from sma_nodes.core.config import load_config  # noqa: E402
-from sma_nodes.core.structure import chain_structure  # noqa: E402
+from sma_nodes.core.dynamics.structure import chain_structure  # noqa: E402
+from sma_nodes.core.experiment.config import load_config  # noqa: E402
+from sma_nodes.nodes.rig_client import RigClient, wait_until  # noqa: E402
 
 PARAMS = _REPO / "sma_nodes" / "sma_nodes" / "config" / "paper_params.yaml"
 PAPER = _REPO / "sma_nodes" / "sma_nodes" / "config" / "paper.yaml"
@@ -284,7 +284,7 @@ def pingpong(domain, rounds, workdir, executor):
 
 class Probe(RigClient):
     """Watches trial announcements, /rosout and (when asked) the sensor stream; drives the plant
-    through :class:`~sma_nodes.campaign.client.RigClient`'s services and parameters."""
+    through :class:`~sma_nodes.nodes.rig_client.RigClient`'s services and parameters."""
 
     def __init__(self, context, rig_id):
         super().__init__(context, name="bench_probe", rig=rig_id)

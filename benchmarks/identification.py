@@ -27,16 +27,21 @@ import control  # noqa: E402
 import numpy as np  # noqa: E402
 from provenance import recorded  # noqa: E402
 
-from sma_nodes.core.block import run_trial_block  # noqa: E402
-from sma_nodes.core.campaign import default_jobs, run_campaign  # noqa: E402
-from sma_nodes.core.cbsi import cbsi  # noqa: E402
-from sma_nodes.core.config import CampaignConfig  # noqa: E402
-from sma_nodes.core.design import design_gain, effective_structure  # noqa: E402
-from sma_nodes.core.identify import identify  # noqa: E402
-from sma_nodes.core.simulate import run_trial  # noqa: E402
-from sma_nodes.core.statespace import DiscreteModel, modal_form  # noqa: E402
-from sma_nodes.core.structure import chain_structure  # noqa: E402
-from sma_nodes.core.trial import identification_settings, make_controller, make_plant, noise_levels  # noqa: E402
+from sma_nodes.core.control.design import design_gain, effective_structure  # noqa: E402
+from sma_nodes.core.dynamics.block import run_trial_block  # noqa: E402
+from sma_nodes.core.dynamics.statespace import DiscreteModel, modal_form  # noqa: E402
+from sma_nodes.core.dynamics.steppers import run_steppers  # noqa: E402
+from sma_nodes.core.dynamics.structure import chain_structure  # noqa: E402
+from sma_nodes.core.experiment.config import CampaignConfig  # noqa: E402
+from sma_nodes.core.experiment.offline_campaign import default_jobs, run_campaign  # noqa: E402
+from sma_nodes.core.experiment.trial_setup import (  # noqa: E402
+    identification_settings,
+    make_controller,
+    make_plant,
+    noise_levels,
+)
+from sma_nodes.core.identification.cbsi import cbsi  # noqa: E402
+from sma_nodes.core.identification.identify import identify  # noqa: E402
 
 
 def _median_time(function, repeats):
@@ -71,7 +76,7 @@ def _simulations(config, repeats):
                 plant, make_controller(config, mode, gain, "healthy", 0), config.trial.samples
             )
 
-        stepper_time, stepper = _median_time(lambda: simulate(run_trial), max(3, repeats // 5))
+        stepper_time, stepper = _median_time(lambda: simulate(run_steppers), max(3, repeats // 5))
         block_time, (block, path) = _median_time(lambda: simulate(run_trial_block), repeats)
         error = max(
             np.max(
@@ -107,7 +112,7 @@ def main(argv=None):
     _simulations(config, args.repeats)
     _, plant = make_plant(config, "healthy", 0, *noise_levels(config, "open_loop", None))
     start = time.perf_counter()
-    record = run_trial(
+    record = run_steppers(
         plant, make_controller(config, "open_loop", None, "healthy", 0), config.trial.samples
     )
     simulation = time.perf_counter() - start

@@ -35,8 +35,8 @@ from provenance import recorded  # noqa: E402
 from recording_overhead import cpu_seconds, start_rig, timed_trial  # noqa: E402
 
 from sma_msgs_py import topics  # noqa: E402
-from sma_nodes.campaign.client import wait_until  # noqa: E402
 from sma_nodes.campaign.launcher import start_live_view  # noqa: E402
+from sma_nodes.nodes.rig_client import wait_until  # noqa: E402
 from tests.graph.viewer import Viewer  # noqa: E402
 
 SERVED = [*topics.TOPIC_TYPES, topics.DIAGNOSTICS]

@@ -33,7 +33,7 @@ from provenance import recorded  # noqa: E402
 from recording_overhead import cpu_seconds  # noqa: E402  (this script's directory)
 
 from sma_nodes.campaign.driver import GraphCampaign, rig_ids  # noqa: E402
-from sma_nodes.core.config import load_config  # noqa: E402
+from sma_nodes.core.experiment.config import load_config  # noqa: E402
 
 PAPER = _REPO / "sma_nodes" / "sma_nodes" / "config" / "paper.yaml"
 

@@ -26,9 +26,9 @@ from provenance import recorded  # noqa: E402
 
 from sma_nodes.campaign.pod import run_pod  # noqa: E402
 from sma_nodes.campaign.sweep import SweepProgress, run_sweep_campaign  # noqa: E402
-from sma_nodes.core.campaign import default_jobs  # noqa: E402
-from sma_nodes.core.config import read_yaml  # noqa: E402
-from sma_nodes.core.pod import pod_from_dict  # noqa: E402
+from sma_nodes.core.experiment.config import read_yaml  # noqa: E402
+from sma_nodes.core.experiment.offline_campaign import default_jobs  # noqa: E402
+from sma_nodes.core.studies.pod import pod_from_dict  # noqa: E402
 
 EXAMPLE = (
     Path(__file__).resolve().parents[1] / "sma_nodes" / "sma_nodes" / "config" / "pod_example.yaml"

@@ -18,7 +18,7 @@ import sys
 import time
 from pathlib import Path
 
-from sma_nodes.core.environment import numerics_environment
+from sma_nodes.core.support.environment import numerics_environment
 
 __all__ = ["recorded"]
 

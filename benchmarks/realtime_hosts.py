@@ -44,7 +44,7 @@ def probe_main(samples: int) -> None:
     from sensor_msgs.msg import JointState
 
     from sma_msgs_py import topics
-    from sma_nodes.campaign.client import InProcessGraph, RigClient, wait_until
+    from sma_nodes.nodes.rig_client import InProcessGraph, RigClient, wait_until
 
     graph = InProcessGraph(int(os.environ["ROS_DOMAIN_ID"]))
     client = graph.add(RigClient, name="jitter_probe")

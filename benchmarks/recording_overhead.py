@@ -29,8 +29,8 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from sma_msgs_py import topics  # noqa: E402
 from sma_msgs_py.convert import read_trial  # noqa: E402
 from sma_nodes.bag import open_bag  # noqa: E402
-from sma_nodes.campaign.client import InProcessGraph, RigClient, wait_until  # noqa: E402
 from sma_nodes.campaign.launcher import start_node, write_params_file  # noqa: E402
+from sma_nodes.nodes.rig_client import InProcessGraph, RigClient, wait_until  # noqa: E402
 
 NODES = ("plant_simulator", "sma_controller", "identifier")
 PARAMS = (

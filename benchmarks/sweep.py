@@ -4,7 +4,7 @@
 
 1. Baseline: one campaign of the sweep's base point (the same samples,
    trials and cases), run in this process by
-   :func:`sma_nodes.core.campaign.run_campaign` on the per-sample steppers,
+   :func:`sma_nodes.core.experiment.offline_campaign.run_campaign` on the per-sample steppers,
    and what the sweep's campaigns would take at that speed on ``--jobs``
    workers (the sweep itself runs them on the block simulation).
 2. The whole sweep (default: ``sweep_example.yaml``, 10 points x 8 repeats of
@@ -25,8 +25,8 @@ from pathlib import Path  # noqa: E402
 from provenance import recorded  # noqa: E402
 
 from sma_nodes.campaign.sweep import SweepProgress, run_sweep  # noqa: E402
-from sma_nodes.core.campaign import default_jobs, run_campaign  # noqa: E402
-from sma_nodes.core.sweep import load_sweep  # noqa: E402
+from sma_nodes.core.experiment.offline_campaign import default_jobs, run_campaign  # noqa: E402
+from sma_nodes.core.studies.sweep import load_sweep  # noqa: E402
 
 EXAMPLE = (
     Path(__file__).resolve().parents[1]

@@ -39,7 +39,7 @@ setup(
             "sma_controller = sma_nodes.nodes.sma_controller:main",
             "identifier = sma_nodes.nodes.identifier_node:main",
             "bag_replay = sma_nodes.nodes.bag_replay:main",
-            "campaign = sma_nodes.nodes.campaign:main",
+            "campaign = sma_nodes.campaign.campaign_node:main",
             "live_view = sma_nodes.nodes.live_view:main",
         ],
     },

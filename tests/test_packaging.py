@@ -195,7 +195,7 @@ def test_core_import_does_not_load_rclpy():
 
 #: Where every public function is annotated (mypy.ini checks them).
 TYPED = [
-    *sorted(CORE_DIR.glob("*.py")),
+    *sorted(CORE_DIR.rglob("*.py")),
     *sorted((REPO_ROOT / "sma_nodes" / "sma_nodes" / "bag").glob("*.py")),
     *sorted((REPO_ROOT / "sma_msgs_py" / "sma_msgs_py").glob("*.py")),
 ]

@@ -3,7 +3,7 @@
 import pytest
 from rclpy.parameter import Parameter
 
-from sma_nodes.core.errors import SmaError
+from sma_nodes.core.support.errors import SmaError
 from sma_nodes.nodes.plant_simulator import PlantSimulator
 
 DEFAULT = 50

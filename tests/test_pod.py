@@ -8,9 +8,9 @@ import pytest
 
 from sma_nodes.campaign.pod import run_pod
 from sma_nodes.cli import main
-from sma_nodes.core.errors import SmaError
-from sma_nodes.core.hitmiss import t_test_effect, t_test_pod
-from sma_nodes.core.pod import analyse, auto_fractions, pod_from_dict
+from sma_nodes.core.statistics.hitmiss import t_test_effect, t_test_pod
+from sma_nodes.core.studies.pod import analyse, auto_fractions, pod_from_dict
+from sma_nodes.core.support.errors import SmaError
 from sma_nodes.report.pod import write_pod_report
 
 GRIDS = {"open_loop": [0.0, 0.01, 0.02, 0.04], "full_state": [0.0, 0.002, 0.004, 0.008]}
@@ -206,7 +206,7 @@ def test_analysis_recovers_a_known_t_test_pod():
 def test_the_example_pod_file_is_valid():
     from pathlib import Path
 
-    from sma_nodes.core.pod import load_pod
+    from sma_nodes.core.studies.pod import load_pod
 
     example = Path(__file__).parents[1] / "sma_nodes" / "sma_nodes" / "config" / "pod_example.yaml"
     pod = load_pod(example)
@@ -218,7 +218,7 @@ def test_the_example_pod_file_is_valid():
     "name, scatter", [("fixed_grid", "fixed"), ("per_trial_grid", "per_trial")]
 )
 def test_the_study_configs_behind_the_readme_table_are_valid(repo_root, name, scatter):
-    from sma_nodes.core.pod import load_pod
+    from sma_nodes.core.studies.pod import load_pod
 
     pod = load_pod(repo_root / "docs" / "pod" / f"{name}.yaml")
     assert pod.cases == ("open_loop", "full_state", "position") and pod.settings.repeats == 10

@@ -16,13 +16,19 @@ import pytest
 from scipy import stats
 from scipy.linalg import eigh
 
-from sma_nodes.core.campaign import run_campaign
-from sma_nodes.core.config import CampaignConfig
-from sma_nodes.core.detection import spring_signature
-from sma_nodes.core.simulate import run_trial
-from sma_nodes.core.stabilization import era_example_from_config, era_example_from_record
-from sma_nodes.core.structure import chain_structure
-from sma_nodes.core.trial import identification_settings, make_controller, make_plant, noise_levels
+from sma_nodes.core.dynamics.steppers import run_steppers
+from sma_nodes.core.dynamics.structure import chain_structure
+from sma_nodes.core.experiment.config import CampaignConfig
+from sma_nodes.core.experiment.era_example import era_example_from_config
+from sma_nodes.core.experiment.offline_campaign import run_campaign
+from sma_nodes.core.experiment.trial_setup import (
+    identification_settings,
+    make_controller,
+    make_plant,
+    noise_levels,
+)
+from sma_nodes.core.identification.stabilization import era_example_from_record
+from sma_nodes.core.statistics.detection import spring_signature
 from sma_nodes.report.markdown import (
     case_findings,
     locate_damage,
@@ -207,7 +213,7 @@ def era_example():
     config = CampaignConfig().replace(structure={"scatter": "fixed"}, trial={"samples": 3000})
     noise = noise_levels(config, "open_loop", None)
     _, plant = make_plant(config, "healthy", 0, *noise)
-    record = run_trial(
+    record = run_steppers(
         plant, make_controller(config, "open_loop", None, "healthy", 0), config.trial.samples
     )
     return era_example_from_record(

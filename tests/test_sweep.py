@@ -6,7 +6,7 @@ import pytest
 
 from sma_nodes.campaign.sweep import run_sweep
 from sma_nodes.cli import main
-from sma_nodes.core.sweep import sweep_from_dict
+from sma_nodes.core.studies.sweep import sweep_from_dict
 from sma_nodes.report.sweep import write_sweep_report
 
 from .agreement import assert_clear_of_threshold, assert_documents_agree
@@ -185,7 +185,7 @@ def test_an_unreachable_scheduler_is_one_line_and_exit_2(tmp_path, capsys):
 def test_the_report_handles_three_grid_keys_with_list_and_text_values(tmp_path):
     import numpy as np
 
-    from sma_nodes.core.sweep import point_summary
+    from sma_nodes.core.studies.sweep import point_summary
 
     grid = {
         "damage.fraction": [0.0, 0.01],

@@ -14,9 +14,9 @@ import time
 from pathlib import Path
 
 from .campaign.run import guarded, run_and_report, write_json
-from .core.campaign import default_jobs
-from .core.config import CampaignConfig, load_config
-from .core.errors import SmaError
+from .core.experiment.config import CampaignConfig, load_config
+from .core.experiment.offline_campaign import default_jobs
+from .core.support.errors import SmaError
 from .report.table import results_table
 
 __all__ = ["main"]
@@ -123,7 +123,7 @@ def _identify(args) -> int:
 
 def _sweep(args) -> int:
     from .campaign.sweep import SweepProgress, run_sweep
-    from .core.sweep import load_sweep
+    from .core.studies.sweep import load_sweep
     from .report.sweep import sweep_table, verdict_markdown, write_sweep_report
 
     sweep = load_sweep(args.config, force=args.force)
@@ -155,7 +155,7 @@ def _sweep(args) -> int:
 def _pod(args) -> int:
     from .campaign.pod import run_pod
     from .campaign.sweep import SweepProgress
-    from .core.pod import load_pod
+    from .core.studies.pod import load_pod
     from .report.pod import a90_table, headline, write_pod_report
 
     pod = load_pod(args.config)  # every key checked before any work

@@ -67,8 +67,8 @@ def replay_to_subscriber(bag_dir, work, domain, sleep_ms=0.0, parameters=None, t
     Returns the subscriber's record (see the module docstring) and the
     replay's log text.
     """
-    from sma_nodes.campaign.client import InProcessGraph, RigClient
     from sma_nodes.campaign.launcher import start_node
+    from sma_nodes.nodes.rig_client import InProcessGraph, RigClient
 
     work = Path(work)
     out, log_path = work / f"received{domain}.json", work / f"replay{domain}.log"

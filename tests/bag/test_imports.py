@@ -41,4 +41,4 @@ def test_only_smaerror_is_taken_from_the_core():
                 imports.append((node.module, tuple(a.name for a in node.names)))
             elif isinstance(node, ast.Import):
                 imports += [(a.name, ()) for a in node.names if a.name.startswith("sma_nodes")]
-    assert imports == [("sma_nodes.core.errors", ("SmaError",))]
+    assert imports == [("sma_nodes.core.support.errors", ("SmaError",))]

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sma_nodes.core.structure import Structure, chain_structure
+from sma_nodes.core.dynamics.structure import Structure, chain_structure
 
 
 @pytest.fixture

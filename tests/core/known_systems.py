@@ -2,8 +2,8 @@
 
 import numpy as np
 
-from sma_nodes.core.statespace import DiscreteModel
-from sma_nodes.core.structure import Structure, chain_structure
+from sma_nodes.core.dynamics.statespace import DiscreteModel
+from sma_nodes.core.dynamics.structure import Structure, chain_structure
 
 
 def random_stable_system(rng, states=6, inputs=3, outputs=3, dt=0.2) -> DiscreteModel:

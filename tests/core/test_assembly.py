@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from sma_nodes.core.assembly import SampleOrderError, TrialAssembler
-from sma_nodes.core.errors import DataError
+from sma_nodes.core.identification.assembly import SampleOrderError, TrialAssembler
+from sma_nodes.core.support.errors import DataError
 
 PERIOD = 200_000_000
 

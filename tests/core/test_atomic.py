@@ -5,7 +5,7 @@ import os
 
 import pytest
 
-from sma_nodes.core.atomic import atomic_file, write_atomic
+from sma_nodes.core.support.atomic import atomic_file, write_atomic
 from sma_nodes.identifier.store import write_json
 
 

@@ -5,8 +5,12 @@ import copy
 import numpy as np
 import pytest
 
-from sma_nodes.core.block import linear_recursion, run_trial_block
-from sma_nodes.core.campaign import (
+from sma_nodes.core.control.design import design_gain
+from sma_nodes.core.dynamics.block import linear_recursion, run_trial_block
+from sma_nodes.core.dynamics.simulate import simulate_trial
+from sma_nodes.core.dynamics.steppers import run_steppers
+from sma_nodes.core.experiment.config import CampaignConfig
+from sma_nodes.core.experiment.offline_campaign import (
     make_controller,
     make_plant,
     noise_levels,
@@ -14,10 +18,7 @@ from sma_nodes.core.campaign import (
     run_population_trial,
     trial_structure,
 )
-from sma_nodes.core.config import CampaignConfig
-from sma_nodes.core.design import design_gain
-from sma_nodes.core.errors import ConfigError, DataError
-from sma_nodes.core.simulate import run_trial, simulate_trial
+from sma_nodes.core.support.errors import ConfigError, DataError
 
 SAMPLES = 3000
 
@@ -65,7 +66,7 @@ def test_block_equals_the_steppers_with_and_without_saturation(dofs, mode):
     config = _config(dofs)
     gain = _gain(config, mode)
     plant, controller = _steppers(config, mode, gain)
-    stepper = run_trial(plant, controller, SAMPLES)
+    stepper = run_steppers(plant, controller, SAMPLES)
     peak = np.abs(stepper.command).max()
     # no limit, and a limit the commands never reach: both linear blocks
     for limit in (None, 1.5 * peak):
@@ -91,7 +92,7 @@ def test_block_equals_the_steppers_with_and_without_saturation(dofs, mode):
 def test_a_clipping_force_limit_falls_back_to_the_steppers(mode):
     config = _config(3, force_limit=1.0)
     gain = _gain(config, mode)
-    stepper = run_trial(*_steppers(config, mode, gain), SAMPLES)
+    stepper = run_steppers(*_steppers(config, mode, gain), SAMPLES)
     assert np.abs(stepper.command).max() == 1.0  # the limit clips
     plant, controller = _steppers(config, mode, gain)
     block, simulation = run_trial_block(plant, controller, SAMPLES)

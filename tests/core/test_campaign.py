@@ -7,8 +7,8 @@ population) once for the module.
 import numpy as np
 import pytest
 
-from sma_nodes.core.campaign import default_jobs, run_campaign
-from sma_nodes.core.config import CampaignConfig
+from sma_nodes.core.experiment.config import CampaignConfig
+from sma_nodes.core.experiment.offline_campaign import default_jobs, run_campaign
 
 pytestmark = pytest.mark.slow  # full paper campaigns
 

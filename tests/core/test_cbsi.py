@@ -1,11 +1,16 @@
 import numpy as np
 import pytest
 
-from sma_nodes.core.cbsi import cbsi
-from sma_nodes.core.era import era
-from sma_nodes.core.errors import IdentificationError
-from sma_nodes.core.statespace import DiscreteModel, ModalModel, modal_form, sampled_structure
-from sma_nodes.core.structure import Structure, chain_structure
+from sma_nodes.core.dynamics.statespace import (
+    DiscreteModel,
+    ModalModel,
+    modal_form,
+    sampled_structure,
+)
+from sma_nodes.core.dynamics.structure import Structure, chain_structure
+from sma_nodes.core.identification.cbsi import cbsi
+from sma_nodes.core.identification.era import era
+from sma_nodes.core.support.errors import IdentificationError
 
 from .known_systems import random_chain
 

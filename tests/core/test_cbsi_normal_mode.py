@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from sma_nodes.core.cbsi import cbsi, normal_mode_cbsi
-from sma_nodes.core.era import era
-from sma_nodes.core.errors import IdentificationError
-from sma_nodes.core.statespace import DiscreteModel, modal_form, sampled_structure
-from sma_nodes.core.structure import Structure, chain_structure
+from sma_nodes.core.dynamics.statespace import DiscreteModel, modal_form, sampled_structure
+from sma_nodes.core.dynamics.structure import Structure, chain_structure
+from sma_nodes.core.identification.cbsi import cbsi, normal_mode_cbsi
+from sma_nodes.core.identification.era import era
+from sma_nodes.core.support.errors import IdentificationError
 
 from .known_systems import random_chain
 
@@ -75,8 +75,8 @@ def test_normal_mode_cbsi_rejects_poles_that_form_no_modes(paper_structure):
 
 
 def test_a_normal_mode_campaign_uses_the_normal_mode_variant():
-    from sma_nodes.core.campaign import run_campaign
-    from sma_nodes.core.config import CampaignConfig
+    from sma_nodes.core.experiment.config import CampaignConfig
+    from sma_nodes.core.experiment.offline_campaign import run_campaign
 
     config = CampaignConfig().replace(
         trial={"samples": 800, "trials": 3},

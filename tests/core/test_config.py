@@ -2,8 +2,8 @@ from pathlib import Path
 
 import pytest
 
-from sma_nodes.core.config import CampaignConfig, config_from_dict, load_config
-from sma_nodes.core.errors import ConfigError
+from sma_nodes.core.experiment.config import CampaignConfig, config_from_dict, load_config
+from sma_nodes.core.support.errors import ConfigError
 
 PAPER = Path(__file__).resolve().parents[2] / "sma_nodes" / "sma_nodes" / "config" / "paper.yaml"
 

@@ -2,7 +2,7 @@
 
 import pytest
 
-from sma_nodes.core.decimate import Decimation, decimation_step
+from sma_nodes.core.support.decimate import Decimation, decimation_step
 
 
 @pytest.mark.parametrize(

@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from sma_nodes.core.design import check_loop, design_gain, effective_structure
-from sma_nodes.core.errors import DesignError
-from sma_nodes.core.statespace import sampled_structure
+from sma_nodes.core.control.design import check_loop, design_gain, effective_structure
+from sma_nodes.core.dynamics.statespace import sampled_structure
+from sma_nodes.core.support.errors import DesignError
 
 
 @pytest.mark.parametrize("mode", ["full_state", "position"])

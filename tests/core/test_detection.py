@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from sma_nodes.core.detection import (
+from sma_nodes.core.statistics.detection import (
     case_detections,
     detected_elements,
     element_name,
@@ -45,7 +45,7 @@ def test_element_names_and_a_case_reading():
 
 
 def test_what_limits_a_t_statistic():
-    from sma_nodes.core.detection import what_limits
+    from sma_nodes.core.statistics.detection import what_limits
 
     assert what_limits(3.0, np.inf) == "identification"  # fixed structure: no scatter
     assert what_limits(3.0, 3.5) == "scatter"  # 0.86 >= 0.8

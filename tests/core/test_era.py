@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from sma_nodes.core.era import EraSettings, era, robust_era
-from sma_nodes.core.errors import IdentificationError
-from sma_nodes.core.statespace import DiscreteModel, modal_form
+from sma_nodes.core.dynamics.statespace import DiscreteModel, modal_form
+from sma_nodes.core.identification.era import EraSettings, era, robust_era
+from sma_nodes.core.support.errors import IdentificationError
 
 from .known_systems import random_stable_system
 

@@ -7,14 +7,14 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from sma_nodes.core.hitmiss import (
+from sma_nodes.core.statistics.hitmiss import (
     false_calls,
     fit_hit_miss,
     lr_band,
     t_test_effect,
     t_test_pod,
 )
-from sma_nodes.core.stats import pooled_t
+from sma_nodes.core.statistics.pooled_t import pooled_t
 
 HANDBOOK = Path(__file__).parent / "data" / "mil_hdbk_1823a_example3.csv"
 

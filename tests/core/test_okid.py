@@ -1,8 +1,8 @@
 import numpy as np
 import pytest
 
-from sma_nodes.core.errors import DataError, IdentificationError
-from sma_nodes.core.okid import okid
+from sma_nodes.core.identification.okid import okid
+from sma_nodes.core.support.errors import DataError, IdentificationError
 
 from .known_systems import random_stable_system, simulate
 

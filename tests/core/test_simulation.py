@@ -1,15 +1,15 @@
 import numpy as np
 import pytest
 
-from sma_nodes.core.config import CampaignConfig
-from sma_nodes.core.controller import ControllerStepper, ExcitationGenerator
-from sma_nodes.core.design import closed_loop, design_gain
-from sma_nodes.core.errors import DataError, DesignError, StructureError
-from sma_nodes.core.plant import PlantStepper, stationary_rms
-from sma_nodes.core.simulate import run_trial
-from sma_nodes.core.statespace import sampled_structure
-from sma_nodes.core.structure import chain_stiffness, chain_structure, damage_springs
-from sma_nodes.core.trial import make_controller, make_plant, noise_levels
+from sma_nodes.core.control.design import closed_loop, design_gain
+from sma_nodes.core.dynamics.controller import ControllerStepper, ExcitationGenerator
+from sma_nodes.core.dynamics.plant import PlantStepper, stationary_rms
+from sma_nodes.core.dynamics.statespace import sampled_structure
+from sma_nodes.core.dynamics.steppers import run_steppers
+from sma_nodes.core.dynamics.structure import chain_stiffness, chain_structure, damage_springs
+from sma_nodes.core.experiment.config import CampaignConfig
+from sma_nodes.core.experiment.trial_setup import make_controller, make_plant, noise_levels
+from sma_nodes.core.support.errors import DataError, DesignError, StructureError
 
 from .known_systems import simulate
 
@@ -44,7 +44,7 @@ def test_noise_free_steppers_equal_the_closed_loop_system(paper_structure, mode,
     controller = ControllerStepper(
         mode, gain, ExcitationGenerator(3, 1.0, np.random.default_rng(3)), 3
     )
-    record = run_trial(plant, controller, 400)
+    record = run_steppers(plant, controller, 400)
     expected = simulate(closed_loop(plant_model, gain, mode), record.excitation)
     np.testing.assert_allclose(
         record.displacements, expected, rtol=0, atol=1e-12 * np.abs(expected).max()
@@ -54,7 +54,9 @@ def test_noise_free_steppers_equal_the_closed_loop_system(paper_structure, mode,
 def test_the_command_is_the_control_law_on_the_noisy_sample(paper_structure):
     design = design_gain(paper_structure, 0.2, "full_state", 0.05)
     _, plant = make_plant(CONFIG, "healthy", 0, *noise_levels(CONFIG, "full_state", design.gain))
-    record = run_trial(plant, make_controller(CONFIG, "full_state", design.gain, "healthy", 0), 300)
+    record = run_steppers(
+        plant, make_controller(CONFIG, "full_state", design.gain, "healthy", 0), 300
+    )
     np.testing.assert_allclose(
         record.command, record.excitation - record.measured @ design.gain.T, rtol=0, atol=1e-12
     )
@@ -65,7 +67,9 @@ def test_trials_are_reproducible_and_independent():
 
     def record(population, trial):
         _, plant = make_plant(CONFIG, population, trial, *noise)
-        return run_trial(plant, make_controller(CONFIG, "open_loop", None, population, trial), 200)
+        return run_steppers(
+            plant, make_controller(CONFIG, "open_loop", None, population, trial), 200
+        )
 
     first, again, other = record("healthy", 1), record("healthy", 1), record("healthy", 2)
     np.testing.assert_array_equal(first.measured, again.measured)
@@ -80,7 +84,7 @@ def test_stationary_rms_matches_a_long_simulation(paper_structure):
     controller = ControllerStepper(
         "open_loop", None, ExcitationGenerator(3, 1.0, np.random.default_rng(3)), 3
     )
-    record = run_trial(plant, controller, 40000)
+    record = run_steppers(plant, controller, 40000)
     empirical = np.sqrt(np.mean(record.measured[1000:] ** 2, axis=0))
     np.testing.assert_allclose(empirical, stationary_rms(model.A, model.B, model.C, 1.0), rtol=0.05)
 

@@ -2,8 +2,8 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from sma_nodes.core.errors import DataError
-from sma_nodes.core.stats import pooled_t
+from sma_nodes.core.statistics.pooled_t import pooled_t
+from sma_nodes.core.support.errors import DataError
 
 
 def test_pooled_t_equals_scipy(rng):

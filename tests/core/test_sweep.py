@@ -6,13 +6,13 @@ import numpy as np
 import pytest
 from scipy.stats import binomtest
 
-from sma_nodes.core.errors import ConfigError
-from sma_nodes.core.sweep import (
+from sma_nodes.core.studies.sweep import (
     campaign_detections,
     point_summary,
     sweep_from_dict,
     wilson_interval,
 )
+from sma_nodes.core.support.errors import ConfigError
 
 
 def _sweep(grid, **section):

@@ -9,8 +9,8 @@ from pathlib import Path
 from sensor_msgs.msg import JointState
 
 from sma_msgs_py import topics
-from sma_nodes.campaign.client import InProcessGraph as _Graph
-from sma_nodes.campaign.client import RigClient, wait_until
+from sma_nodes.nodes.rig_client import InProcessGraph as _Graph
+from sma_nodes.nodes.rig_client import RigClient, wait_until
 
 __all__ = [
     "SAMPLE_STREAMS",

@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 
 from sma_nodes.campaign.launcher import start_node, write_params_file
-from sma_nodes.core.campaign import run_campaign
-from sma_nodes.core.config import load_config
+from sma_nodes.core.experiment.config import load_config
+from sma_nodes.core.experiment.offline_campaign import run_campaign
 
 from .harness import fresh_domain, graph_campaign_command, wait_until
 

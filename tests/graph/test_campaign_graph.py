@@ -7,8 +7,8 @@ import subprocess
 
 import pytest
 
-from sma_nodes.core.campaign import run_campaign
-from sma_nodes.core.config import load_config
+from sma_nodes.core.experiment.config import load_config
+from sma_nodes.core.experiment.offline_campaign import run_campaign
 
 from ..agreement import assert_results_agree
 from .harness import fresh_domain, graph_campaign_command, wait_until

@@ -18,9 +18,9 @@ from sma_msgs_py import topics
 from sma_msgs_py.convert import SampleKey, force_message, read_force, read_sensor, sensor_message
 from sma_nodes.bag import open_bag
 from sma_nodes.campaign.driver import GraphCampaign
-from sma_nodes.core.campaign import run_campaign, run_population_trial
-from sma_nodes.core.config import CampaignConfig
-from sma_nodes.core.trial import noise_levels
+from sma_nodes.core.experiment.config import CampaignConfig
+from sma_nodes.core.experiment.offline_campaign import run_campaign, run_population_trial
+from sma_nodes.core.experiment.trial_setup import noise_levels
 from sma_nodes.nodes.identifier_node import Identifier
 from sma_nodes.nodes.plant_simulator import PlantSimulator
 from sma_nodes.nodes.sma_controller import SmaController

@@ -14,8 +14,8 @@ from rosbags.highlevel import AnyReader
 from sma_msgs_py import topics
 from sma_nodes.bag import open_bag
 from sma_nodes.campaign.launcher import node_command, write_params_file
-from sma_nodes.core.campaign import run_campaign
-from sma_nodes.core.config import load_config
+from sma_nodes.core.experiment.config import load_config
+from sma_nodes.core.experiment.offline_campaign import run_campaign
 
 from ..agreement import assert_results_agree
 from .harness import fresh_domain, graph_campaign_command, wait_for_stored_trial

@@ -6,12 +6,12 @@ from diagnostic_msgs.msg import DiagnosticArray
 
 from sma_msgs_py import topics
 from sma_msgs_py.convert import read_damage_report, read_force, read_sensor
-from sma_nodes.core.campaign import run_population_trial
-from sma_nodes.core.config import CampaignConfig
-from sma_nodes.core.design import design_gain
-from sma_nodes.core.results import population_summary
-from sma_nodes.core.structure import Structure
-from sma_nodes.core.trial import noise_levels
+from sma_nodes.core.control.design import design_gain
+from sma_nodes.core.dynamics.structure import Structure
+from sma_nodes.core.experiment.config import CampaignConfig
+from sma_nodes.core.experiment.offline_campaign import run_population_trial
+from sma_nodes.core.experiment.results import population_summary
+from sma_nodes.core.experiment.trial_setup import noise_levels
 from sma_nodes.nodes.identifier_node import Identifier
 from sma_nodes.nodes.plant_simulator import PlantSimulator
 from sma_nodes.nodes.sma_controller import SmaController

@@ -11,9 +11,9 @@ from std_msgs.msg import Float64MultiArray
 from sma_msgs_py import topics
 from sma_msgs_py.convert import read_damage_report, read_force, read_matrices, read_sensor
 from sma_nodes.campaign.launcher import dead_report, start_node, write_params_file
-from sma_nodes.core.campaign import run_population_trial
-from sma_nodes.core.config import CampaignConfig
-from sma_nodes.core.trial import noise_levels
+from sma_nodes.core.experiment.config import CampaignConfig
+from sma_nodes.core.experiment.offline_campaign import run_population_trial
+from sma_nodes.core.experiment.trial_setup import noise_levels
 
 from ..agreement import assert_matrix_close
 from .harness import SAMPLE_STREAMS, InProcessGraph, Probe, fresh_domain, wait_until

@@ -17,8 +17,8 @@ from sma_msgs_py import topics
 from sma_nodes.bag import open_bag
 from sma_nodes.campaign.driver import GraphCampaign
 from sma_nodes.campaign.launcher import node_command, start_node, write_params_file
-from sma_nodes.core.campaign import run_campaign
-from sma_nodes.core.config import load_config
+from sma_nodes.core.experiment.config import load_config
+from sma_nodes.core.experiment.offline_campaign import run_campaign
 from sma_nodes.identifier.offline import identify_bags
 
 from ..agreement import assert_results_agree

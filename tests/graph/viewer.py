@@ -11,7 +11,7 @@ from mcap_ros2.decoder import DecoderFactory
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
-from sma_nodes.campaign.client import wait_until
+from sma_nodes.nodes.rig_client import wait_until
 
 __all__ = ["SUBPROTOCOL", "Viewer"]
 

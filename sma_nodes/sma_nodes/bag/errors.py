@@ -1,11 +1,11 @@
 """Exceptions of the bag package.
 
 Every error raised on purpose derives from :class:`BagError`, itself a
-:class:`~sma_nodes.core.errors.SmaError`, so ``sma-rig`` prints its message
+:class:`~sma_nodes.core.support.errors.SmaError`, so ``sma-rig`` prints its message
 (one line naming the file and the problem) without a traceback.
 """
 
-from sma_nodes.core.errors import SmaError
+from sma_nodes.core.support.errors import SmaError
 
 __all__ = ["BagError", "CorruptBagError", "NotARigBagError", "TruncatedBagError"]
 

@@ -52,7 +52,7 @@ try:
 except ImportError:  # not POSIX: no locking
     fcntl = None  # type: ignore[assignment]
 
-from ..core.atomic import write_atomic
+from ..core.support.atomic import write_atomic
 from . import yamlfmt
 from .errors import CorruptBagError, NotARigBagError
 

@@ -39,7 +39,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from ..core.atomic import atomic_file, fsync_directory
+from ..core.support.atomic import atomic_file, fsync_directory
 from .errors import BagError, CorruptBagError, NotARigBagError
 from .mcapio import (
     CHUNK_SIZE,

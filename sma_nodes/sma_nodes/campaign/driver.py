@@ -7,7 +7,7 @@ through the experiment with their own services and parameters:
 
 1. the ``design`` population (healthy, open loop);
 2. for each closed-loop case, the SMA gain designed here from every rig's
-   identified design trials (:func:`sma_nodes.core.campaign.design_case`,
+   identified design trials (:func:`sma_nodes.core.experiment.offline_campaign.design_case`,
    the offline campaign's design step), given to each controller as its
    ``gain`` parameter;
 3. each case's healthy and damaged populations, the damage injected through
@@ -45,15 +45,15 @@ from std_msgs.msg import String
 from sma_msgs_py import topics
 from sma_msgs_py.convert import MessageError, read_record
 
-from ..core.campaign import design_case
-from ..core.config import CampaignConfig
-from ..core.errors import SmaError
-from ..core.results import build_document, case_entry
-from ..core.trial import campaign_damage, noise_levels
+from ..core.experiment.config import CampaignConfig
+from ..core.experiment.offline_campaign import design_case
+from ..core.experiment.results import build_document, case_entry
+from ..core.experiment.trial_setup import campaign_damage, noise_levels
+from ..core.support.errors import SmaError
 from ..identifier.store import ResultStore
 from ..nodes.common import StopSignals
 from ..nodes.parameters import ros_value
-from .client import InProcessGraph, RigClient, wait_until
+from ..nodes.rig_client import InProcessGraph, RigClient, wait_until
 from .rigs import NODES, AttachedRig, LaunchedRig, NodeDied, RigLost, find_rigs, rig_directory
 from .trial_queue import TrialQueue
 

@@ -199,7 +199,7 @@ def start_live_view(port: int, env: dict, log, **parameters) -> tuple:
     SmaError
         If it exits instead (the port in use, say), with the end of its log.
     """
-    from ..core.errors import SmaError
+    from ..core.support.errors import SmaError
     from .client import wait_until
 
     process = start_node("live_view", parameters={"port": port, **parameters}, env=env, log=log)

@@ -4,10 +4,10 @@ The campaigns run on the sweep's runner
 (:func:`~sma_nodes.campaign.sweep.run_campaigns`: process pool or Dask,
 stored in ``DIR/campaigns/`` as they finish, loaded again on a rerun). Then
 
-* ``DIR/pod.json``: the analysis of :func:`sma_nodes.core.pod.analyse`, the
+* ``DIR/pod.json``: the analysis of :func:`sma_nodes.core.studies.pod.analyse`, the
   config, the grids run and the campaigns that failed;
 * ``DIR/hitmiss.csv``: one row per campaign, case and element
-  (:data:`~sma_nodes.core.pod.HITMISS_COLUMNS`), so anyone can refit it.
+  (:data:`~sma_nodes.core.studies.pod.HITMISS_COLUMNS`), so anyone can refit it.
 """
 
 import csv
@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.detection import element_name
-from ..core.pod import HITMISS_COLUMNS, Pod, analyse, auto_fractions, hit_miss_rows
+from ..core.statistics.detection import element_name
+from ..core.studies.pod import HITMISS_COLUMNS, Pod, analyse, auto_fractions, hit_miss_rows
 from ..identifier.store import write_json
 from .sweep import run_campaigns
 
@@ -117,7 +117,7 @@ def run_pod(pod: Pod, out, jobs: int = 1, scheduler: str = None, progress=None, 
     -------
     dict
         The ``pod.json`` document, plus ``"run": {"computed", "loaded"}`` and ``"rows"``
-        (the hit/miss rows of :func:`~sma_nodes.core.pod.hit_miss_rows`), not written.
+        (the hit/miss rows of :func:`~sma_nodes.core.studies.pod.hit_miss_rows`), not written.
 
     Raises
     ------

@@ -16,8 +16,8 @@ from pathlib import Path
 
 from sma_msgs_py import topics
 
-from ..core.errors import SmaError
-from .client import RigClient, wait_until
+from ..core.support.errors import SmaError
+from ..nodes.rig_client import RigClient, wait_until
 from .launcher import dead_report, start_node, write_params_file
 
 __all__ = [

@@ -10,8 +10,8 @@ import sys
 import time
 from pathlib import Path
 
-from ..core.campaign import run_campaign
-from ..core.errors import SmaError
+from ..core.experiment.offline_campaign import run_campaign
+from ..core.support.errors import SmaError
 from ..identifier.store import write_json
 from ..report.table import results_table
 
@@ -109,7 +109,7 @@ def _start_view(port: int, domain_id: int, rigs, out: Path):
 
 
 def _write_report(document, config, out: Path) -> Path:
-    from ..core.stabilization import era_example_from_config
+    from ..core.experiment.era_example import era_example_from_config
     from ..report.markdown import write_report
 
     files = write_report(document, out / "report", era_example_from_config(config))

@@ -18,12 +18,12 @@ from pathlib import Path
 
 from sma_msgs_py import topics
 
-from ..core.environment import numerics_environment
+from ..core.support.environment import numerics_environment
 from ..identifier.offline import identify_bags
 from ..nodes.identifier_node import Identifier
 from ..nodes.plant_simulator import PlantSimulator
+from ..nodes.rig_client import InProcessGraph, RigClient, wait_until
 from ..nodes.sma_controller import SmaController
-from .client import InProcessGraph, RigClient, wait_until
 
 __all__ = ["CAMPAIGN", "record_samples", "main"]
 

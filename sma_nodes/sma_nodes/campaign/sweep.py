@@ -1,6 +1,6 @@
 """``sma-rig sweep``: run every campaign of a sweep, resumably, on a process pool or Dask.
 
-Each campaign is one call of :func:`sma_nodes.core.campaign.run_campaign`,
+Each campaign is one call of :func:`sma_nodes.core.experiment.offline_campaign.run_campaign`,
 the offline campaign entry point, so a faster offline path speeds sweeps up
 too. A finished campaign is written at once to
 ``DIR/campaigns/<key>.json``, ``key`` a hash of its whole configuration; a
@@ -17,10 +17,10 @@ import sys
 import time
 from pathlib import Path
 
-from ..core.campaign import run_campaign
-from ..core.config import config_from_dict
-from ..core.errors import SmaError
-from ..core.sweep import Sweep, campaign_detections, point_summary
+from ..core.experiment.config import config_from_dict
+from ..core.experiment.offline_campaign import run_campaign
+from ..core.studies.sweep import Sweep, campaign_detections, point_summary
+from ..core.support.errors import SmaError
 from ..identifier.store import write_json
 
 __all__ = [

@@ -22,10 +22,10 @@ from sma_msgs_py.convert import (
     read_trial,
 )
 
-from ..core.assembly import SampleOrderError, TrialAssembler
-from ..core.errors import SmaError
-from ..core.results import TrialResult, evaluate_trial
-from ..core.structure import Structure
+from ..core.dynamics.structure import Structure
+from ..core.experiment.results import TrialResult, evaluate_trial
+from ..core.identification.assembly import SampleOrderError, TrialAssembler
+from ..core.support.errors import SmaError
 from .lifecycle import TrialLifecycle
 
 __all__ = ["ReadyTrial", "TrialBook"]

@@ -1,7 +1,7 @@
 """``sma-rig identify``: re-identify recorded bags with no DDS at all.
 
 The messages are decoded and fed to the same :class:`sma_nodes.identifier.assembly.TrialBook`
-and :func:`sma_nodes.core.results.evaluate_trial` as the live identifier,
+and :func:`sma_nodes.core.experiment.results.evaluate_trial` as the live identifier,
 so a bag gives the live result, and the document has the campaign's
 ``results.json`` schema.
 """
@@ -13,11 +13,10 @@ from sma_msgs_py import topics
 from ..bag import open_bag
 from ..bag.errors import BagError
 from ..bag.records import LABEL_KEY
-from ..core.config import CampaignConfig
-from ..core.controller import FEEDBACK_MODES
-from ..core.design import design_gain
-from ..core.errors import SmaError
-from ..core.results import (
+from ..core.control.design import design_gain
+from ..core.dynamics.controller import FEEDBACK_MODES
+from ..core.experiment.config import CampaignConfig
+from ..core.experiment.results import (
     average_model,
     build_document,
     comparable,
@@ -25,6 +24,7 @@ from ..core.results import (
     design_record,
     population_summary,
 )
+from ..core.support.errors import SmaError
 from .assembly import TrialBook
 
 __all__ = ["find_bags", "identify_bag", "identify_bags"]

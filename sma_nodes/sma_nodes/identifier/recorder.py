@@ -29,7 +29,7 @@ from sma_msgs_py.convert import MessageError, read_trial
 
 from ..bag import BagWriter, TopicInfo
 from ..bag.records import LABEL_KEY
-from ..core.environment import numerics_environment
+from ..core.support.environment import numerics_environment
 from .lifecycle import TrialLifecycle
 
 __all__ = ["bag_name", "TrialRecorder"]

@@ -20,14 +20,14 @@ import numpy as np
 
 from sma_msgs_py.convert import TrialInfo
 
-from ..core.atomic import write_atomic
-from ..core.results import TrialResult, design_record
+from ..core.experiment.results import TrialResult, design_record
+from ..core.support.atomic import write_atomic
 
 __all__ = ["ResultStore"]
 
 
 def write_json(path: Path, document) -> None:
-    """Write ``document`` atomically (:func:`~sma_nodes.core.atomic.write_atomic`): a file that
+    """Write ``document`` atomically (:func:`~sma_nodes.core.support.atomic.write_atomic`): a file that
     exists is complete, also after a power cut, which resuming a campaign relies on."""
     path.parent.mkdir(parents=True, exist_ok=True)
     # one partial file per writer: a mirror may share the directory with the identifier's store

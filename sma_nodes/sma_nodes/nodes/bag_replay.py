@@ -41,7 +41,7 @@ from ..bag.playback import (
     replay_profile,
 )
 from ..bag.reader import message_class
-from ..core.errors import SmaError
+from ..core.support.errors import SmaError
 from .common import Diagnostics, run_node
 
 __all__ = ["BagReplay", "qos_from_bag", "main"]

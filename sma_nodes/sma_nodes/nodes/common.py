@@ -15,7 +15,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from sma_msgs_py import topics
 
-from ..core.errors import SmaError
+from ..core.support.errors import SmaError
 
 __all__ = [
     "rig_of",

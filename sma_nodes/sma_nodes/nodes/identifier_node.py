@@ -1,7 +1,7 @@
 """``identifier``: assembles trials, identifies them, reports damage, designs gains.
 
 Samples are filed by their sample key, never by arrival order. A trial is
-identified (OKID, robust ERA, CBSI, in :func:`sma_nodes.core.results.evaluate_trial`)
+identified (OKID, robust ERA, CBSI, in :func:`sma_nodes.core.experiment.results.evaluate_trial`)
 once the plant has announced it complete and every sample is in, on a
 worker thread so the 5 Hz data keeps flowing. Each result joins the
 population its announcement names; when the reference and the present
@@ -36,14 +36,14 @@ from sma_msgs_py.convert import (
     record_message,
 )
 
-from ..core.design import design_gain
-from ..core.errors import SmaError
-from ..core.results import (
+from ..core.control.design import design_gain
+from ..core.experiment.results import (
     average_model,
     comparable,
     compare_populations,
     population_summary,
 )
+from ..core.support.errors import SmaError
 from ..identifier.assembly import TrialBook
 from ..identifier.recorder import TrialRecorder
 from ..identifier.store import ResultStore

@@ -58,10 +58,10 @@ from sma_msgs_py.convert import sample_key
 
 from ..bag.reader import message_class
 from ..bag.schema import message_type, service_definitions
-from ..campaign.client import RigClient
-from ..core.decimate import Decimation
-from ..core.errors import SmaError
+from ..core.support.decimate import Decimation
+from ..core.support.errors import SmaError
 from .common import run_node, steady_timer
+from .rig_client import RigClient
 
 __all__ = ["LiveView", "main", "LAYOUT"]
 

@@ -3,7 +3,7 @@
 A node declares the config sections it needs as parameters named
 ``<section>.<key>`` (so one params YAML serves the nodes and the offline
 campaign) with descriptors taken from the schema, and validates every change
-through :func:`sma_nodes.core.config.config_from_dict`: a bad value is refused
+through :func:`sma_nodes.core.experiment.config.config_from_dict`: a bad value is refused
 with the schema's reason and the old value stays.
 """
 
@@ -16,8 +16,8 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 
-from ..core.config import CampaignConfig, ConfigKey, config_from_dict, config_keys
-from ..core.errors import ConfigError
+from ..core.experiment.config import CampaignConfig, ConfigKey, config_from_dict, config_keys
+from ..core.support.errors import ConfigError
 
 __all__ = ["ConfigParameters", "ros_value", "config_value"]
 

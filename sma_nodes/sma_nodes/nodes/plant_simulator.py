@@ -1,6 +1,6 @@
 """``plant_simulator``: the emulated structure, its sensors and its sim clock.
 
-It wraps :class:`sma_nodes.core.plant.PlantStepper`: each trial draws its
+It wraps :class:`sma_nodes.core.dynamics.plant.PlantStepper`: each trial draws its
 structure and noise from the same seeded streams as the offline campaign,
 so a lockstep run reproduces the offline samples exactly.
 
@@ -40,8 +40,8 @@ from sma_msgs_py.convert import (
     trial_message,
 )
 
-from ..core.errors import SmaError
-from ..core.trial import POPULATIONS, make_plant, noise_levels
+from ..core.experiment.trial_setup import POPULATIONS, make_plant, noise_levels
+from ..core.support.errors import SmaError
 from .common import Diagnostics, Rejections, rig_of, run_node, steady_timer
 from .parameters import ConfigParameters
 

@@ -1,6 +1,6 @@
 """``sma_controller``: the digital SMA controller ``u = u_c - F y``.
 
-It wraps :class:`sma_nodes.core.controller.ControllerStepper`. For each trial
+It wraps :class:`sma_nodes.core.dynamics.controller.ControllerStepper`. For each trial
 the plant announces, it seeds its excitation stream from the announcement's
 (seed, population, index), exactly as the offline campaign does; then it
 answers every sensor sample with the excitation and the command, once and
@@ -26,9 +26,9 @@ from sma_msgs_py.convert import (
     read_trial,
 )
 
-from ..core.controller import FEEDBACK_MODES, feedback_outputs
-from ..core.errors import SmaError
-from ..core.trial import make_controller
+from ..core.dynamics.controller import FEEDBACK_MODES, feedback_outputs
+from ..core.experiment.trial_setup import make_controller
+from ..core.support.errors import SmaError
 from .common import Diagnostics, Rejections, rig_of, run_node
 from .parameters import ConfigParameters
 

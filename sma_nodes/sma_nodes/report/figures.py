@@ -11,7 +11,7 @@ canvas, no pyplot, no global state) and written as a PNG:
   ``T_true`` as markers (an infinite ``T_true`` is drawn as an arrow);
 * :func:`era_stabilization_figure`: the ERA stabilization diagram and the
   Hankel singular values of one trial, from the JSON-serializable dict made
-  by :func:`sma_nodes.core.stabilization.era_example_from_record` (or
+  by :func:`sma_nodes.core.identification.stabilization.era_example_from_record` (or
   ``era_example_from_config``).
 """
 
@@ -21,7 +21,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from scipy import stats as _stats
 
-from ..core.detection import DEFAULT_SIGNIFICANCE, element_name, signed_t
+from ..core.statistics.detection import DEFAULT_SIGNIFICANCE, element_name, signed_t
 from .style import DAMAGED_COLOR, HEALTHY_COLOR, case_color, case_label, new_figure, styled
 
 __all__ = [

@@ -6,7 +6,7 @@
 critical ``|T|`` of p = 0.01); the verdict is generated from those numbers:
 
 * **detected**: an element with ``p < 0.01`` and ``T > 0`` (a stiffness loss; the rules
-  are :mod:`sma_nodes.core.detection`'s);
+  are :mod:`sma_nodes.core.statistics.detection`'s);
 * **located**: in the grounded chain a loss of spring ``s`` lowers
   ``K_(s-1)(s-1)`` and ``K_ss`` for ``s > 1``, and ``K_11`` alone for
   ``s = 1``; the set of detected elements either equals one spring's
@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.detection import (
+from ..core.statistics.detection import (
     DEFAULT_SIGNIFICANCE,
     IDENTIFICATION_CAPPED,
     SCATTER_CAPPED,
@@ -78,7 +78,7 @@ def _pct(fraction: float, digits: int = 2) -> str:
 
 
 def locate_damage(changed, dofs: int) -> dict:
-    """:func:`~sma_nodes.core.detection.locate` of ``changed`` (0-based), with its ``text``.
+    """:func:`~sma_nodes.core.statistics.detection.locate` of ``changed`` (0-based), with its ``text``.
 
     The text says which spring the changed elements point to, or why the
     location is ambiguous.
@@ -735,11 +735,11 @@ def write_report(document: dict, out_dir, era_example=None) -> dict:
     Parameters
     ----------
     document : dict
-        The ``results.json`` document of :func:`~sma_nodes.core.campaign.run_campaign`.
+        The ``results.json`` document of :func:`~sma_nodes.core.experiment.offline_campaign.run_campaign`.
     out_dir : path
         Created if missing.
     era_example : dict, optional
-        From :func:`~sma_nodes.core.stabilization.era_example_from_record`; the
+        From :func:`~sma_nodes.core.identification.stabilization.era_example_from_record`; the
         stabilization diagram is skipped without it.
 
     Returns

@@ -10,7 +10,7 @@
 * ``report.md``: the headline, the a90/95 table, the SMA gain, the false
   calls and the model check, every sentence generated from ``pod.json``.
 
-Rendering only: the numbers are :func:`sma_nodes.core.pod.analyse`'s.
+Rendering only: the numbers are :func:`sma_nodes.core.studies.pod.analyse`'s.
 """
 
 import math
@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
 
-from ..core.detection import element_name, spring_signature
-from ..core.hitmiss import HitMissFit, lr_band, t_test_pod
+from ..core.statistics.detection import element_name, spring_signature
+from ..core.statistics.hitmiss import HitMissFit, lr_band, t_test_pod
 from .style import case_color, case_label, new_figure, save_figure, styled
 
 __all__ = [

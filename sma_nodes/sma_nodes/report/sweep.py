@@ -15,9 +15,9 @@ The verdict compares, at every grid point with damage, the closed-loop
 detection rate of ``K_ss`` with the open loop's: SMA *pays off* where the
 Wilson intervals are apart. Why or why not comes from ``T`` against
 ``T_true`` in open loop: ``T / T_true`` at or above
-:data:`~sma_nodes.core.detection.SCATTER_CAPPED` is scatter-capped (the structures' own
+:data:`~sma_nodes.core.statistics.detection.SCATTER_CAPPED` is scatter-capped (the structures' own
 scatter limits T, which no loop can lift), below
-:data:`~sma_nodes.core.detection.IDENTIFICATION_CAPPED` or with an infinite ``T_true`` (a
+:data:`~sma_nodes.core.statistics.detection.IDENTIFICATION_CAPPED` or with an infinite ``T_true`` (a
 fixed structure) identification-limited (what SMA's sensitivity gain acts on).
 """
 
@@ -27,14 +27,14 @@ from pathlib import Path
 import numpy as np
 from scipy import stats as _stats
 
-from ..core.detection import (
+from ..core.statistics.detection import (
     IDENTIFICATION_CAPPED,
     SCATTER_CAPPED,
     element_name,
     spring_signature,
     what_limits,
 )
-from ..core.sweep import wilson_interval
+from ..core.studies.sweep import wilson_interval
 from .markdown import LARGE_K_ERROR
 from .style import case_color, case_label, new_figure, save_figure, styled
 

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from ..core.detection import element_name
+from ..core.statistics.detection import element_name
 
 __all__ = ["results_table"]
 

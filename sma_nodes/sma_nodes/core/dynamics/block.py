@@ -1,6 +1,6 @@
 """A whole trial in one block: the steppers' loop without a Python loop per sample.
 
-:func:`run_trial_block` produces what :func:`~sma_nodes.core.simulate.run_trial`
+:func:`run_trial_block` produces what :func:`~.steppers.run_steppers`
 produces from the same steppers: it draws each seeded stream once for the
 whole trial (a generator yields the same numbers in one call of shape
 ``(L, m)`` as in ``L`` calls of size ``m``), and runs the sampled loop as one
@@ -33,7 +33,7 @@ import numpy as np
 
 from .controller import ControllerStepper
 from .plant import PlantStepper
-from .simulate import TrialRecord, run_trial
+from .steppers import SimulatedTrial, run_steppers
 
 __all__ = ["linear_recursion", "run_trial_block"]
 
@@ -61,15 +61,15 @@ def linear_recursion(A: np.ndarray, drive: np.ndarray) -> np.ndarray:
 
 def run_trial_block(
     plant: PlantStepper, controller: ControllerStepper, samples: int
-) -> tuple[TrialRecord, str]:
+) -> tuple[SimulatedTrial, str]:
     """Run ``samples`` samples of the steppers' loop as one block.
 
-    The steppers end as :func:`run_trial` leaves them: streams drawn,
+    The steppers end as :func:`~.steppers.run_steppers` leaves them: streams drawn,
     ``plant.state`` and ``plant.sample`` advanced.
 
     Returns
     -------
-    record : TrialRecord
+    record : SimulatedTrial
     simulation : str
         ``block``, or ``stepper`` if the force limit would clip a command or
         the loop diverges: then the steppers ran the trial (and raise what
@@ -90,8 +90,8 @@ def run_trial_block(
         command = excitation - measured @ loop_gain.T
     if not (np.all(np.isfinite(after)) and np.all(np.abs(command) <= controller.force_limit)):
         spare_plant, spare_controller = spare
-        record = run_trial(spare_plant, spare_controller, samples)
+        record = run_steppers(spare_plant, spare_controller, samples)
         plant.state, plant.sample = spare_plant.state, spare_plant.sample
         return record, "stepper"
     plant.state, plant.sample = after[-1].copy(), plant.sample + samples
-    return TrialRecord(excitation=excitation, measured=measured, command=command), "block"
+    return SimulatedTrial(excitation=excitation, measured=measured, command=command), "block"

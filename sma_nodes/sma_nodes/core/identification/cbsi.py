@@ -18,8 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .errors import IdentificationError
-from .statespace import ModalModel
+from ..dynamics.statespace import ModalModel
+from ..support.errors import IdentificationError
 
 __all__ = ["SecondOrderModel", "cbsi", "normal_mode_cbsi", "CBSI_VARIANTS"]
 

@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg import expm
 
-from .errors import IdentificationError
+from ..support.errors import IdentificationError
 from .structure import Structure
 
 __all__ = [

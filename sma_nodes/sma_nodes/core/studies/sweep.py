@@ -35,7 +35,7 @@ from pathlib import Path
 import numpy as np
 from statsmodels.stats.proportion import proportion_confint
 
-from .config import (
+from ..experiment.config import (
     CampaignConfig,
     Number,
     check_section,
@@ -44,8 +44,8 @@ from .config import (
     config_key,
     read_yaml,
 )
-from .detection import detected_elements, signed_t
-from .errors import ConfigError
+from ..statistics.detection import detected_elements, signed_t
+from ..support.errors import ConfigError
 
 __all__ = [
     "MAX_CAMPAIGNS",

@@ -25,7 +25,7 @@ from std_srvs.srv import Trigger
 
 from sma_msgs_py import topics
 
-from ..nodes.common import init_rclpy
+from .common import init_rclpy
 
 __all__ = ["wait_until", "RigClient", "InProcessGraph"]
 

@@ -3,7 +3,7 @@
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .errors import DataError
+from ..support.errors import DataError
 
 __all__ = ["SampleOrderError", "TrialAssembler"]
 

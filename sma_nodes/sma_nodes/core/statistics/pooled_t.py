@@ -6,7 +6,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy import stats as _stats
 
-from .errors import DataError
+from ..support.errors import DataError
 
 __all__ = ["TTest", "pooled_variance", "pooled_t"]
 

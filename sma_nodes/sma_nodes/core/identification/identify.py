@@ -5,9 +5,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ..support.errors import IdentificationError
 from .cbsi import CBSI_VARIANTS, SecondOrderModel
 from .era import EraResult, EraSettings, robust_era
-from .errors import IdentificationError
 from .okid import check_io, okid
 
 __all__ = ["IdentificationSettings", "TrialIdentification", "identify", "stiffness_by_cbsi"]
@@ -23,7 +23,7 @@ class IdentificationSettings:
         OKID observer order ``p``.
     era : EraSettings
     cbsi : str
-        The CBSI variant, a key of :data:`~sma_nodes.core.cbsi.CBSI_VARIANTS`.
+        The CBSI variant, a key of :data:`~sma_nodes.core.identification.cbsi.CBSI_VARIANTS`.
     """
 
     observer_order: int = 10

@@ -10,14 +10,13 @@ from collections.abc import Iterable
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .config import CampaignConfig
+from ..dynamics.statespace import modal_form
+from ..support.errors import SmaError
 from .era import RANK_TOLERANCE, era, hankel_svd, match_modes
-from .errors import SmaError
 from .identify import IdentificationSettings
 from .okid import check_io, okid
-from .statespace import modal_form
 
-__all__ = ["era_example_from_record", "era_example_from_config"]
+__all__ = ["era_example_from_record"]
 
 
 def _continuous(modal):
@@ -39,7 +38,7 @@ def era_example_from_record(
     ``settings.era.rows x cols`` blocks, then ERA realizations at every order
     of ``orders`` (default ``2N .. min(40, p q)``, the highest order the
     observer can identify). A mode of order ``n`` is *stable* if
-    :func:`~sma_nodes.core.era.match_modes` (same kind, continuous eigenvalue
+    :func:`~sma_nodes.core.identification.era.match_modes` (same kind, continuous eigenvalue
     within ``eigenvalue_tolerance``, input/output MAC and residue size) pairs
     it with a mode of the next order (the last order: the previous one).
 
@@ -110,45 +109,3 @@ def era_example_from_record(
         if true_frequencies_hz is None
         else [float(f) for f in true_frequencies_hz],
     }
-
-
-def era_example_from_config(
-    config: CampaignConfig,
-    population: str = "healthy",
-    trial: int = 0,
-    orders: Iterable[int] | None = None,
-) -> dict:
-    """:func:`era_example_from_record` on one open-loop trial of a campaign, re-simulated.
-
-    The trial is the campaign's own (same random streams); its true natural
-    frequencies ``sqrt(eig(K, M)) / 2 pi`` are included as reference lines.
-    """
-    from scipy.linalg import eigh
-
-    from .simulate import run_trial
-    from .trial import (
-        campaign_damage,
-        identification_settings,
-        make_controller,
-        make_plant,
-        noise_levels,
-    )
-
-    noise = noise_levels(config, "open_loop", None)
-    truth, plant = make_plant(
-        config, population, trial, *noise, damage=campaign_damage(config, population)
-    )
-    record = run_trial(
-        plant, make_controller(config, "open_loop", None, population, trial), config.trial.samples
-    )
-    frequencies = np.sqrt(eigh(truth.K, truth.M, eigvals_only=True)) / (2 * np.pi)
-    example = era_example_from_record(
-        record.excitation,
-        record.displacements,
-        config.dt,
-        identification_settings(config),
-        orders,
-        frequencies,
-    )
-    example["source"] = f"open-loop {population} trial {trial}"
-    return example

@@ -10,7 +10,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg import cho_factor, cho_solve, lstsq
 
-from .errors import DataError, IdentificationError
+from ..support.errors import DataError, IdentificationError
 
 __all__ = ["check_io", "minimum_samples", "observer_markov", "system_markov", "okid"]
 

@@ -13,14 +13,14 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ..control.design import closed_loop
+from ..dynamics.controller import ControllerStepper, ExcitationGenerator
+from ..dynamics.plant import PlantStepper, stationary_rms
+from ..dynamics.statespace import sampled_structure
+from ..dynamics.structure import Structure, chain_structure, damage_springs, scatter_springs
+from ..identification.era import EraSettings
+from ..identification.identify import IdentificationSettings
 from .config import CampaignConfig
-from .controller import ControllerStepper, ExcitationGenerator
-from .design import closed_loop
-from .era import EraSettings
-from .identify import IdentificationSettings
-from .plant import PlantStepper, stationary_rms
-from .statespace import sampled_structure
-from .structure import Structure, chain_structure, damage_springs, scatter_springs
 
 __all__ = [
     "POPULATIONS",

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .errors import StructureError
+from ..support.errors import StructureError
 
 __all__ = [
     "Structure",

@@ -12,11 +12,11 @@ A POD file is a campaign config plus a ``pod:`` section::
       scale: auto                # linear | log | auto
 
 Campaign ``(fraction, repeat)`` runs the cases whose grid holds ``fraction``,
-with a seed hashed from the two (:func:`~sma_nodes.core.sweep.campaign_seed`),
+with a seed hashed from the two (:func:`~sma_nodes.core.studies.sweep.campaign_seed`),
 so outcomes at different fractions are independent while the loops of one
 campaign share their structures and noise (a paired comparison). A hit is a
-campaign whose element is detected (:mod:`sma_nodes.core.detection`);
-:func:`analyse` fits every case and element (:mod:`sma_nodes.core.hitmiss`).
+campaign whose element is detected (:mod:`sma_nodes.core.statistics.detection`);
+:func:`analyse` fits every case and element (:mod:`sma_nodes.core.statistics.hitmiss`).
 Everything here is pure: the running is :mod:`sma_nodes.campaign.pod`.
 """
 
@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .config import (
+from ..experiment.config import (
     CampaignConfig,
     Number,
     check_section,
@@ -35,9 +35,8 @@ from .config import (
     config_key,
     read_yaml,
 )
-from .detection import detected_elements, element_name, signed_t, spring_signature
-from .errors import ConfigError, SmaError
-from .hitmiss import (
+from ..statistics.detection import detected_elements, element_name, signed_t, spring_signature
+from ..statistics.hitmiss import (
     LINKS,
     SCALES,
     HitMissFit,
@@ -46,7 +45,8 @@ from .hitmiss import (
     t_test_effect,
     t_test_pod,
 )
-from .stats import pooled_variance
+from ..statistics.pooled_t import pooled_variance
+from ..support.errors import ConfigError, SmaError
 from .sweep import campaign_seed
 
 __all__ = [
@@ -265,7 +265,7 @@ def auto_fractions(
 
     T grows in proportion to the loss, so the pilot's T at ``pilot_fraction``
     gives the loss at which the noncentral-t POD of the t test is 0.5
-    (:func:`~sma_nodes.core.hitmiss.t_test_effect`); :data:`AUTO_POINTS`
+    (:func:`~sma_nodes.core.statistics.hitmiss.t_test_effect`); :data:`AUTO_POINTS`
     evenly spaced fractions over [0.5, 2] x that a50, and 0, are returned.
 
     Raises
@@ -298,7 +298,7 @@ def hit_miss_rows(document: dict, fraction: float, repeat: int, significance: fl
     """The hit/miss rows of one campaign's ``results.json``, one per case and element.
 
     Each row has the :data:`HITMISS_COLUMNS` (``element`` a 0-based index,
-    ``T`` a :func:`~sma_nodes.core.detection.signed_t` float) and, for the
+    ``T`` a :func:`~sma_nodes.core.statistics.detection.signed_t` float) and, for the
     model check, ``difference`` (healthy - damaged mean of the identified
     element), ``std`` (its pooled standard deviation) and ``trials``.
     """
@@ -442,7 +442,7 @@ def analyse(rows: list[dict], pod: Pod, seed: int = 0) -> dict:
     Returns
     -------
     dict
-        ``cases[case][element]``: the :class:`~sma_nodes.core.hitmiss.HitMissFit`
+        ``cases[case][element]``: the :class:`~sma_nodes.core.statistics.hitmiss.HitMissFit`
         fields and ``model``; ``false_calls[case]``; ``gain[case]`` for every
         closed-loop case (on the damaged spring's own element).
     """

@@ -6,7 +6,7 @@ one period, like a real digital loop.
 
 import numpy as np
 
-from .errors import DataError, DesignError
+from ..support.errors import DataError, DesignError
 
 __all__ = ["FEEDBACK_MODES", "feedback_outputs", "ExcitationGenerator", "ControllerStepper"]
 

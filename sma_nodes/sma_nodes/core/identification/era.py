@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import IdentificationError
-from .statespace import DiscreteModel, ModalModel, modal_form
+from ..dynamics.statespace import DiscreteModel, ModalModel, modal_form
+from ..support.errors import IdentificationError
 
 __all__ = [
     "EraSettings",

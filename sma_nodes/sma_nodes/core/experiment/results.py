@@ -1,7 +1,7 @@
 """Trial results, population summaries, the design model and the ``results.json`` document.
 
 The one home of these for every caller: the offline campaign
-(:mod:`sma_nodes.core.campaign`), the identifier node, the graph campaign
+(:mod:`sma_nodes.core.experiment.offline_campaign`), the identifier node, the graph campaign
 driver and the offline re-identification of bags. Trials are always taken in
 trial-index order (:attr:`TrialResult.trial`), whatever order they were
 identified, stored or recorded in. So the same trials give the same numbers
@@ -17,16 +17,16 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from .cbsi import CBSI_VARIANTS
+from ..control.design import GainDesign, effective_structure
+from ..dynamics.controller import feedback_outputs
+from ..dynamics.statespace import sampled_structure
+from ..dynamics.structure import Structure
+from ..identification.cbsi import CBSI_VARIANTS
+from ..identification.identify import identify, stiffness_by_cbsi
+from ..statistics.pooled_t import pooled_t
+from ..support.errors import SmaError
 from .config import CampaignConfig
-from .controller import feedback_outputs
-from .design import GainDesign, effective_structure
-from .errors import SmaError
-from .identify import identify, stiffness_by_cbsi
-from .statespace import sampled_structure
-from .stats import pooled_t
-from .structure import Structure
-from .trial import identification_settings, noise_levels
+from .trial_setup import identification_settings, noise_levels
 
 __all__ = [
     "TrialResult",
@@ -197,7 +197,7 @@ def average_model(results: Iterable[TrialResult]) -> Structure | None:
 
 
 def design_record(design: GainDesign) -> dict:
-    """A :class:`~sma_nodes.core.design.GainDesign` as plain lists (stored and reported)."""
+    """A :class:`~sma_nodes.core.control.design.GainDesign` as plain lists (stored and reported)."""
     return {
         "gain": design.gain.tolist(),
         "target_K": design.target_K.tolist(),

@@ -4,6 +4,15 @@ Every error a user can provoke with bad input derives from :class:`SmaError`,
 so callers (the CLI, the nodes) can report it without a traceback.
 """
 
+__all__ = [
+    "SmaError",
+    "StructureError",
+    "DataError",
+    "IdentificationError",
+    "DesignError",
+    "ConfigError",
+]
+
 
 class SmaError(Exception):
     """Base class of every error raised on purpose by the core."""

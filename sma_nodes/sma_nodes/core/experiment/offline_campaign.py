@@ -5,9 +5,9 @@
 3. Every case runs a healthy and a damaged population; the identified and
    the true effective stiffness of each are compared by the pooled t test.
 
-The trials are built by :mod:`sma_nodes.core.trial` (common random numbers:
+The trials are built by :mod:`sma_nodes.core.experiment.trial_setup` (common random numbers:
 the cases of one population share their draws, so their T values differ
-only through the loop) and summarised by :mod:`sma_nodes.core.results`.
+only through the loop) and summarised by :mod:`sma_nodes.core.experiment.results`.
 """
 
 import dataclasses
@@ -18,9 +18,11 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+from ..control.design import GainDesign, check_loop, design_gain
+from ..dynamics.simulate import DEFAULT_SIMULATION, simulate_trial
+from ..dynamics.statespace import sampled_structure
+from ..support.errors import SmaError
 from .config import CampaignConfig
-from .design import GainDesign, check_loop, design_gain
-from .errors import SmaError
 from .results import (
     TrialResult,
     average_model,
@@ -29,9 +31,7 @@ from .results import (
     design_record,
     evaluate_trial,
 )
-from .simulate import DEFAULT_SIMULATION, simulate_trial
-from .statespace import sampled_structure
-from .trial import campaign_damage, make_controller, make_plant, noise_levels, trial_structure
+from .trial_setup import campaign_damage, make_controller, make_plant, noise_levels, trial_structure
 
 __all__ = ["run_population_trial", "design_case", "run_campaign", "default_jobs"]
 
@@ -45,7 +45,7 @@ def run_population_trial(
     noise: tuple[np.ndarray, np.ndarray],
     simulation: str = DEFAULT_SIMULATION,
 ) -> TrialResult:
-    """Simulate one trial (:func:`~sma_nodes.core.simulate.simulate_trial`) and identify it.
+    """Simulate one trial (:func:`~sma_nodes.core.dynamics.simulate.simulate_trial`) and identify it.
 
     The result's ``simulation`` says which path ran: ``stepper`` is what the
     node graph runs; ``block`` (default) falls back to it when the force limit
@@ -145,7 +145,7 @@ def run_campaign(
     jobs : int
         Worker processes for the trials (results do not depend on it).
     simulation : str
-        ``block`` (default, :data:`~sma_nodes.core.simulate.DEFAULT_SIMULATION`) or ``stepper``, as in
+        ``block`` (default, :data:`~sma_nodes.core.dynamics.simulate.DEFAULT_SIMULATION`) or ``stepper``, as in
         :func:`run_population_trial`. The node graph runs the steppers: its
         results equal a ``stepper`` campaign's to rounding, a ``block`` one's
         to about 1e-11 in K (the identification amplifies the two paths'

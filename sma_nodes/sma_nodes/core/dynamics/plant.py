@@ -9,7 +9,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.linalg import solve_discrete_lyapunov
 
-from .errors import DataError
+from ..support.errors import DataError
 from .statespace import DiscreteModel
 
 __all__ = ["PlantStepper", "stationary_rms"]

@@ -12,11 +12,11 @@ from typing import Any
 
 import yaml
 
-from .cbsi import CBSI_VARIANTS
-from .controller import FEEDBACK_MODES
-from .era import ERA_METHODS
-from .errors import ConfigError
-from .okid import minimum_samples
+from ..dynamics.controller import FEEDBACK_MODES
+from ..identification.cbsi import CBSI_VARIANTS
+from ..identification.era import ERA_METHODS
+from ..identification.okid import minimum_samples
+from ..support.errors import ConfigError
 
 __all__ = [
     "StructureConfig",

@@ -15,9 +15,9 @@ import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
-from ..core.errors import SmaError
-from .common import create_node, init_rclpy
-from .parameters import ConfigParameters
+from ..core.support.errors import SmaError
+from ..nodes.common import create_node, init_rclpy
+from ..nodes.parameters import ConfigParameters
 
 __all__ = ["CampaignParameters", "main"]
 
@@ -52,8 +52,8 @@ class CampaignParameters(Node):
 
 
 def main(args=None) -> int:
-    from ..campaign.driver import rig_ids
-    from ..campaign.run import guarded, run_and_report
+    from .driver import rig_ids
+    from .run import guarded, run_and_report
 
     try:
         init_rclpy(args)

@@ -14,11 +14,11 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.optimize import root
 
-from .cbsi import SecondOrderModel, cbsi
-from .controller import feedback_outputs
-from .errors import DesignError, SmaError
-from .statespace import DiscreteModel, modal_form, sampled_structure
-from .structure import Structure
+from ..dynamics.controller import feedback_outputs
+from ..dynamics.statespace import DiscreteModel, modal_form, sampled_structure
+from ..dynamics.structure import Structure
+from ..identification.cbsi import SecondOrderModel, cbsi
+from ..support.errors import DesignError, SmaError
 
 __all__ = ["GainDesign", "closed_loop", "effective_structure", "check_loop", "design_gain"]
 

@@ -1,0 +1,13 @@
+"""Studies over many campaigns: sweeps of detection power over a grid of settings, and POD
+curves with a90/95 per loop.
+"""
+
+from .pod import *  # noqa: F403
+from .pod import __all__ as _pod
+from .sweep import *  # noqa: F403
+from .sweep import __all__ as _sweep
+
+__all__ = [
+    *_pod,
+    *_sweep,
+]
