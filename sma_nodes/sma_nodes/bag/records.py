@@ -32,9 +32,10 @@ A file with a ``start`` record and no ``end`` record is a trial that did not
 finish.
 """
 
+import time
 from dataclasses import dataclass, field
 
-__all__ = ["RIG_BAG", "RIG_TRIAL", "ROSBAG2", "TrialRecord", "trial_from_records"]
+__all__ = ["RIG_BAG", "RIG_TRIAL", "ROSBAG2", "TrialRecord", "end_record", "trial_from_records"]
 
 ROSBAG2 = "rosbag2"
 RIG_BAG = "rig_bag"
@@ -98,6 +99,31 @@ def stringify(values: dict, where: str) -> dict:
             raise ValueError(f"{where}: record key {key!r} is not a non-empty string")
         out[key] = value if isinstance(value, str) else str(value)
     return out
+
+
+def end_record(
+    trial_id: str,
+    label: str,
+    file_index: int | str,
+    status: str,
+    message_count: int,
+    first_log_time_ns: int | None,
+    last_log_time_ns: int | None,
+    **extra: str,
+) -> dict:
+    """The ``rig_trial`` record that ends a trial's file, as the writer and a repair write it."""
+    return {
+        "event": "end",
+        "trial_id": trial_id,
+        LABEL_KEY: label,
+        "file_index": str(file_index),
+        "status": status,
+        "message_count": str(message_count),
+        "first_log_time_ns": "" if first_log_time_ns is None else str(first_log_time_ns),
+        "last_log_time_ns": "" if last_log_time_ns is None else str(last_log_time_ns),
+        "wall_time_ns": str(time.time_ns()),
+        **extra,
+    }
 
 
 def trial_from_records(

@@ -35,7 +35,6 @@ the whole bag.
 """
 
 import re
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -62,7 +61,7 @@ from .metadata import (
     write_metadata,
 )
 from .reader import parse_qos_text
-from .records import LABEL_KEY, RIG_BAG, RIG_TRIAL, ROSBAG2
+from .records import LABEL_KEY, RIG_BAG, RIG_TRIAL, ROSBAG2, end_record
 
 __all__ = ["FileRepair", "RepairReport", "repair_bag"]
 
@@ -447,23 +446,18 @@ def _rewrite(item: _Kept, metadata: BagMetadata) -> None:
         if scan.chunks_damaged:
             note += f"; {scan.chunks_damaged} damaged chunk(s) left out"
         identity = start or end or {}
-        writer.add_metadata(
-            RIG_TRIAL,
-            {
-                **(end or {}),
-                "event": "end",
-                "trial_id": identity.get("trial_id", ""),
-                LABEL_KEY: identity.get(LABEL_KEY, ""),
-                "file_index": identity.get("file_index", ""),
-                "status": repair.status,
-                "message_count": str(item.entry.message_count),
-                "first_log_time_ns": str(item.entry.starting_time_ns),
-                "last_log_time_ns": str(item.entry.starting_time_ns + item.entry.duration_ns),
-                "wall_time_ns": str(time.time_ns()),
-                "repaired": "1",
-                "repair_note": note,
-            },
+        record = end_record(
+            identity.get("trial_id", ""),
+            identity.get(LABEL_KEY, ""),
+            identity.get("file_index", ""),
+            repair.status,
+            item.entry.message_count,
+            item.entry.starting_time_ns,
+            item.entry.starting_time_ns + item.entry.duration_ns,
+            repaired="1",
+            repair_note=note,
         )
+        writer.add_metadata(RIG_TRIAL, {**(end or {}), **record})
         writer.add_metadata(
             ROSBAG2,
             {"serialized_metadata": metadata.serialized(), "ROS_DISTRO": metadata.ros_distro},

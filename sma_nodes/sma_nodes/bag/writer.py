@@ -62,6 +62,7 @@ from .records import (
     RIG_TRIAL,
     ROSBAG2,
     TrialRecord,
+    end_record,
     stringify,
 )
 from .schema import check_type_hash, message_type, split_type
@@ -474,19 +475,17 @@ class BagWriter:
         entry = FileEntry(trial.path.name, first, last - first, trial.count)
         try:
             trial.mcap.flush()
-            end_record = {
-                "event": "end",
-                "trial_id": trial.trial_id,
-                LABEL_KEY: trial.label,
-                "file_index": str(trial.index),
-                "status": status,
-                "message_count": str(trial.count),
-                "first_log_time_ns": "" if trial.first is None else str(first),
-                "last_log_time_ns": "" if trial.last is None else str(last),
-                "wall_time_ns": str(time.time_ns()),
+            record = end_record(
+                trial.trial_id,
+                trial.label,
+                trial.index,
+                status,
+                trial.count,
+                None if trial.first is None else first,
+                None if trial.last is None else last,
                 **extra,
-            }
-            trial.mcap.add_metadata(RIG_TRIAL, end_record)
+            )
+            trial.mcap.add_metadata(RIG_TRIAL, record)
             for topic, count in zip(self._topics, trial.counts):
                 topic.entry.message_count += count
             trial.mcap.add_metadata(ROSBAG2, self._rosbag2_record(self._metadata(entry)))
