@@ -19,6 +19,7 @@ from scipy.linalg import eigh
 from sma_nodes.core.campaign import run_campaign
 from sma_nodes.core.config import CampaignConfig
 from sma_nodes.core.detection import spring_signature
+from sma_nodes.core.results import TrialResult, compare_populations, population_summary
 from sma_nodes.core.simulate import run_trial
 from sma_nodes.core.stabilization import era_example_from_config, era_example_from_record
 from sma_nodes.core.structure import chain_structure
@@ -289,3 +290,56 @@ def test_report_says_what_k11_does_under_each_cbsi_variant(scatter_document, sca
                 case,
                 name,
             )
+
+
+def _without_truth(document):
+    """``document`` as a rig without ground truth gives it: the same identifications, no K_true."""
+
+    def summary(population):
+        return population_summary(
+            TrialResult(
+                t["trial"],
+                t["quality"],
+                t["note"],
+                *(None if t[n] is None else np.asarray(t[n]) for n in ("M", "D", "K")),
+                None,
+                K_diag_by_cbsi=t["K_diag_by_cbsi"],
+            )
+            for t in population["trials"]
+        )
+
+    cases = {}
+    for case, result in document["cases"].items():
+        healthy, damaged = summary(result["healthy"]), summary(result["damaged"])
+        cases[case] = {
+            **result,
+            "healthy": healthy,
+            "damaged": damaged,
+            **compare_populations(healthy, damaged),
+        }
+    design = {**document["design"], "population": summary(document["design"]["population"])}
+    return {**document, "design": design, "cases": cases}
+
+
+def test_a_report_without_ground_truth_says_n_a_and_once_why(scatter_document, tmp_path):
+    document = _without_truth(scatter_document)
+    for result in document["cases"].values():
+        assert result["T_true"] == [None] * 3 and result["healthy"]["K_diag_true"] is None
+    files = write_report(json.loads(json.dumps(document)), tmp_path)
+    text = files["report"].read_text()
+    assert text.count("no ground truth from this rig") == 1
+    table = [line for line in text.splitlines() if line.startswith("| ") and " K33 | " in line]
+    assert len(table) == 3
+    for line in table:
+        cells = [c.strip() for c in line.split("|")]
+        assert cells[7] == "n/a", line  # T_true
+        assert re.fullmatch(r"-?\d+\.\d\d", cells[6]), line  # T, from the identified K
+    quality = [line for line in text.splitlines() if "| healthy |" in line or "design |" in line]
+    assert len(quality) == 4 and all(line.endswith("| n/a |") for line in quality)  # K error
+    assert "T_true = inf" not in text and "T_true = n/a" in text
+    # the identified statistics are those of the run with truth
+    for case, result in document["cases"].items():
+        assert result["T"] == scatter_document["cases"][case]["T"]
+    for path in files.values():
+        if path.suffix == ".png":
+            _assert_real_image(path)

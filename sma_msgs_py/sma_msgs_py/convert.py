@@ -52,6 +52,7 @@ __all__ = [
     "TrialInfo",
     "trial_message",
     "read_trial",
+    "NOT_AVAILABLE",
     "ElementReport",
     "damage_report_message",
     "read_damage_report",
@@ -446,9 +447,16 @@ def read_trial(msg: DiagnosticArray) -> TrialInfo:
     return TrialInfo(**fields)
 
 
+#: A damage report's ``T_true`` where the rig gave no ground truth.
+NOT_AVAILABLE = "n/a"
+
+
 @dataclass(frozen=True)
 class ElementReport:
-    """The damage statistic of one stiffness element."""
+    """The damage statistic of one stiffness element.
+
+    ``T_true`` is None where the rig gave no ground truth (``n/a`` in the message).
+    """
 
     name: str
     mean_healthy: float
@@ -458,7 +466,7 @@ class ElementReport:
     std_present: float
     n_present: int
     T: float
-    T_true: float
+    T_true: float | None
     p: float
     verdict: str  # changed | unchanged
     extra: dict = field(default_factory=dict)
@@ -481,6 +489,8 @@ def damage_report_message(stamp_ns: int, elements: list, populations: str) -> Di
             for k in ElementReport.__dataclass_fields__
             if k not in ("name", "extra")
         }
+        if e.T_true is None:
+            values["T_true"] = NOT_AVAILABLE
         status.values = _key_values({**values, **e.extra})
         msg.status.append(status)
     return msg
@@ -500,6 +510,8 @@ def read_damage_report(msg: DiagnosticArray) -> list:
                     if k.startswith("n_")
                     else values[k]
                     if k == "verdict"
+                    else None
+                    if k == "T_true" and values[k] == NOT_AVAILABLE
                     else float(values[k])
                 )
                 for k in known

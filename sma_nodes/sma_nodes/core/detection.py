@@ -14,7 +14,10 @@ analysis, beside :mod:`.results`, which writes the document they read:
 * what limits a T: ``T`` against ``T_true`` (T on perfect identification).
   ``T / T_true >= 0.8`` is capped by the structural scatter, ``< 0.5`` by
   identification error, in between by both; an infinite ``T_true`` (no
-  scatter) leaves identification error alone (:func:`what_limits`).
+  scatter) leaves identification error alone (:func:`what_limits`);
+* a case without a ground truth (a rig that publishes none: a population's
+  ``K_diag_true`` is ``null``, see :func:`has_truth`) has ``T_true`` NaN
+  (``n/a``), and what limits its T is ``no_truth``.
 """
 
 import math
@@ -27,6 +30,8 @@ __all__ = [
     "DEFAULT_SIGNIFICANCE",
     "element_name",
     "signed_t",
+    "has_truth",
+    "true_t",
     "detected_elements",
     "case_elements",
     "case_detections",
@@ -74,6 +79,20 @@ def signed_t(values: Sequence[float | None], healthy: ArrayLike, damaged: ArrayL
     return np.where(np.isnan(finite), np.where(difference < 0, -np.inf, np.inf), finite)
 
 
+def has_truth(*summaries: dict) -> bool:
+    """Whether every identified trial of these population summaries had a ground truth."""
+    return all(summary["K_diag_true"] is not None for summary in summaries)
+
+
+def true_t(result: dict) -> np.ndarray:
+    """``T_true`` of one case's ``results.json`` entry as :func:`signed_t` floats; NaN for
+    every element when the case has no ground truth (:func:`has_truth`)."""
+    healthy, damaged = result["healthy"], result["damaged"]
+    if not has_truth(healthy, damaged):
+        return np.full(len(result["T_true"]), np.nan)
+    return signed_t(result["T_true"], healthy["K_diag_true"], damaged["K_diag_true"])
+
+
 def _p_values(p) -> np.ndarray:
     return np.array([np.nan if v is None else v for v in p], float)
 
@@ -99,7 +118,7 @@ def case_elements(result: dict) -> list:
     """
     healthy, damaged = result["healthy"], result["damaged"]
     T = signed_t(result["T"], healthy["K_diag"], damaged["K_diag"])
-    T_true = signed_t(result["T_true"], healthy["K_diag_true"], damaged["K_diag_true"])
+    T_true = true_t(result)
     mean_h = np.asarray(healthy["K_diag"], float).mean(axis=0)
     mean_d = np.asarray(damaged["K_diag"], float).mean(axis=0)
     p_true = result.get("p_true", [None] * len(T))
@@ -177,14 +196,16 @@ def what_limits(
     p_true: float | None = None,
     significance: float = DEFAULT_SIGNIFICANCE,
 ) -> str:
-    """What caps ``T``: ``identification``, ``scatter``, ``both`` or ``unexplained``.
+    """What caps ``T``: ``identification``, ``scatter``, ``both``, ``unexplained`` or ``no_truth``.
 
-    ``T`` and ``T_true`` are floats (infinite where the document holds ``null``).
-    An infinite ``T_true`` (no structural scatter) leaves ``identification``;
+    ``T`` and ``T_true`` are floats (infinite where the document holds ``null``,
+    NaN without a ground truth: ``no_truth``). An infinite ``T_true`` (no structural scatter) leaves ``identification``;
     a ``p_true`` at or above ``significance`` (the true stiffness does not
     change significantly) is ``unexplained``; an infinite ``T`` against a finite
     ``T_true``, or a ``T_true <= 0``, is ``both``; else the ratio decides.
     """
+    if math.isnan(T_true):
+        return "no_truth"
     if not math.isfinite(T_true):
         return "identification"
     if p_true is not None and p_true >= significance:

@@ -21,6 +21,7 @@ from .cbsi import CBSI_VARIANTS
 from .config import CampaignConfig
 from .controller import feedback_outputs
 from .design import GainDesign, effective_structure
+from .detection import has_truth
 from .errors import SmaError
 from .identify import identify, stiffness_by_cbsi
 from .statespace import sampled_structure
@@ -46,7 +47,8 @@ __all__ = [
 class TrialResult:
     """Identified and true effective structure of one trial.
 
-    ``M``, ``D`` and ``K`` are None when the identification failed (quality ``failed``).
+    ``M``, ``D`` and ``K`` are None when the identification failed (quality
+    ``failed``); ``K_true`` is None when the plant gave no (usable) ground truth.
     """
 
     trial: int
@@ -55,7 +57,7 @@ class TrialResult:
     M: np.ndarray | None
     D: np.ndarray | None
     K: np.ndarray | None
-    K_true: np.ndarray
+    K_true: np.ndarray | None
     simulation: str = "stepper"  # how the trial was simulated: block or stepper
     #: identified K diagonal under each CBSI variant (None: that variant failed; the whole
     #: dict None: not computed, as for a failed trial)
@@ -86,16 +88,23 @@ def evaluate_trial(
     trial: int,
     excitation: ArrayLike,
     displacements: ArrayLike,
-    truth: Structure,
+    truth: Structure | None,
     mode: str,
     gain: np.ndarray | None,
 ) -> TrialResult:
     """Identify one recorded trial and compute its true effective stiffness.
 
-    An identification failure is recorded in the result (quality ``failed``),
-    not raised, so one bad trial does not lose a campaign.
+    ``truth`` is the plant's checked ground truth
+    (:func:`~sma_nodes.core.structure.checked_truth`), or None: a rig without
+    one gives a result whose ``K_true`` is None. An identification failure is
+    recorded in the result (quality ``failed``), not raised, so one bad trial
+    does not lose a campaign.
     """
-    K_true = effective_structure(sampled_structure(truth, config.dt), gain, mode).K
+    K_true = (
+        None
+        if truth is None
+        else effective_structure(sampled_structure(truth, config.dt), gain, mode).K
+    )
     try:
         ident = identify(excitation, displacements, config.dt, identification_settings(config))
     except SmaError as exc:
@@ -121,13 +130,25 @@ def _identified(matrix: np.ndarray | None) -> np.ndarray:
 
 
 def population_summary(results: Iterable[TrialResult]) -> dict:
-    """The ``results.json`` entry of a population of :class:`TrialResult`, in trial-index order."""
+    """The ``results.json`` entry of a population of :class:`TrialResult`, in trial-index order.
+
+    ``K_diag_true`` is None unless every identified trial has a ground truth
+    (see :func:`~sma_nodes.core.detection.has_truth`); ``K_error_mean`` is the
+    mean over the identified trials that have one, None if none has.
+    """
     results = by_index(results)
     good = [r for r in results if r.ok]
-    errors = [np.linalg.norm(_identified(r.K) - r.K_true) / np.linalg.norm(r.K_true) for r in good]
+    truths = [r.K_true for r in good if r.K_true is not None]
+    errors = [
+        np.linalg.norm(_identified(r.K) - r.K_true) / np.linalg.norm(r.K_true)
+        for r in good
+        if r.K_true is not None
+    ]
     return {
         "K_diag": [np.diag(_identified(r.K)).tolist() for r in good],
-        "K_diag_true": [np.diag(r.K_true).tolist() for r in good],
+        "K_diag_true": (
+            [np.diag(K).tolist() for K in truths] if len(truths) == len(good) else None
+        ),
         "fallbacks": sum(r.quality == "fallback" for r in results),
         "failed": sum(not r.ok for r in results),
         "K_error_mean": float(np.mean(errors)) if errors else None,
@@ -148,9 +169,17 @@ def _finite_or_none(values):
 
 
 def compare_populations(healthy: dict, present: dict) -> dict:
-    """T, p, T_true and p_true of the stiffness diagonal, from two population summaries."""
+    """T, p, T_true and p_true of the stiffness diagonal, from two population summaries.
+
+    Without a ground truth for both (:func:`~sma_nodes.core.detection.has_truth`), T_true and p_true are
+    None (``null``) for every element.
+    """
     stats = pooled_t(healthy["K_diag"], present["K_diag"])
-    truth = pooled_t(healthy["K_diag_true"], present["K_diag_true"])
+    if has_truth(healthy, present):
+        truth = pooled_t(healthy["K_diag_true"], present["K_diag_true"])
+        T_true, p_true = _finite_or_none(truth.T), _finite_or_none(truth.p)
+    else:
+        T_true = p_true = [None] * len(_finite_or_none(stats.T))
     variants = {}
     for name, rows in healthy.get("K_diag_by_cbsi", {}).items():
         other = present.get("K_diag_by_cbsi", {}).get(name, [])
@@ -164,8 +193,8 @@ def compare_populations(healthy: dict, present: dict) -> dict:
     return {
         "T": _finite_or_none(stats.T),
         "p": _finite_or_none(stats.p),
-        "T_true": _finite_or_none(truth.T),
-        "p_true": _finite_or_none(truth.p),
+        "T_true": T_true,
+        "p_true": p_true,
         "cbsi_variants": variants,
     }
 

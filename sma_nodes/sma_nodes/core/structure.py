@@ -18,6 +18,7 @@ __all__ = [
     "chain_structure",
     "scatter_springs",
     "damage_springs",
+    "checked_truth",
 ]
 
 
@@ -152,3 +153,55 @@ def damage_springs(springs: ArrayLike, spring: int, fraction: float) -> np.ndarr
         raise StructureError(f"damage fraction must be in [0, 1), got {fraction}")
     k[spring - 1] *= 1.0 - fraction
     return k
+
+
+#: Relative tolerance of the symmetry check of a ground truth (round-off of a plant's own arithmetic).
+TRUTH_SYMMETRY_RTOL = 1e-9
+
+
+def checked_truth(M: ArrayLike, D: ArrayLike, K: ArrayLike, dofs: int) -> Structure:
+    """A plant's ground truth as a :class:`Structure`, once it is fit to compare against.
+
+    Parameters
+    ----------
+    M, D, K : array_like
+        The true mass, damping and stiffness matrices a plant announced.
+    dofs : int
+        The degrees of freedom of the trial they belong to.
+
+    Returns
+    -------
+    Structure
+        ``M``, ``D``, ``K`` with ``B`` the identity (collocated actuators).
+
+    Raises
+    ------
+    StructureError
+        Naming the first defect: a matrix that is not ``dofs x dofs``, not
+        finite, not symmetric (to :data:`TRUTH_SYMMETRY_RTOL` of its norm),
+        ``M`` or ``K`` not positive definite, ``D`` not positive semi-definite.
+    """
+    matrices = {}
+    for name, value in (("M", M), ("D", D), ("K", K)):
+        a = np.asarray(value, dtype=float)
+        if a.shape != (dofs, dofs):
+            raise StructureError(
+                f"true {name} has shape {a.shape}, the trial has {dofs} DOF ({dofs} x {dofs})"
+            )
+        if not np.all(np.isfinite(a)):
+            raise StructureError(f"true {name} has non-finite entries")
+        scale = np.linalg.norm(a)
+        if np.linalg.norm(a - a.T) > TRUTH_SYMMETRY_RTOL * scale:
+            raise StructureError(f"true {name} is not symmetric")
+        lowest = np.linalg.eigvalsh(0.5 * (a + a.T)).min()
+        # D may be zero (an undamped model); its round-off may dip a hair below it
+        if name == "D" and lowest < -TRUTH_SYMMETRY_RTOL * scale:
+            raise StructureError(
+                f"true D is not positive semi-definite (lowest eigenvalue {lowest:.3g})"
+            )
+        if name != "D" and not lowest > 0:
+            raise StructureError(
+                f"true {name} is not positive definite (lowest eigenvalue {lowest:.3g})"
+            )
+        matrices[name] = a
+    return Structure(B=np.eye(dofs), **matrices)

@@ -45,7 +45,7 @@ from .config import (
     config_key,
     read_yaml,
 )
-from .detection import detected_elements, signed_t
+from .detection import detected_elements, signed_t, true_t
 from .errors import ConfigError
 
 __all__ = [
@@ -257,7 +257,7 @@ def campaign_detections(document: dict, significance: float) -> dict:
     for case, result in document["cases"].items():
         healthy, damaged = result["healthy"], result["damaged"]
         T = signed_t(result["T"], healthy["K_diag"], damaged["K_diag"])
-        T_true = signed_t(result["T_true"], healthy["K_diag_true"], damaged["K_diag_true"])
+        T_true = true_t(result)
         errors = [e for e in (healthy["K_error_mean"], damaged["K_error_mean"]) if e is not None]
         out[case] = {
             "detected": detected_elements(result["p"], T, significance).tolist(),

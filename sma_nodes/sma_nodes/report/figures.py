@@ -21,7 +21,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from scipy import stats as _stats
 
-from ..core.detection import DEFAULT_SIGNIFICANCE, element_name, signed_t
+from ..core.detection import DEFAULT_SIGNIFICANCE, element_name, has_truth, signed_t, true_t
 from .style import DAMAGED_COLOR, HEALTHY_COLOR, case_color, case_label, new_figure, styled
 
 __all__ = [
@@ -64,8 +64,12 @@ def k_diag_figure(document: dict, case: str) -> Figure:
     result = document["cases"][case]
     healthy, damaged = result["healthy"], result["damaged"]
     kh, kd = np.asarray(healthy["K_diag"], float), np.asarray(damaged["K_diag"], float)
-    th, td = np.asarray(healthy["K_diag_true"], float), np.asarray(damaged["K_diag_true"], float)
     dofs = kh.shape[1] if kh.ndim == 2 and kh.size else kd.shape[1]
+    # no ground truth from the rig: no true values to draw
+    th, td = (
+        np.asarray(s["K_diag_true"], float) if has_truth(s) else np.empty((0, dofs))
+        for s in (healthy, damaged)
+    )
     xh = np.arange(1, kh.shape[0] + 1)
     xd = np.arange(kh.shape[0] + 1, kh.shape[0] + kd.shape[0] + 1)
     qh, qd = _qualities(healthy), _qualities(damaged)
@@ -152,9 +156,10 @@ def k_diag_figure(document: dict, case: str) -> Figure:
             if xd.size:
                 ax.axvline(xh[-1] + 0.5 if xh.size else 0.5, color="0.6", lw=0.8, ls=":")
             T, T_true, p = result["T"][i], result["T_true"][i], result["p"][i]
+            true_text = _fmt_t(T_true) if has_truth(healthy, damaged) else "n/a"
             ax.set_xlabel(
                 f"trial (healthy | damaged)\n$T$ = {_fmt_t(T)}   $T_\\mathrm{{true}}$ = "
-                f"{_fmt_t(T_true)}   $p$ = {p:.2g}"
+                f"{true_text}   $p$ = {p:.2g}"
             )
             ax.set_ylabel(f"$K_{{{i + 1}{i + 1}}}$ (N/m)")
             ax.set_title(element_name(i))
@@ -224,15 +229,13 @@ def t_statistics_figure(document: dict, significance: float = DEFAULT_SIGNIFICAN
     for case in cases:
         r = document["cases"][case]
         T[case] = signed_t(r["T"], r["healthy"]["K_diag"], r["damaged"]["K_diag"]).tolist()
-        T_true[case] = signed_t(
-            r["T_true"], r["healthy"]["K_diag_true"], r["damaged"]["K_diag_true"]
-        ).tolist()
+        T_true[case] = true_t(r).tolist()  # NaN without a ground truth: no marker
     finite = [v for d in (T, T_true) for c in cases for v in d[c] if math.isfinite(v)]
     critical = _critical_t(document, significance)
     finite += list(critical.values())
     top = max([0.0] + finite)
     bottom = min([0.0] + finite)
-    any_inf = any(not math.isfinite(v) for d in (T, T_true) for c in cases for v in d[c])
+    any_inf = any(math.isinf(v) for d in (T, T_true) for c in cases for v in d[c])
     span = (top - bottom) or 1.0
     y_inf = top + 0.1 * span  # infinite values are drawn at the top, whatever their sign
     with styled():
@@ -312,7 +315,7 @@ def t_statistics_figure(document: dict, significance: float = DEFAULT_SIGNIFICAN
                         ls="none",
                         zorder=4,
                     )
-                else:
+                elif math.isinf(v):
                     infinity(xi, v, y_inf)
         ax.plot(
             [],

@@ -28,6 +28,7 @@ from ..core.detection import (
     SCATTER_CAPPED,
     case_detections,
     element_name,
+    has_truth,
     locate,
     spring_signature,
     what_limits,
@@ -57,6 +58,8 @@ def _join(items, word="and") -> str:
 
 
 def _t(value: float) -> str:
+    if math.isnan(value):  # T_true without a ground truth
+        return "n/a"
     if not math.isfinite(value):
         return "inf" if value > 0 else "-inf"
     return f"{value:.2f}"
@@ -122,7 +125,11 @@ _LIMIT_PHRASES = {
     "scatter": "T is close to T_true, so it is capped by the structural scatter, not by "
     "identification error",
     "both": "T is below T_true: structural scatter and identification error both limit it",
+    "no_truth": "without a ground truth, what limits T is not known",
 }
+
+#: Why T_true, K_true and the K error are ``n/a``: said once in a report.
+NO_TRUTH = "n/a: no ground truth from this rig"
 
 
 def _limit(T: float, T_true: float, p_true) -> tuple:
@@ -267,8 +274,7 @@ def _loop_comparison(document: dict, findings: dict) -> list:
         infinite = [
             i
             for i in elements
-            if not math.isfinite(f["elements"][i]["T_true"])
-            and not math.isfinite(base["elements"][i]["T_true"])
+            if math.isinf(f["elements"][i]["T_true"]) and math.isinf(base["elements"][i]["T_true"])
         ]
         if finite:
             same = all(
@@ -457,7 +463,13 @@ def results_table_markdown(document: dict) -> str:
                 else ""
             )
             T = "inf" if result["T"][i] is None else f"{result['T'][i]:.2f}"
-            T_true = "inf" if result["T_true"][i] is None else f"{result['T_true'][i]:.2f}"
+            T_true = (
+                "n/a"
+                if not has_truth(result["healthy"], result["damaged"])
+                else "inf"
+                if result["T_true"][i] is None
+                else f"{result['T_true'][i]:.2f}"
+            )
             lines.append(
                 f"| {case_label(case) if i == 0 else ''} | {element_name(i)} | {h.mean():.4f} ({h.std(ddof=1):.4f}) | "
                 f"{d.mean():.4f} ({d.std(ddof=1):.4f}) | {_pct((d.mean() - h.mean()) / h.mean())} "
@@ -596,7 +608,11 @@ def _cbsi_variants_section(document: dict) -> list:
         if case == "open_loop" or not variants:
             continue
         parts = []
-        truth = np.asarray(result["healthy"]["K_diag_true"], float)[:, 0].mean()
+        truth = (
+            f"{np.asarray(result['healthy']['K_diag_true'], float)[:, 0].mean():.4f}"
+            if has_truth(result["healthy"])
+            else "n/a"
+        )
         for name, stats in variants.items():
             healthy = np.asarray(result["healthy"]["K_diag_by_cbsi"][name], float)[:, 0]
             damaged = np.asarray(result["damaged"]["K_diag_by_cbsi"][name], float)[:, 0]
@@ -608,7 +624,7 @@ def _cbsi_variants_section(document: dict) -> list:
             parts.append(
                 f"{label}: K11 {does} (T = {_t(signed)}, "
                 f"p = {_p(p)}, healthy mean {healthy.mean():.4f} N/m against a true "
-                f"{truth:.4f}, damaged mean change {change})"
+                f"{truth}, damaged mean change {change})"
             )
         missing = [
             name for name in result["healthy"].get("K_diag_by_cbsi", {}) if name not in variants
@@ -687,6 +703,13 @@ def _era_section(example: dict, link: str) -> list:
     return lines
 
 
+def _without_truth(document: dict) -> bool:
+    """Whether some case of ``document`` has no ground truth (its T_true, K error are n/a)."""
+    return not all(
+        has_truth(result["healthy"], result["damaged"]) for result in document["cases"].values()
+    )
+
+
 def report_markdown(document: dict, figures: dict, era_example=None) -> str:
     """The text of ``report.md``; ``figures`` maps figure keys to relative links."""
     lines = ["# SMA damage identification: campaign report", ""]
@@ -699,7 +722,8 @@ def report_markdown(document: dict, figures: dict, era_example=None) -> str:
         "## Results",
         "",
         "Identified stiffness diagonal, healthy and damaged populations; T > 0 means a lower damaged mean. "
-        "T_true is the same statistic on the true effective stiffness (perfect identification); inf: no spread.",
+        "T_true is the same statistic on the true effective stiffness (perfect identification); inf: no spread"
+        + (f"; {NO_TRUTH}." if _without_truth(document) else "."),
         "",
     ]
     lines += [results_table_markdown(document), ""]
