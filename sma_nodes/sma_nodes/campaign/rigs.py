@@ -44,7 +44,13 @@ IDENTIFIER_STORAGE = ("record_dir", "results_dir", "campaign")
 #: The writers a rig's nodes wait for: node -> {output: (topic, readers in the rig)}. The
 #: controller's commands have one more reader when the identifier records (:attr:`Rig.command_readers`).
 WRITERS = {
-    "plant_simulator": {"sensors": (topics.SENSORS, 2), "trial": (topics.TRIAL, 2)},
+    # the truth is optional to the identifier, but an emulated trial must not start before
+    # the identifier can hear its truth
+    "plant_simulator": {
+        "sensors": (topics.SENSORS, 2),
+        "trial": (topics.TRIAL, 2),
+        "truth": (topics.TRUTH, 1),
+    },
     "sma_controller": {"excitation": (topics.EXCITATION, 1), "commands": (topics.ACTUATOR, 1)},
 }
 #: How long a launched rig's nodes may take to be heard and connected.

@@ -4,6 +4,13 @@ The identifier node and ``sma-rig identify`` (offline, on a bag) feed the
 same :class:`TrialBook` with the same messages, so a bag re-identified
 offline gives the live result. Samples are filed by their sample key; a
 sample that arrives before its trial's announcement waits for it.
+
+Ground truth is optional: a trial is identified once the plant has
+announced it complete and every sample is in, with the truth that has come
+by then (checked by :func:`sma_nodes.core.structure.checked_truth`) or
+without one. Every message refused and every trial that will not be
+identified is reported (``rejected``, :attr:`TrialBook.discarded`), never
+dropped silently.
 """
 
 import time
@@ -25,20 +32,29 @@ from sma_msgs_py.convert import (
 from ..core.assembly import SampleOrderError, TrialAssembler
 from ..core.errors import SmaError
 from ..core.results import TrialResult, evaluate_trial
-from ..core.structure import Structure
+from ..core.structure import Structure, checked_truth
 from .lifecycle import TrialLifecycle
 
 __all__ = ["ReadyTrial", "TrialBook"]
 
+#: The lifecycle stream a ground truth waits on for its trial's announcement.
+_TRUTH = "truth"
+
+
+def _count(streams) -> str:
+    """``{stream: count}`` as text: ``12 measured, 12 excitation``."""
+    return ", ".join(f"{n} {stream}" for stream, n in streams.items())
+
 
 @dataclass
 class ReadyTrial:
-    """A trial with every sample, its truth and the gain active when it started."""
+    """A trial with every sample, its checked truth (None: none usable) and the gain active
+    when it started."""
 
     info: TrialInfo
     excitation: np.ndarray
     displacements: np.ndarray
-    truth: Structure
+    truth: Structure | None
     mode: str
     gain: np.ndarray
 
@@ -61,6 +77,7 @@ class _Open:
             info.samples, {"measured": 2 * info.dofs, "excitation": info.dofs}
         )
         self.gain = gain
+        self.truth = None  # {"M", "D", "K"} as the plant sent them, checked when the trial is ready
         self.completed_at = None
 
 
@@ -71,7 +88,8 @@ class TrialBook:
     ----------
     rig_id : str
     rejected : callable
-        ``rejected(kind, reason)`` for every message that is refused.
+        ``rejected(kind, reason, trial)`` for every message that is refused
+        (``trial``: the trial id it belongs to, None if unknown).
     """
 
     def __init__(self, rig_id: str, rejected):
@@ -79,9 +97,10 @@ class TrialBook:
         self.rejected = rejected
         self.lifecycle = TrialLifecycle(rig_id)
         self._open = {}
-        self._truth = {}
         self.gain = ("open_loop", None)
         self.discarded = []  # (TrialInfo, reason) of trials that will never be identified
+        #: (trial id, reason) of trials that sent samples but no announcement at all
+        self.unannounced = []
 
     def _discard(self, info, reason):
         self._open.pop(info.trial, None)
@@ -93,55 +112,114 @@ class TrialBook:
         try:
             info = read_trial(msg)
         except MessageError as exc:
-            self.rejected(exc.kind, str(exc))
+            self.rejected(exc.kind, str(exc), None)
             return []
         change = self.lifecycle.announce(info)
         if change is None:
+            if info.rig != self.rig_id:
+                self.rejected(
+                    "foreign",
+                    f"trial announcement of rig {info.rig!r}, this is {self.rig_id!r}",
+                    None,
+                )
+            else:
+                self.rejected(
+                    "late",
+                    f"announcement {info.state!r} of trial {info.trial}, which is closed here",
+                    info.trial,
+                )
             return []
+        for trial_id, streams in change.orphaned.items():
+            reason = (
+                f"its {_count(streams)} came but it was never announced here; dropped when "
+                f"trial {info.trial} started"
+            )
+            self.rejected("unannounced", f"trial {trial_id}: {reason}", trial_id)
+            self.unannounced.append((trial_id, reason))
         for other in change.superseded:
             self._discard(
                 other, f"superseded by trial {info.trial} before it completed (plant restarted?)"
             )
-        if info.state == "aborted":
-            if info.trial in self._open:
-                self._discard(info, f"aborted by the plant: {info.note}")
-            return []
-        if change.unannounced:
-            # its samples came, its start announcement did not: it cannot be trusted
-            self._discard(info, "its start announcement was not received")
-            self.rejected(
-                "unannounced", f"trial {info.trial} ended but its start was never announced here"
+        if not change.started and info.trial not in self._open:
+            # it ended here without its start: its start announcement (and what came before
+            # this node heard the plant) was lost, so it cannot be trusted
+            reason = "its start announcement was not received" + (
+                f" ({_count(change.waited)} came)" if change.waited else " (nor any sample)"
             )
+            if info.state == "aborted":
+                reason = f"aborted by the plant: {info.note}; {reason}"
+            self._discard(info, reason)
+            self.rejected(
+                "unannounced",
+                f"trial {info.trial} ended ({info.state}) but its start was never announced here",
+                info.trial,
+            )
+            return []
+        if info.state == "aborted":
+            self._discard(info, f"aborted by the plant: {info.note}")
             return []
         if change.started:
             trial = self._open[info.trial] = _Open(info, self.gain)
-            for stream, sample in change.early:
-                self._add(trial, stream, sample)
-        trial = self._open.get(info.trial)
-        if trial is None:
-            return []
+            for stream, item in change.early:
+                if stream == _TRUTH:
+                    self._take_truth(trial, info.trial, item)
+                else:
+                    self._add(trial, stream, item)
+        trial = self._open[info.trial]
         if info.state == "complete":
             trial.completed_at = time.monotonic()
         return self._ready(info.trial)
 
     def on_truth(self, msg) -> list:
+        """A plant's ground truth of a trial: kept for it until it is ready (or waits for its
+        announcement); checked when the trial is identified."""
         try:
             label, m = read_matrices(msg)
-            trial = labels.truth_trial(label)
+            trial_id = labels.truth_trial(label)
         except (MessageError, ValueError) as exc:
-            self.rejected("truth", str(exc))
+            self.rejected("truth", f"ground truth refused: {exc}", None)
             return []
-        if trial is None:
+        if trial_id is None:
+            self.rejected("truth", f"ground truth refused: label {label!r} is not a truth's", None)
             return []
-        self._truth[trial] = Structure(M=m["M"], D=m["D"], K=m["K"], B=np.eye(m["K"].shape[0]))
-        return self._ready(trial)
+        if sorted(m) != ["D", "K", "M"]:
+            self.rejected(
+                "truth",
+                f"ground truth of trial {trial_id} refused: it holds {sorted(m)}, not M, D, K",
+                trial_id,
+            )
+            return []
+        trial = self._open.get(trial_id)
+        if trial is not None:
+            self._take_truth(trial, trial_id, m)
+            return self._ready(trial_id)
+        refused = self.lifecycle.hold(trial_id, _TRUTH, m)
+        if refused is not None:
+            self.rejected(
+                "truth_late",
+                f"ground truth of trial {trial_id} came after its trial was closed"
+                if refused == "closed"
+                else f"ground truth of trial {trial_id}: too many wait for its announcement",
+                trial_id,
+            )
+        return []
+
+    def _take_truth(self, trial, trial_id, matrices):
+        if trial.truth is not None:
+            self.rejected(
+                "truth_duplicate",
+                f"a second ground truth of trial {trial_id}: kept the first",
+                trial_id,
+            )
+        else:
+            trial.truth = matrices
 
     def on_gain(self, msg) -> None:
         """The controller's active gain, applied to trials announced from now on."""
         try:
             label, m = read_matrices(msg)
         except MessageError as exc:
-            self.rejected("gain", str(exc))
+            self.rejected("gain", str(exc), None)
             return
         mode = labels.gain_mode(label)
         self.gain = (mode, None if mode == "open_loop" else m["F"])
@@ -154,43 +232,47 @@ class TrialBook:
         try:
             sample = read_sensor(msg, dofs) if stream == "measured" else read_force(msg, dofs)
         except MessageError as exc:
-            self.rejected(exc.kind, str(exc))
+            self.rejected(exc.kind, str(exc), trial_id)
             return []
         if sample.key.rig != self.rig_id:
-            self.rejected("foreign", f"sample of rig {sample.key.rig!r}, this is {self.rig_id!r}")
+            self.rejected(
+                "foreign", f"sample of rig {sample.key.rig!r}, this is {self.rig_id!r}", None
+            )
             return []
         if trial is None:
             refused = self.lifecycle.hold(sample.key.trial, stream, sample)
             if refused == "closed":
                 self.rejected(
-                    "late", f"sample {sample.key.encode()} came after its trial was closed"
+                    "late",
+                    f"sample {sample.key.encode()} came after its trial was closed",
+                    sample.key.trial,
                 )
             elif refused is not None:
                 self.rejected(
-                    "unknown_trial", f"sample {sample.key.encode()} belongs to no announced trial"
+                    "unknown_trial",
+                    f"sample {sample.key.encode()} belongs to no announced trial",
+                    sample.key.trial,
                 )
             return []
         self._add(trial, stream, sample)
         return self._ready(sample.key.trial)
 
     def _add(self, trial, stream, sample):
+        trial_id = sample.key.trial
         try:
             if not trial.assembler.add(stream, sample.key.index, sample.values, sample.stamp_ns):
-                self.rejected("duplicate", f"duplicate {stream} sample {sample.key.encode()}")
+                self.rejected(
+                    "duplicate", f"duplicate {stream} sample {sample.key.encode()}", trial_id
+                )
         except SampleOrderError as exc:
-            self.rejected("out_of_order", f"trial {sample.key.trial}: {exc}")
+            self.rejected("out_of_order", f"trial {trial_id}: {exc}", trial_id)
         except SmaError as exc:
-            self.rejected("range", str(exc))
+            self.rejected("range", str(exc), trial_id)
 
     def _ready(self, trial_id) -> list:
         trial = self._open.get(trial_id)
         info = self.lifecycle.open.get(trial_id)
-        if (
-            trial is None
-            or info.state != "complete"
-            or not trial.assembler.complete
-            or trial_id not in self._truth
-        ):
+        if trial is None or info.state != "complete" or not trial.assembler.complete:
             return []
         del self._open[trial_id]
         self.lifecycle.close(trial_id)
@@ -201,11 +283,25 @@ class TrialBook:
                 info,
                 trial.assembler.array("excitation"),
                 measured[:, : info.dofs],
-                self._truth.pop(trial_id),
+                self._checked(trial, info),
                 mode,
                 gain,
             )
         ]
+
+    def _checked(self, trial, info) -> Structure | None:
+        """The trial's truth if one came and it fits the trial; else None (a refused one is reported)."""
+        if trial.truth is None:
+            return None
+        try:
+            return checked_truth(trial.truth["M"], trial.truth["D"], trial.truth["K"], info.dofs)
+        except SmaError as exc:
+            self.rejected(
+                "truth_invalid",
+                f"ground truth of trial {info.trial} rejected, identified without it: {exc}",
+                info.trial,
+            )
+            return None
 
     def expire(self, grace_s: float) -> list:
         """Drop trials announced complete ``grace_s`` ago that still miss samples (a gap).
@@ -222,7 +318,9 @@ class TrialBook:
                 missing = {k: v for k, v in trial.assembler.missing().items() if v}
                 expired.append((self.lifecycle.open[trial_id], f"gap: samples missing {missing}"))
                 self._discard(*expired[-1])
-                self.rejected("gap", f"trial {trial_id} completed with samples missing {missing}")
+                self.rejected(
+                    "gap", f"trial {trial_id} completed with samples missing {missing}", trial_id
+                )
         return expired
 
     def incomplete(self) -> list:

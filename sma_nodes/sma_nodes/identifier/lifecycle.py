@@ -27,7 +27,10 @@ class Announcement:
     ``started``: the trial's first ``running`` announcement; ``early``: the
     items that waited for it, in arrival order; ``superseded``: the trials
     still running that it cut off (closed). ``unannounced``: the trial ended
-    here without its start ever being announced, and it had items waiting.
+    here without its start ever being announced, and it had items waiting;
+    ``waited``: their count per stream. ``orphaned``: ``{trial id: {stream:
+    count}}`` of the items a start dropped, which waited for other trials
+    that were never announced.
     """
 
     info: TrialInfo
@@ -35,6 +38,8 @@ class Announcement:
     early: list = field(default_factory=list)
     superseded: list = field(default_factory=list)
     unannounced: bool = False
+    waited: dict = field(default_factory=dict)
+    orphaned: dict = field(default_factory=dict)
 
 
 class TrialLifecycle:
@@ -61,17 +66,20 @@ class TrialLifecycle:
             self.open[info.trial] = info
             return Announcement(info)
         waited = self._early.pop(info.trial, None)
-        self._early_counts.pop(info.trial, None)
+        counts = self._early_counts.pop(info.trial, Counter())
         if info.state != "running":
-            return Announcement(info, unannounced=waited is not None)
+            return Announcement(info, unannounced=waited is not None, waited=dict(counts))
         superseded = [other for other in self.open.values() if other.state == "running"]
         for other in superseded:
             self.close(other.trial)
         # one trial runs at a time: what waits for any other trial belongs to none that will start
+        orphaned = {trial: dict(c) for trial, c in self._early_counts.items()}
         self._early.clear()
         self._early_counts.clear()
         self.open[info.trial] = info
-        return Announcement(info, started=True, early=waited or [], superseded=superseded)
+        return Announcement(
+            info, started=True, early=waited or [], superseded=superseded, orphaned=orphaned
+        )
 
     def hold(self, trial_id: int, stream: str, item):
         """Keep ``item`` until its trial starts; returns None if kept, else why not.

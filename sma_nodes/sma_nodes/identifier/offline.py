@@ -61,7 +61,7 @@ def identify_bag(path, config: CampaignConfig, rejected=None):
     label = bag.custom_data.get(LABEL_KEY, "")
     counts = {}
 
-    def count(kind, reason):
+    def count(kind, reason, trial=None):
         counts[kind] = counts.get(kind, 0) + 1
         if rejected is not None:
             rejected(kind, reason)

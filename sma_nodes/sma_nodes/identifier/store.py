@@ -1,8 +1,10 @@
 """Per-trial results on disk, so a campaign survives the death of any node.
 
 ``<dir>/<label as case_population>/trial_<index>.json`` holds one trial's
-announcement and identification; ``<dir>/design_<mode>.json`` one designed
-gain. Files are written atomically (temp file, then ``os.replace``): a file
+announcement and identification, ``invalid_<index>_<trial id>.json`` beside it
+why a trial will never be identified, ``<dir>/unannounced/invalid_<trial id>.json``
+the same for a trial that sent samples but was never announced;
+``<dir>/design_<mode>.json`` one designed gain. Files are written atomically (temp file, then ``os.replace``): a file
 that exists is complete.
 
 Every file is a *record*, named by its path relative to the store. The
@@ -115,6 +117,13 @@ class ResultStore:
             / info.label.replace("/", "_")
             / f"invalid_{info.index:04d}_{info.trial}.json",
             {"info": dataclasses.asdict(info), "reason": reason},
+        )
+
+    def save_unannounced(self, rig: str, trial: int, reason: str) -> None:
+        """Mark a trial whose samples came but no announcement at all (no label, no index)."""
+        self._save(
+            self.directory / "unannounced" / f"invalid_{trial}.json",
+            {"rig": rig, "trial": trial, "reason": reason},
         )
 
     def invalid(self, label: str, index: int, trial: int):

@@ -57,15 +57,22 @@ def rig_of(node) -> str:
 
 
 class Rejections:
-    """Counts rejected messages per kind and logs each kind once, not once per message."""
+    """Counts dropped messages per kind (the heartbeat's ``rejected_<kind>``) and logs each
+    kind once per trial, with its reason, not once per message.
+
+    ``trial`` is the trial id the message belongs to; messages of no known
+    trial (None) are logged once per kind.
+    """
 
     def __init__(self, logger, what: str):
         self._logger = logger
         self._what = what
         self.counts = {}
+        self._logged = set()  # (kind, trial id)
 
-    def __call__(self, kind: str, reason: str) -> None:
-        if kind not in self.counts:
+    def __call__(self, kind: str, reason: str, trial: int | None = None) -> None:
+        if (kind, trial) not in self._logged:
+            self._logged.add((kind, trial))
             self._logger.warning(f"rejecting {self._what} ({kind}): {reason}")
         self.counts[kind] = self.counts.get(kind, 0) + 1
 

@@ -5,7 +5,9 @@ identified (OKID, robust ERA, CBSI, in :func:`sma_nodes.core.results.evaluate_tr
 once the plant has announced it complete and every sample is in, on a
 worker thread so the 5 Hz data keeps flowing. Each result joins the
 population its announcement names; when the reference and the present
-populations both hold two trials, a damage report is published.
+populations both hold two trials, a damage report is published. A ground
+truth on ``TRUTH`` is optional (a real rig has none): a trial is identified
+with the checked truth that came by its completion, or without one.
 
 With ``record_dir`` set, every rig topic is recorded by a
 :class:`sma_nodes.identifier.recorder.TrialRecorder`: one bag per population, one file per trial.
@@ -37,6 +39,7 @@ from sma_msgs_py.convert import (
 )
 
 from ..core.design import design_gain
+from ..core.detection import has_truth
 from ..core.errors import SmaError
 from ..core.results import (
     average_model,
@@ -147,8 +150,8 @@ class Identifier(Node):
         )
         # taken serialized: the trial book reads sample bytes (no message object per sample), and
         # a recorder records what DDS delivered, decoded once for the trial book
-        inputs = [
-            self.create_subscription(
+        subscribed = {
+            topic: self.create_subscription(
                 msg_type,
                 topics.relative(topic),
                 self._recording(msg_type, topic, callback) if recording else callback,
@@ -157,7 +160,10 @@ class Identifier(Node):
             )
             for msg_type, topic, callback, qos in subscriptions
             + (recorded_only if recording else ())
-        ]
+        }
+        # the truth is optional: a rig without one has every input the heartbeat counts matched
+        self._truth_input = subscribed.pop(topics.TRUTH)
+        inputs = list(subscribed.values())
         self.create_service(
             Trigger,
             topics.relative(topics.DESIGN_GAIN),
@@ -168,6 +174,7 @@ class Identifier(Node):
         self.rejected = Rejections(self.get_logger(), "samples")
         self.book = TrialBook(self.rig_id, self.rejected)
         self._discarded_reported = 0
+        self._unannounced_reported = 0
         self._lock = threading.Lock()  # guards populations (worker thread vs service)
         results_dir = self.get_parameter("results_dir").value
         self._records_pub = self.create_publisher(
@@ -196,9 +203,13 @@ class Identifier(Node):
             lambda: {
                 **{f"rejected_{k}": v for k, v in self.rejected.counts.items()},
                 "discarded_trials": len(self.book.discarded),
+                "unannounced_trials": len(self.book.unannounced),
             },
             inputs,
-            state=lambda: {"records": self._records_published},
+            state=lambda: {
+                "records": self._records_published,
+                "truth_writers": self._truth_input.get_publisher_count(),
+            },
         )
         steady_timer(self, 0.5, self._expire_gaps)
 
@@ -251,6 +262,12 @@ class Identifier(Node):
                 self.recorder.discard_trial(info.trial, reason)
             if self.store is not None:
                 self.store.save_invalid(info, reason)
+        while len(self.book.unannounced) > self._unannounced_reported:
+            trial_id, reason = self.book.unannounced[self._unannounced_reported]
+            self._unannounced_reported += 1
+            self.get_logger().warning(f"trial {trial_id} will not be identified: {reason}")
+            if self.store is not None:
+                self.store.save_unannounced(self.rig_id, trial_id, reason)
 
     # --- identification -------------------------------------------------------
     def _submit(self, ready):
@@ -326,7 +343,13 @@ class Identifier(Node):
                     std_present=float(d[:, i].std(ddof=1)),
                     n_present=d.shape[0],
                     T=nan if T is None else T,
-                    T_true=nan if stats["T_true"][i] is None else stats["T_true"][i],
+                    T_true=(
+                        None
+                        if not has_truth(healthy, damaged)
+                        else nan
+                        if stats["T_true"][i] is None
+                        else stats["T_true"][i]
+                    ),
                     p=nan if p is None else p,
                     verdict="changed" if p is not None and p < alpha else "unchanged",
                 )

@@ -151,7 +151,7 @@ class PlantSimulator(Node):
                 "missed_deadlines": self.missed_deadlines,
             },
             [commands],
-            {"sensors": self._sensor_pub, "trial": self._trial_pub},
+            {"sensors": self._sensor_pub, "trial": self._trial_pub, "truth": self._truth_pub},
         )
 
     # --- parameters -------------------------------------------------------
@@ -307,16 +307,17 @@ class PlantSimulator(Node):
         try:
             sample = self._force_codec.decode(data)
         except MessageError as exc:
-            return self.rejected(exc.kind, str(exc))
+            return self.rejected(exc.kind, str(exc), self.trial_id)
         key = sample.key
         if key.rig != self.rig_id:
             return self.rejected(
-                "foreign", f"command from rig {key.rig!r}, this is {self.rig_id!r}"
+                "foreign", f"command from rig {key.rig!r}, this is {self.rig_id!r}", self.trial_id
             )
         if key.trial != self.trial_id or key.index != self.plant.sample:
             return self.rejected(
                 "stale",
                 f"command for {key.encode()} while at {self.rig_id}/{self.trial_id}/{self.plant.sample}",
+                self.trial_id,
             )
         self._held = sample.values
         if self._timer is None:

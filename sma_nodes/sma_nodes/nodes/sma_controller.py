@@ -106,6 +106,7 @@ class SmaController(Node):
         self.stepper = None
         self._answered = None  # (index, stamp) of the last sample of this trial answered
         self._early = []  # samples of a trial whose announcement has not arrived yet
+        self._started = set()  # ids of the trials announced here
         self.rejected = Rejections(self.get_logger(), "sensor samples")
         self.diagnostics = Diagnostics(
             self,
@@ -182,20 +183,37 @@ class SmaController(Node):
             info = read_trial(msg)
         except MessageError as exc:
             return self.rejected(exc.kind, str(exc))
-        if info.rig != self.rig_id or info.state != "running":
-            return
+        if info.rig != self.rig_id:
+            return self.rejected(
+                "foreign", f"trial announcement of rig {info.rig!r}, this is {self.rig_id!r}"
+            )
+        if info.state != "running":
+            return  # the end of a trial: nothing to answer any more
         if info.dofs != self.dofs:
             return self.rejected(
-                "dofs", f"trial {info.trial} has {info.dofs} DOF, this controller {self.dofs}"
+                "dofs",
+                f"trial {info.trial} has {info.dofs} DOF, this controller {self.dofs}",
+                info.trial,
             )
         config = self.settings.config.replace(trial={"seed": info.seed})
         mode = self.get_parameter("mode").value
         self.stepper = make_controller(config, mode, self.gain, info.population, info.index)
         self.trial = info
+        self._started.add(info.trial)
         self._answered = None
-        early, self._early = [m for m in self._early if m.key.trial == info.trial], []
-        for sample in early:
-            self._respond(sample)
+        waiting, self._early = self._early, []
+        for sample in waiting:
+            if sample.key.trial == info.trial:
+                self._respond(sample)
+            else:
+                self._unanswered(sample, f"trial {info.trial} started")
+
+    def _unanswered(self, sample, why):
+        self.rejected(
+            "unannounced",
+            f"sample {sample.key.encode()} of a trial never announced here, dropped: {why}",
+            sample.key.trial,
+        )
 
     def _on_sensor(self, data):
         try:
@@ -206,9 +224,19 @@ class SmaController(Node):
             return self.rejected(
                 "foreign", f"sample of rig {sample.key.rig!r}, this is {self.rig_id!r}"
             )
+        if sample.key.trial in self._started and sample.key.trial != self.trial.trial:
+            return self.rejected(
+                "late",
+                f"sample {sample.key.encode()} came after trial {self.trial.trial} started",
+                sample.key.trial,
+            )
         if self.trial is None or sample.key.trial != self.trial.trial:
             # its announcement is still on its way; keep a bounded backlog
-            self._early = self._early[-_EARLY_BACKLOG:] + [sample]
+            if len(self._early) >= _EARLY_BACKLOG:
+                self._unanswered(
+                    self._early.pop(0), f"{_EARLY_BACKLOG} samples already wait for their trial"
+                )
+            self._early.append(sample)
             return
         self._respond(sample)
 
@@ -218,13 +246,16 @@ class SmaController(Node):
             index, stamp = self._answered
             if sample.key.index == index:
                 return self.rejected(
-                    "duplicate", f"sample {sample.key.encode()} was already answered"
+                    "duplicate",
+                    f"sample {sample.key.encode()} was already answered",
+                    sample.key.trial,
                 )
             if sample.key.index < index or sample.stamp_ns <= stamp:
                 return self.rejected(
                     "out_of_order",
                     f"sample {sample.key.encode()} (stamp {sample.stamp_ns} ns) after sample "
                     f"{index} (stamp {stamp} ns)",
+                    sample.key.trial,
                 )
         self._answered = (sample.key.index, sample.stamp_ns)
         u_c, u = self.stepper.command(sample.values)
