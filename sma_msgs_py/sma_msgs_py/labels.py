@@ -1,11 +1,15 @@
 """The text the rig writes into standard messages: matrix layout labels and the sample key.
 
-``std_msgs/Float64MultiArray`` matrices carry a label in their first layout
-dimension (see :func:`sma_msgs_py.convert.matrices_message`):
+``std_msgs/Float64MultiArray`` matrices carry a label and the names of the
+stacked matrices in their first layout dimension, ``<label>:<names>`` (see
+:func:`sma_msgs_py.convert.matrices_message`; the label alone is refused):
 
-- ``emulator_truth/trial/<trial id>``: the plant's true M, D, K of a trial;
-- ``gain/<mode>``: a gain F, active at the controller or designed by the identifier;
-- ``identified/trial/<trial id>/<population label>``: an identified M, D, K.
+- ``emulator_truth/trial/<trial id>:M,D,K``: the plant's true M, D, K of a trial
+  (optional: a rig without a ground truth publishes none);
+- ``gain/<mode>:F``: a gain F, active at the controller or designed by the identifier;
+- ``identified/trial/<trial id>/<population label>:M,D,K``: an identified M, D, K.
+
+The functions below give and read the label part (before the ``:``).
 
 Sample messages carry the key ``<rig>/<trial>/<index>`` in ``header.frame_id``
 (:class:`sma_msgs_py.convert.SampleKey`). :func:`key_of_cdr` reads it from a

@@ -45,10 +45,12 @@
       fraction: 0.0
 /**/sma_controller:
   ros__parameters:
+    use_sim_time: true  # the plant's /clock, as the graph campaign runs it
     mode: open_loop
     gain_source: parameter
 /**/identifier:
   ros__parameters:
+    use_sim_time: true
     reference_population: open_loop/healthy
     present_population: open_loop/damaged
     design_population: design
