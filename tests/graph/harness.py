@@ -20,6 +20,8 @@ __all__ = [
     "InProcessGraph",
     "graph_campaign_command",
     "wait_for_stored_trial",
+    "heartbeat",
+    "run_trials",
 ]
 
 #: Probe subscriptions to the three sample streams (sensors, excitation, actuator commands).
@@ -52,6 +54,28 @@ def wait_for_stored_trial(driver, out, log, label="open_loop_healthy", timeout=3
         f"a stored {label} trial",
     )
     assert driver.poll() is None, log.read_text()[-3000:]
+
+
+def run_trials(probe, plant, label, population, indices, **values) -> None:
+    """Have an in-process ``plant`` run the trials ``indices`` of ``population`` under ``label``
+    (and its parameters ``values``) through ``probe``, each to its completion."""
+    result = probe.set_remote(
+        "plant_simulator", label=label, population=population, trial_index=indices[0], **values
+    )
+    assert result.successful, result.reason
+    for _ in indices:
+        response = probe.call(topics.NEW_TRIAL)
+        assert response.success, response.message
+        wait_until(lambda: plant.info.state != "running", 60, "the trial to complete")
+        assert plant.info.state == "complete"
+
+
+def heartbeat(probe, node) -> dict:
+    """The last /diagnostics key-values ``node`` published, as integers, as ``probe`` heard them."""
+    return {
+        key: int(value)
+        for key, value in probe.heard.get(probe.qualified(node), (0.0, {}))[1].items()
+    }
 
 
 def plant_mid_trial(plant) -> bool:

@@ -26,7 +26,14 @@ from sma_nodes.nodes.plant_simulator import PlantSimulator
 from sma_nodes.nodes.sma_controller import SmaController
 
 from ..agreement import assert_results_agree
-from .harness import InProcessGraph, Probe, fresh_domain, plant_mid_trial, wait_until
+from .harness import (
+    InProcessGraph,
+    Probe,
+    fresh_domain,
+    heartbeat,
+    plant_mid_trial,
+    wait_until,
+)
 
 pytestmark = pytest.mark.slow  # multi-node ROS graph
 
@@ -46,14 +53,6 @@ def _rig(identifier_args=None, **plant):
     )
     graph.probe = graph.add(Probe, subscriptions=[(JointState, topics.SENSORS, topics.STREAM_QOS)])
     return graph
-
-
-def _diagnostics(probe, node):
-    """The last /diagnostics key-values a node published, as the probe heard them."""
-    return {
-        key: int(value)
-        for key, value in probe.heard.get(probe.qualified(node), (0.0, {}))[1].items()
-    }
 
 
 def _recorded_samples_lost(bag_dir, ok_trials):
@@ -139,7 +138,7 @@ def test_fault_malformed_and_foreign_samples_are_rejected_counted_and_reported(f
         }
         assert graph.plant.rejected.counts == {"no_trial": 2}
         wait_until(
-            lambda: _diagnostics(graph.probe, "sma_controller").get("rejected_foreign") == 1,
+            lambda: heartbeat(graph.probe, "sma_controller").get("rejected_foreign") == 1,
             10,
             "the controller's /diagnostics",
         )
@@ -258,11 +257,11 @@ def test_fault_a_lossy_best_effort_link_gives_gaps_that_are_never_identified(fau
         for marker in tmp_path.glob("open_loop_healthy/invalid_*.json"):
             assert json.loads(marker.read_text())["reason"] in reasons.values()
         wait_until(
-            lambda: _diagnostics(graph.probe, "identifier").get("discarded_trials") == 2,
+            lambda: heartbeat(graph.probe, "identifier").get("discarded_trials") == 2,
             10,
             "the identifier's /diagnostics",
         )
-        assert _diagnostics(graph.probe, "identifier")["rejected_gap"] == 2
+        assert heartbeat(graph.probe, "identifier")["rejected_gap"] == 2
     finally:
         graph.close()
     # the bag holds the identified trial whole and marks the two with gaps invalid
@@ -347,7 +346,7 @@ def test_fault_duplicated_and_out_of_order_samples_are_refused_and_the_trial_sti
             graph.identifier.populations["open_loop/healthy"][0][1].K, offline.K, rtol=0, atol=1e-12
         )
         wait_until(
-            lambda: _diagnostics(graph.probe, "sma_controller").get("rejected_out_of_order") == 15,
+            lambda: heartbeat(graph.probe, "sma_controller").get("rejected_out_of_order") == 15,
             10,
             "the controller's /diagnostics",
         )
@@ -382,7 +381,7 @@ def test_fault_a_destabilising_gain_trips_the_interlock_within_one_sample(fault_
             "the identifier to discard the trial",
         )
         wait_until(
-            lambda: _diagnostics(graph.probe, "plant_simulator").get("interlock_trips") == 1,
+            lambda: heartbeat(graph.probe, "plant_simulator").get("interlock_trips") == 1,
             10,
             "the plant's /diagnostics",
         )

@@ -16,7 +16,7 @@ from sma_nodes.nodes.identifier_node import Identifier
 from sma_nodes.nodes.plant_simulator import PlantSimulator
 from sma_nodes.nodes.sma_controller import SmaController
 
-from .harness import SAMPLE_STREAMS, InProcessGraph, Probe, wait_until
+from .harness import SAMPLE_STREAMS, InProcessGraph, Probe, run_trials, wait_until
 
 pytestmark = pytest.mark.slow  # multi-node ROS graph
 
@@ -46,15 +46,7 @@ def rig():
 def _run(rig, label, population, indices, **plant):
     """Run trials through the graph and wait until the identifier has them all."""
     before = len(rig.identifier.populations.get(label, []))
-    result = rig.probe.set_remote(
-        "plant_simulator", label=label, population=population, trial_index=indices[0], **plant
-    )
-    assert result.successful, result.reason
-    for _ in indices:
-        response = rig.probe.call(topics.NEW_TRIAL)
-        assert response.success, response.message
-        wait_until(lambda: rig.plant.info.state != "running", 60, "the trial to complete")
-        assert rig.plant.info.state == "complete"
+    run_trials(rig.probe, rig.plant, label, population, indices, **plant)
     wait_until(
         lambda: len(rig.identifier.populations.get(label, [])) == before + len(indices),
         60,

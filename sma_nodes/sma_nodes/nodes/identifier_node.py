@@ -171,7 +171,7 @@ class Identifier(Node):
             callback_group=MutuallyExclusiveCallbackGroup(),
         )
 
-        self.rejected = Rejections(self.get_logger(), "samples")
+        self.rejected = Rejections(self.get_logger(), "messages")
         self.book = TrialBook(self.rig_id, self.rejected)
         self._discarded_reported = 0
         self._unannounced_reported = 0

@@ -107,7 +107,7 @@ class SmaController(Node):
         self._answered = None  # (index, stamp) of the last sample of this trial answered
         self._early = []  # samples of a trial whose announcement has not arrived yet
         self._started = set()  # ids of the trials announced here
-        self.rejected = Rejections(self.get_logger(), "sensor samples")
+        self.rejected = Rejections(self.get_logger(), "messages")
         self.diagnostics = Diagnostics(
             self,
             lambda: {f"rejected_{k}": v for k, v in self.rejected.counts.items()},
@@ -167,8 +167,7 @@ class SmaController(Node):
         try:
             label, matrices = read_matrices(msg)
         except MessageError as exc:
-            self.get_logger().warning(f"ignoring a malformed designed gain: {exc}")
-            return
+            return self.rejected("gain", f"a malformed designed gain: {exc}")
         self._designed = (labels.gain_mode(label), matrices["F"])
         self.get_logger().info(f"received a designed {self._designed[0]} gain")
 
