@@ -30,6 +30,7 @@ from sma_nodes.report.markdown import (
     verdict_markdown,
     write_report,
 )
+from sma_nodes.report.table import results_table
 
 SMALL = {
     "trial": {"samples": 1500, "trials": 4},
@@ -337,6 +338,8 @@ def test_a_report_without_ground_truth_says_n_a_and_once_why(scatter_document, t
     quality = [line for line in text.splitlines() if "| healthy |" in line or "design |" in line]
     assert len(quality) == 4 and all(line.endswith("| n/a |") for line in quality)  # K error
     assert "T_true = inf" not in text and "T_true = n/a" in text
+    printed = results_table(document).splitlines()[1:]
+    assert len(printed) == 9 and all(line.split().count("n/a") == 1 for line in printed)
     # the identified statistics are those of the run with truth
     for case, result in document["cases"].items():
         assert result["T"] == scatter_document["cases"][case]["T"]

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from ..core.detection import element_name
+from ..core.detection import element_name, has_truth
 
 __all__ = ["results_table"]
 
@@ -20,6 +20,7 @@ def results_table(document: dict) -> str:
         f"{'T_true':>8} {'p':>8}  fallbacks h/d",
     ]
     for case, result in document["cases"].items():
+        truth = has_truth(result["healthy"], result["damaged"])
         healthy = np.asarray(result["healthy"]["K_diag"])
         damaged = np.asarray(result["damaged"]["K_diag"])
         for i in range(healthy.shape[1]):
@@ -30,8 +31,10 @@ def results_table(document: dict) -> str:
                 if i == 0
                 else ""
             )
+            # n/a: no ground truth from this rig
+            T_true = _fmt(result["T_true"][i]) if truth else f"{'n/a':>8}"
             lines.append(
                 f"{case if i == 0 else '':<11} {element_name(i):<5} {h:>20} {d:>20} "
-                f"{_fmt(result['T'][i])} {_fmt(result['T_true'][i])} {_fmt(result['p'][i], digits=4)}  {fallbacks}"
+                f"{_fmt(result['T'][i])} {T_true} {_fmt(result['p'][i], digits=4)}  {fallbacks}"
             )
     return "\n".join(lines)
