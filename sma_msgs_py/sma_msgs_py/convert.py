@@ -477,7 +477,7 @@ def damage_report_message(stamp_ns: int, elements: list, populations: str) -> Di
     msg = DiagnosticArray()
     msg.header.stamp = to_time(stamp_ns)
     for e in elements:
-        level = DiagnosticStatus.WARN if e.verdict == "changed" else DiagnosticStatus.OK
+        level = DiagnosticStatus.OK if e.verdict == "unchanged" else DiagnosticStatus.WARN
         status = DiagnosticStatus(
             level=level,
             name=f"rig/damage/{e.name}",

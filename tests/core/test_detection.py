@@ -53,3 +53,12 @@ def test_what_limits_a_t_statistic():
     assert what_limits(1.0, 4.0) == "identification"  # 0.25 < 0.5
     assert what_limits(3.0, 3.5, p_true=0.2) == "unexplained"
     assert what_limits(np.inf, 3.5) == "both"  # an infinite mean T against a finite T_true
+
+
+def test_each_element_gets_one_verdict_of_the_campaigns_vocabulary():
+    from sma_nodes.core.statistics.detection import VERDICTS, element_verdicts
+
+    verdicts = element_verdicts([0.5, 0.001, 0.001, None, 0.009], [3.0, 4.0, -4.0, 9.0, 0.0])
+    assert verdicts == ["unchanged", "detected", "increased", "unchanged", "unchanged"]
+    assert set(verdicts) <= set(VERDICTS)
+    assert element_verdicts([0.02], [5.0], significance=0.05) == ["detected"]

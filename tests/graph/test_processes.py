@@ -180,7 +180,7 @@ def test_processes_reproduce_the_offline_core_and_report_injected_damage(make_ri
         **{"damage.fraction": 0.05},
     )
     damaged = rig.report("open_loop/damaged", 3)
-    assert [e.verdict for e in damaged] == ["unchanged", "changed", "changed"], [
+    assert [e.verdict for e in damaged] == ["unchanged", "detected", "detected"], [
         (e.T, e.p) for e in damaged
     ]
     assert damaged[2].mean_present < damaged[2].mean_healthy - 0.4  # 5 % of k3 = 0.5 N/m

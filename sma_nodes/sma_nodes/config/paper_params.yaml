@@ -55,4 +55,3 @@
     present_population: open_loop/damaged
     design_population: design
     design_mode: full_state
-    significance: 0.01

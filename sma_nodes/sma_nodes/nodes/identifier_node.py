@@ -45,7 +45,13 @@ from ..core.experiment.results import (
     compare_populations,
     population_summary,
 )
-from ..core.statistics.detection import has_truth
+from ..core.statistics.detection import (
+    DEFAULT_SIGNIFICANCE,
+    element_name,
+    element_verdicts,
+    has_truth,
+    signed_t,
+)
 from ..core.support.errors import SmaError
 from ..identifier.assembly import TrialBook
 from ..identifier.recorder import TrialRecorder
@@ -83,7 +89,10 @@ class Identifier(Node):
                 "full_state",
                 "gain the design service computes: full_state or position",
             ),
-            "significance": (0.01, "p below which an element is reported as changed"),
+            "significance": (
+                DEFAULT_SIGNIFICANCE,
+                "p below which an element is reported as detected (T > 0) or increased (T < 0)",
+            ),
             "record_dir": (
                 "",
                 "directory of the bags to record (one per population); empty: no recording",
@@ -330,15 +339,18 @@ class Identifier(Node):
         if not comparable(healthy, damaged):
             return
         stats = compare_populations(healthy, damaged)
-        alpha = self.get_parameter("significance").value
         h, d = np.asarray(healthy["K_diag"]), np.asarray(damaged["K_diag"])
+        # a null T (no spread) is infinite, signed by the means' difference, as the campaign reads it
+        verdicts = element_verdicts(
+            stats["p"], signed_t(stats["T"], h, d), self.get_parameter("significance").value
+        )
         nan = float("nan")
         elements = []
         for i in range(h.shape[1]):
             T, p = stats["T"][i], stats["p"][i]
             elements.append(
                 ElementReport(
-                    name=f"K{i + 1}{i + 1}",
+                    name=element_name(i),
                     mean_healthy=float(h[:, i].mean()),
                     std_healthy=float(h[:, i].std(ddof=1)),
                     n_healthy=h.shape[0],
@@ -354,7 +366,7 @@ class Identifier(Node):
                         else stats["T_true"][i]
                     ),
                     p=nan if p is None else p,
-                    verdict="changed" if p is not None and p < alpha else "unchanged",
+                    verdict=verdicts[i],
                 )
             )
         self._publish(

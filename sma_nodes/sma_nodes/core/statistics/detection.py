@@ -33,6 +33,8 @@ __all__ = [
     "has_truth",
     "true_t",
     "detected_elements",
+    "VERDICTS",
+    "element_verdicts",
     "case_elements",
     "case_detections",
     "spring_signature",
@@ -108,6 +110,23 @@ def detected_elements(
     with np.errstate(invalid="ignore"):
         significant = _p_values(p) < significance
     return significant & ((T < 0) if increase else (T > 0))
+
+
+#: What a reading says of one element: a loss found, a rise found, or neither (the words of the
+#: campaign report, the sweep, the POD and the identifier's live damage report alike).
+VERDICTS = ("detected", "increased", "unchanged")
+
+
+def element_verdicts(
+    p: Sequence[float | None], T: ArrayLike, significance: float = DEFAULT_SIGNIFICANCE
+) -> list[str]:
+    """Per element its :data:`VERDICTS` word, by :func:`detected_elements`."""
+    detected = detected_elements(p, T, significance)
+    increased = detected_elements(p, T, significance, increase=True)
+    return [
+        "detected" if loss else "increased" if rise else "unchanged"
+        for loss, rise in zip(detected, increased)
+    ]
 
 
 def case_elements(result: dict) -> list:

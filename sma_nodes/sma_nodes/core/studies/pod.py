@@ -35,7 +35,13 @@ from ..experiment.config import (
     config_key,
     read_yaml,
 )
-from ..statistics.detection import detected_elements, element_name, signed_t, spring_signature
+from ..statistics.detection import (
+    DEFAULT_SIGNIFICANCE,
+    detected_elements,
+    element_name,
+    signed_t,
+    spring_signature,
+)
 from ..statistics.hitmiss import (
     LINKS,
     SCALES,
@@ -130,7 +136,9 @@ class PodSettings:
     )
     repeats: int = config_key(10, Number(1, integer=True), "campaigns per fraction")
     significance: float = config_key(
-        0.01, Number(0, 1, low_open=True, high_open=True), "p below which an element is a hit"
+        DEFAULT_SIGNIFICANCE,
+        Number(0, 1, low_open=True, high_open=True),
+        "p below which an element is a hit",
     )
     link: str = config_key("auto", choice((*LINKS, "auto")), "GLM link; auto: smallest deviance")
     scale: str = config_key(

@@ -44,7 +44,7 @@ from ..experiment.config import (
     config_key,
     read_yaml,
 )
-from ..statistics.detection import detected_elements, signed_t, true_t
+from ..statistics.detection import DEFAULT_SIGNIFICANCE, detected_elements, signed_t, true_t
 from ..support.errors import ConfigError
 
 __all__ = [
@@ -101,7 +101,9 @@ class SweepSettings:
     )
     repeats: int = config_key(8, Number(1, integer=True), "independent campaigns per grid point")
     significance: float = config_key(
-        0.01, Number(0, 1, low_open=True, high_open=True), "p below which an element is detected"
+        DEFAULT_SIGNIFICANCE,
+        Number(0, 1, low_open=True, high_open=True),
+        "p below which an element is detected",
     )
     seeding: str = config_key(
         "common",
