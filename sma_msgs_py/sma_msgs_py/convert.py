@@ -33,6 +33,9 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
+from . import topics
+from .contract import TRIAL_FIELDS, TRIAL_STATES, TRIAL_STATUS, stream
+
 __all__ = [
     "MessageError",
     "SampleKey",
@@ -158,8 +161,9 @@ def _check_joint_state(msg: JointState, dofs: int, fields) -> Sample:
     return Sample(key, to_ns(msg.header.stamp), values)
 
 
-_SENSOR_FIELDS = ("position", "velocity")
-_FORCE_FIELDS = ("effort",)
+# the JointState arrays of a sensor and of a force (excitation, command) sample, as the contract has them
+_SENSOR_FIELDS = tuple(f.name for f in stream(topics.SENSORS).arrays)
+_FORCE_FIELDS = tuple(f.name for f in stream(topics.ACTUATOR).arrays)
 
 
 def read_sensor(msg: JointState, dofs: int) -> Sample:
@@ -383,7 +387,8 @@ def _values(status: DiagnosticStatus) -> dict:
 
 @dataclass(frozen=True)
 class TrialInfo:
-    """A trial as the plant announces it.
+    """A trial as the plant announces it: one attribute per field of
+    :data:`sma_msgs_py.contract.TRIAL_FIELDS`, in its order (their meanings are there).
 
     ``population`` and ``index`` key the trial's random streams (with
     ``seed``); ``label`` names the population the identifier files it under.
@@ -402,11 +407,7 @@ class TrialInfo:
     start_ns: int
     note: str = ""
 
-    STATES = ("running", "complete", "aborted")
-
-
-_TRIAL_STATUS = "rig/trial"
-_INT_FIELDS = ("trial", "index", "seed", "samples", "dofs", "start_ns")
+    STATES = TRIAL_STATES
 
 
 def trial_message(info: TrialInfo, stamp_ns: int) -> DiagnosticArray:
@@ -414,35 +415,39 @@ def trial_message(info: TrialInfo, stamp_ns: int) -> DiagnosticArray:
         info.state, DiagnosticStatus.WARN
     )
     status = DiagnosticStatus(
-        level=level, name=_TRIAL_STATUS, message=info.state, hardware_id=info.rig
+        level=level, name=TRIAL_STATUS, message=info.state, hardware_id=info.rig
     )
-    status.values = _key_values({f: getattr(info, f) for f in TrialInfo.__dataclass_fields__})
+    status.values = _key_values({f.name: getattr(info, f.name) for f in TRIAL_FIELDS})
     msg = DiagnosticArray(status=[status])
     msg.header.stamp = to_time(stamp_ns)
     return msg
 
 
 def read_trial(msg: DiagnosticArray) -> TrialInfo:
-    statuses = [s for s in msg.status if s.name == _TRIAL_STATUS]
+    """The announcement in ``msg``, every field of the contract present and of its type.
+
+    Raises
+    ------
+    MessageError
+        ``layout``, naming the first field that is missing or malformed.
+    """
+    statuses = [s for s in msg.status if s.name == TRIAL_STATUS]
     if len(statuses) != 1:
         raise MessageError(
             "layout",
-            f"a trial announcement holds one '{_TRIAL_STATUS}' status, got {len(statuses)}",
+            f"a trial announcement holds one '{TRIAL_STATUS}' status, got {len(statuses)}",
         )
     values = _values(statuses[0])
-    try:
-        fields: dict[str, Any] = {}
-        for name in TrialInfo.__dataclass_fields__:
-            raw = values[name]
-            fields[name] = (
-                int(raw) if name in _INT_FIELDS else float(raw) if name == "rate_hz" else raw
+    fields: dict[str, Any] = {}
+    for contract_field in TRIAL_FIELDS:
+        if contract_field.name not in values:
+            raise MessageError(
+                "layout", f"trial announcement field {contract_field.name!r} is missing"
             )
-    except (KeyError, ValueError) as exc:
-        raise MessageError(
-            "layout", f"trial announcement field {exc} is missing or malformed"
-        ) from None
-    if fields["state"] not in TrialInfo.STATES:
-        raise MessageError("layout", f"unknown trial state {fields['state']!r}")
+        try:
+            fields[contract_field.name] = contract_field.parse(values[contract_field.name])
+        except ValueError as exc:
+            raise MessageError("layout", f"trial announcement field {exc}") from None
     return TrialInfo(**fields)
 
 

@@ -3,9 +3,16 @@
 ``std_msgs/Float64MultiArray`` matrices carry a label in their first layout
 dimension (see :func:`sma_msgs_py.convert.matrices_message`):
 
-- ``emulator_truth/trial/<trial id>``: the plant's true M, D, K of a trial;
-- ``gain/<mode>``: a gain F, active at the controller or designed by the identifier;
-- ``identified/trial/<trial id>/<population label>``: an identified M, D, K.
+- ``emulator_truth/trial/<trial id>``: the plant's true M, D, K of a trial
+  (the whole first label ``emulator_truth/trial/<trial id>:M,D,K``);
+- ``gain/<mode>``: a gain F, active at the controller or designed by the identifier
+  (``gain/<mode>:F``);
+- ``identified/trial/<trial id>/<population label>``: an identified M, D, K
+  (``...:M,D,K``).
+
+A trial announcement names its random-stream population (one of :data:`POPULATIONS`) and the
+population label the identifier files it under: :data:`DESIGN_LABEL`, or ``<case>/healthy``
+and ``<case>/damaged`` (:data:`CASE_LABEL`).
 
 Sample messages carry the key ``<rig>/<trial>/<index>`` in ``header.frame_id``
 (:class:`sma_msgs_py.convert.SampleKey`). :func:`key_of_cdr` reads it from a
@@ -16,6 +23,9 @@ messages raw.
 from typing import Any, Literal
 
 __all__ = [
+    "POPULATIONS",
+    "DESIGN_LABEL",
+    "CASE_LABEL",
     "truth_label",
     "truth_trial",
     "gain_label",
@@ -25,6 +35,14 @@ __all__ = [
     "key_of_cdr",
     "trial_of",
 ]
+
+#: Random-stream keys of a trial: ``design`` is the healthy open-loop population the gains are
+#: designed from.
+POPULATIONS = ("design", "healthy", "damaged")
+#: The population label of the design trials, which the identifier's ``design_gain`` designs from.
+DESIGN_LABEL = "design"
+#: The population label of a case's healthy or damaged trials (``open_loop/healthy``, ...).
+CASE_LABEL = "<case>/<healthy|damaged>"
 
 _TRUTH = "emulator_truth/trial/"
 _GAIN = "gain/"

@@ -13,6 +13,8 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
+from sma_msgs_py.labels import POPULATIONS
+
 from .config import CampaignConfig
 from .controller import ControllerStepper, ExcitationGenerator
 from .design import closed_loop
@@ -34,8 +36,6 @@ __all__ = [
     "make_controller",
 ]
 
-#: ``design`` is the healthy open-loop population the gains are designed from.
-POPULATIONS = ("design", "healthy", "damaged")
 _STREAMS = ("scatter", "measurement", "process", "excitation")
 
 
