@@ -5,7 +5,8 @@ offline and writes ``DIR/results.json``; ``sma-rig sweep --config FILE --out DIR
 repeats campaigns over a grid of campaign keys (detection power);
 ``sma-rig pod --config FILE --out DIR`` measures each loop's POD curve and a90/95;
 ``sma-rig bag repair DIR`` mends a bag whose recording was killed;
-``sma-rig view`` serves every rig on the domain to the Foxglove app (the ``live_view`` node).
+``sma-rig view`` serves every rig on the domain to the Foxglove app (the ``live_view`` node);
+``sma-rig check-plant`` checks a running plant against the plant contract.
 """
 
 import argparse
@@ -195,6 +196,12 @@ def _view(args) -> int:
     return live_view.main(["live_view", "--ros-args", *parameter_arguments(parameters)])
 
 
+def _check_plant(args) -> int:
+    from .campaign import check_plant
+
+    return check_plant.main(args)
+
+
 def _bag_repair(args) -> int:
     from .bag import repair_bag
 
@@ -316,6 +323,13 @@ def build_parser() -> argparse.ArgumentParser:
     )
     view.add_argument("--client-publish", action="store_true", help="let viewers publish into ROS")
     view.set_defaults(run=_view)
+    check = commands.add_parser(
+        "check-plant", help="check a running plant against the plant contract, clause by clause"
+    )
+    check.add_argument("--rig", default="rig", help="the plant's rig id (default %(default)s)")
+    check.add_argument("--timeout-s", type=float, default=30.0, help="wait per step (default 30)")
+    check.add_argument("--hold-s", type=float, default=1.0, help="first command held (default 1)")
+    check.set_defaults(run=_check_plant)
     bag = commands.add_parser("bag", help="rig bags (rosbag2 MCAP layout)").add_subparsers(
         dest="bag_command", required=True
     )
