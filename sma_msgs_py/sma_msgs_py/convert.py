@@ -55,6 +55,7 @@ __all__ = [
     "TrialInfo",
     "trial_message",
     "read_trial",
+    "NOT_AVAILABLE",
     "ElementReport",
     "damage_report_message",
     "read_damage_report",
@@ -451,9 +452,16 @@ def read_trial(msg: DiagnosticArray) -> TrialInfo:
     return TrialInfo(**fields)
 
 
+#: A damage report's ``T_true`` where the rig gave no ground truth.
+NOT_AVAILABLE = "n/a"
+
+
 @dataclass(frozen=True)
 class ElementReport:
-    """The damage statistic of one stiffness element."""
+    """The damage statistic of one stiffness element.
+
+    ``T_true`` is None where the rig gave no ground truth (``n/a`` in the message).
+    """
 
     name: str
     mean_healthy: float
@@ -463,7 +471,7 @@ class ElementReport:
     std_present: float
     n_present: int
     T: float
-    T_true: float
+    T_true: float | None
     p: float
     verdict: str  # changed | unchanged
     extra: dict = field(default_factory=dict)
@@ -486,6 +494,8 @@ def damage_report_message(stamp_ns: int, elements: list, populations: str) -> Di
             for k in ElementReport.__dataclass_fields__
             if k not in ("name", "extra")
         }
+        if e.T_true is None:
+            values["T_true"] = NOT_AVAILABLE
         status.values = _key_values({**values, **e.extra})
         msg.status.append(status)
     return msg
@@ -505,6 +515,8 @@ def read_damage_report(msg: DiagnosticArray) -> list:
                     if k.startswith("n_")
                     else values[k]
                     if k == "verdict"
+                    else None
+                    if k == "T_true" and values[k] == NOT_AVAILABLE
                     else float(values[k])
                 )
                 for k in known
