@@ -26,7 +26,7 @@ SAMPLES = 2000
 TRIALS = 2  # per population
 CAMPAIGN = "external"
 #: K within 5 % (relative Frobenius) is what a rig needs (issue 24); M and D with room over the
-#: errors seen (M 0.15-0.47 %, D 0.3-1.9 %)
+#: errors seen in three runs (M below 0.6 %, D below 2.1 %)
 LIMITS = {"M": 0.02, "D": 0.10, "K": 0.05}
 
 
@@ -151,6 +151,7 @@ def test_the_example_rig_is_identified_in_open_loop_and_under_sma(tmp_path):
         assert [info.index for info, _ in stored[label]] == list(range(TRIALS))
         for info, result in stored[label]:
             assert result.ok, result.note
+            assert result.K_true is None  # the rig gave no truth, and none was made up
             errors[(label, info.index)] = relative_errors(
                 {"M": result.M, "D": result.D, "K": result.K}, matrices
             )
