@@ -73,6 +73,28 @@ def test_the_example_rig_keeps_the_contract(tmp_path):
     assert_passes(*result)
 
 
+def test_with_the_rig_s_controller_running_it_stops_in_one_line(tmp_path):
+    env = domain_env()
+    overrides = write_params_file(tmp_path / "overrides.yaml", {"trial.samples": SAMPLES})
+    with open(tmp_path / "nodes.log", "w") as log:
+        nodes = [
+            start_node(name, (PARAMS, overrides), env=env, log=log)
+            for name in ("plant_simulator", "sma_controller")
+        ]
+        try:
+            code, clauses, output = check_plant(env)
+        finally:
+            codes = [node.stop() for node in nodes]
+    assert code == 2 and clauses == {}, output
+    (line,) = output.strip().splitlines()
+    assert re.fullmatch(
+        r"sma-rig: error: (/rig/sma_controller|another node) writes /rig/actuator_command: "
+        r"check-plant plays the controller, stop that one first",
+        line,
+    ), output
+    assert codes == [0, 0]
+
+
 # --- plants that each break one clause -------------------------------------------------------
 
 example = example_module()

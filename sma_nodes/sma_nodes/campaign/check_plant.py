@@ -188,22 +188,33 @@ class _Check:
         if len(writers) != 1:
             raise _Failed(f"{len(writers)} writers of {node.name(topics.TRIAL)}: one plant, please")
         self.plant_node = (writers[0].node_namespace, writers[0].node_name)
-        controllers = [
-            i
-            for i in node.get_publishers_info_by_topic(node.name(topics.ACTUATOR))
-            if i.node_name != node.get_name()
-        ]
-        if controllers:
-            raise SmaError(
-                f"{controllers[0].node_namespace}/{controllers[0].node_name} writes "
-                f"{node.name(topics.ACTUATOR)}: check-plant plays the controller, stop that one first"
-            )
+        self._alone()
         for e in required:
             types = {i.topic_type for i in self._endpoints(e) if self._plant(i)}
             if types != {e.type}:
                 raise _Failed(f"{node.name(e.name)} has type {sorted(types)}, not {e.type}")
         plant = "/".join(part.strip("/") for part in self.plant_node)
         return f"the plant {plant} writes, reads and serves every required name"
+
+    def _alone(self):
+        """Raise if another node writes the rig's commands: this check must be its controller."""
+        node = self.node
+        others = [
+            i
+            for i in node.get_publishers_info_by_topic(node.name(topics.ACTUATOR))
+            if i.node_name != node.get_name()
+        ]
+        if others:
+            other = others[0]
+            who = (
+                "another node"  # discovery has not told its name yet
+                if other.node_name == _UNKNOWN
+                else f"{other.node_namespace.rstrip('/')}/{other.node_name}"
+            )
+            raise SmaError(
+                f"{who} writes {node.name(topics.ACTUATOR)}: check-plant plays the controller, "
+                "stop that one first"
+            )
 
     def _plant(self, info) -> bool:
         return (info.node_namespace, info.node_name) == self.plant_node
@@ -241,6 +252,7 @@ class _Check:
             "the plant's endpoints to match",
         )
         self._wait_for_writer_matches()
+        self._alone()  # discovered since the endpoints were found
         client = node.create_client(Trigger, node.name(topics.NEW_TRIAL))
         deadline, refusals = time.monotonic() + self.timeout_s, []
         try:
