@@ -17,7 +17,7 @@ from sma_nodes.campaign.check_plant import CLAUSES
 from sma_nodes.campaign.launcher import start_node, write_params_file
 
 from .external import domain_env, example_module, start_example_plant
-from .harness import InProcessGraph
+from .harness import InProcessGraph, RigClient, wait_until
 
 pytestmark = pytest.mark.slow  # ROS graphs
 
@@ -28,11 +28,11 @@ SAMPLES = 200
 LINE = re.compile(r"(pass|FAIL)  ([^:]+): (.*)")
 
 
-def check_plant(env) -> tuple[int, dict, str]:
+def check_plant(env, timeout_s=20) -> tuple[int, dict, str]:
     """``sma-rig check-plant`` on ``env``'s domain: its exit code, ``{clause: (passed, reason)}``
     and its whole output."""
     result = subprocess.run(
-        [sys.executable, "-m", "sma_nodes.cli", "check-plant", "--timeout-s", "20"],
+        [sys.executable, "-m", "sma_nodes.cli", "check-plant", "--timeout-s", str(timeout_s)],
         env=env,
         capture_output=True,
         text=True,
@@ -73,6 +73,19 @@ def test_the_example_rig_keeps_the_contract(tmp_path):
     assert_passes(*result)
 
 
+def test_without_a_plant_the_endpoints_fail_and_nothing_else_is_checked():
+    code, clauses, output = check_plant(domain_env(), timeout_s=2)
+    assert code == 1 and list(clauses) == list(CLAUSES), output
+    assert clauses["endpoints"] == (
+        False,
+        "not found within 2 s: /rig/trial, /rig/sensors, /rig/actuator_command, "
+        "service /rig/plant/new_trial",
+    )
+    assert {reason for passed, reason in list(clauses.values())[1:]} == {
+        "not checked: the plant was not found"
+    }
+
+
 def test_with_the_rig_s_controller_running_it_stops_in_one_line(tmp_path):
     env = domain_env()
     overrides = write_params_file(tmp_path / "overrides.yaml", {"trial.samples": SAMPLES})
@@ -81,9 +94,15 @@ def test_with_the_rig_s_controller_running_it_stops_in_one_line(tmp_path):
             start_node(name, (PARAMS, overrides), env=env, log=log)
             for name in ("plant_simulator", "sma_controller")
         ]
+        graph = InProcessGraph(int(env["ROS_DOMAIN_ID"]))
         try:
+            client = graph.add(RigClient, name="test_client")
+            graph.start()
+            # the controller is up and has found the plant (its inputs matched)
+            wait_until(lambda: client.connected("sma_controller"), 60, "the controller")
             code, clauses, output = check_plant(env)
         finally:
+            graph.close()
             codes = [node.stop() for node in nodes]
     assert code == 2 and clauses == {}, output
     (line,) = output.strip().splitlines()

@@ -143,7 +143,7 @@ class _Check:
                 break
             try:
                 self.results.setdefault(name, (True, step()))
-            except _Failed as exc:
+            except (_Failed, TimeoutError) as exc:  # a wait that timed out fails its clause
                 self.results[name] = (False, str(exc))
                 # a bad QoS, or an announcement with the loop's fields, leaves the rest checkable
                 if not (name == "announcement" and self.running is not None):
@@ -360,6 +360,7 @@ class _Check:
             raise _Failed(f"no sensor sample within {self.timeout_s:g} s of the announcement")
         # lockstep: sample 1 must wait for sample 0's command, however long that takes
         if node.wait(received(2), self.hold_s):
+            self._alone()  # another controller, discovered only now, may have answered
             gap = node.samples[1][0] - node.samples[0][0]
             lockstep = (
                 False,
@@ -392,6 +393,7 @@ class _Check:
             stamps.append(sample.stamp_ns)
             node.command_pub.publish(force_message(sample.key, sample.stamp_ns, np.zeros(dofs)))
         completed = node.wait(lambda: self._announced("complete") is not None, self.timeout_s)
+        self._alone()  # the trial's answers were this check's alone
         self.results["sample keys"] = (
             (False, "; ".join(key_problems))
             if key_problems
