@@ -8,13 +8,17 @@ import pytest
 
 from sma_msgs_py import contract, topics
 from sma_msgs_py.convert import MessageError, TrialInfo, read_trial, trial_message
+from sma_nodes.identifier.lifecycle import EARLY_LIMIT
+from sma_nodes.nodes import sma_controller
+from sma_nodes.nodes.identifier_node import Identifier
+from sma_nodes.nodes.plant_simulator import PlantSimulator
 
 PAGE = Path(__file__).resolve().parent.parent / "docs" / "connecting_a_rig.md"
 INFO = TrialInfo("rig", 7, "design", 0, 2004, 100, 5.0, "design", "running", 3, 0, "")
 
 
 def table(heading: str) -> list[list[str]]:
-    """The rows (cells, backticks stripped) of the first table under ``## heading``."""
+    """The rows (cells, without backticks) of the first table under ``## heading``."""
     text = PAGE.read_text()
     start = text.index(f"## {heading}\n")
     rows = []
@@ -22,7 +26,8 @@ def table(heading: str) -> list[list[str]]:
         if line.startswith("## "):
             break
         if line.startswith("|"):
-            rows.append([cell.strip().strip("`") for cell in line.strip("|").split("|")])
+            cells = re.split(r"(?<!\\)\|", line.strip().strip("|"))
+            rows.append([cell.strip().replace("`", "") for cell in cells])
         elif rows:
             break
     return [row for row in rows[2:]]  # the header and its rule
@@ -102,3 +107,31 @@ def test_every_rig_name_the_page_gives_is_one_the_code_knows():
     assert named - known == set()
     plant = {e.name for e in contract.PLANT_ENDPOINTS}
     assert plant <= named
+
+
+def test_the_emulator_s_own_parameters_have_the_defaults_the_page_gives(rclpy_context):
+    plant = PlantSimulator(context=rclpy_context)
+    try:
+        rows = table("The emulator's own parameters")
+        assert {name: str(plant.get_parameter(name).value) for name, _, _ in rows} == {
+            name: default for name, default, _ in rows
+        }
+    finally:
+        plant.destroy_node()
+
+
+def test_the_limits_on_the_page_are_the_code_s(rclpy_context):
+    page = {where: default for _, default, where, _ in table("Limits")}
+    identifier = Identifier(context=rclpy_context)
+    try:
+        grace = identifier.get_parameter("gap_grace_s").value
+    finally:
+        identifier.destroy_node()
+    code = {
+        "STREAM_QOS depth": topics.STREAM_QOS.depth,
+        "EVENT_QOS depth": topics.EVENT_QOS.depth,
+        "sma_controller": sma_controller._EARLY_BACKLOG,
+        "EARLY_LIMIT": EARLY_LIMIT,
+        "identifier gap_grace_s": grace,
+    }
+    assert {where: page[where] for where in code} == {k: str(v) for k, v in code.items()}
