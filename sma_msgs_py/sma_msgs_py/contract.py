@@ -28,7 +28,6 @@ __all__ = [
     "Endpoint",
     "PLANT_ENDPOINTS",
     "sample_period_ns",
-    "sample_stamp_ns",
 ]
 
 
@@ -128,10 +127,9 @@ SAMPLE_KEY = "<rig>/<trial>/<index>"
 
 @dataclass(frozen=True)
 class Stream:
-    """A sample stream: its topic, who writes it, and the ``JointState`` arrays it fills."""
+    """A sample stream: its topic and the ``JointState`` arrays it fills (the others are empty)."""
 
     topic: str
-    writer: str
     arrays: tuple  # of Field, each an array of N entries (one per mass)
 
 
@@ -152,7 +150,6 @@ SAMPLE_HEADER = (
 SAMPLE_STREAMS = (
     Stream(
         topics.SENSORS,
-        "plant",
         (
             Field("position", float, "m", "displacement z_i of mass i (measured, noisy)"),
             Field("velocity", float, "m/s", "velocity z'_i of mass i (measured, noisy)"),
@@ -160,12 +157,10 @@ SAMPLE_STREAMS = (
     ),
     Stream(
         topics.EXCITATION,
-        "controller",
         (Field("effort", float, "N", "excitation force u_c on mass i"),),
     ),
     Stream(
         topics.ACTUATOR,
-        "controller",
         (Field("effort", float, "N", "commanded actuator force u = u_c - F y on mass i"),),
     ),
 )
@@ -226,8 +221,3 @@ PLANT_ENDPOINTS = (
 def sample_period_ns(rate_hz: float) -> int:
     """The spacing of two samples' stamps at ``rate_hz``, in whole nanoseconds."""
     return round(1e9 / rate_hz)
-
-
-def sample_stamp_ns(start_ns: int, rate_hz: float, index: int) -> int:
-    """The stamp sample ``index`` of a trial that starts at ``start_ns`` carries."""
-    return start_ns + index * sample_period_ns(rate_hz)
