@@ -11,6 +11,10 @@ stacked matrices in their first layout dimension, ``<label>:<names>`` (see
 
 The functions below give and read the label part (before the ``:``).
 
+A trial announcement names its random-stream population (one of :data:`POPULATIONS`) and the
+population label the identifier files it under: :data:`DESIGN_LABEL`, or ``<case>/healthy``
+and ``<case>/damaged`` (:data:`CASE_LABEL`).
+
 Sample messages carry the key ``<rig>/<trial>/<index>`` in ``header.frame_id``
 (:class:`sma_msgs_py.convert.SampleKey`). :func:`key_of_cdr` reads it from a
 serialized message without decoding the rest, for a recorder that takes its
@@ -20,6 +24,9 @@ messages raw.
 from typing import Any, Literal
 
 __all__ = [
+    "POPULATIONS",
+    "DESIGN_LABEL",
+    "CASE_LABEL",
     "truth_label",
     "truth_trial",
     "gain_label",
@@ -29,6 +36,14 @@ __all__ = [
     "key_of_cdr",
     "trial_of",
 ]
+
+#: Random-stream keys of a trial: ``design`` is the healthy open-loop population the gains are
+#: designed from.
+POPULATIONS = ("design", "healthy", "damaged")
+#: The population label of the design trials, which the identifier's ``design_gain`` designs from.
+DESIGN_LABEL = "design"
+#: The population label of a case's healthy or damaged trials (``open_loop/healthy``, ...).
+CASE_LABEL = "<case>/<healthy|damaged>"
 
 _TRUTH = "emulator_truth/trial/"
 _GAIN = "gain/"
