@@ -25,7 +25,7 @@ from sma_msgs_py.convert import MessageError, SampleKey, force_message, read_sen
 
 from ..core.support.errors import SmaError
 from ..nodes.common import init_rclpy
-from .client import wait_until
+from ..nodes.rig_client import wait_until
 
 __all__ = ["CLAUSES", "Clause", "check_plant", "format_clauses"]
 
