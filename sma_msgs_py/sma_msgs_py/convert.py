@@ -33,7 +33,7 @@ from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
-from . import topics
+from . import labels, topics
 from .contract import TRIAL_FIELDS, TRIAL_STATES, TRIAL_STATUS, stream
 
 __all__ = [
@@ -85,18 +85,10 @@ class SampleKey:
 
     @classmethod
     def parse(cls, text: str) -> "SampleKey":
-        parts = text.rsplit("/", 2)
         try:
-            if len(parts) != 3 or not parts[0]:
-                raise ValueError
-            key = cls(parts[0], int(parts[1]), int(parts[2]))
-        except ValueError:
-            raise MessageError(
-                "key", f"frame_id {text!r} is not a sample key <rig>/<trial>/<index>"
-            ) from None
-        if key.trial < 0 or key.index < 0:
-            raise MessageError("key", f"frame_id {text!r} has a negative trial or index")
-        return key
+            return cls(*labels.parse_sample_key(text))
+        except ValueError as exc:
+            raise MessageError("key", str(exc)) from None
 
 
 def dof_names(dofs: int) -> list:
@@ -309,15 +301,13 @@ class SampleCodec:
 
 def _stamped_key(data: bytes):
     """``(key, sec, nanosec, end of frame_id)`` of little-endian CDR bytes of a stamped sample; else None."""
-    if data[:4] != _CDR_LE or len(data) < 16:
+    header = labels.stamped_header(data) if data[:4] == _CDR_LE else None
+    if header is None:
         return None
-    sec, nanosec, length = struct.unpack_from("<iII", data, 4)
-    end = 16 + length
-    if length < 1 or data[end - 1 : end] != b"\x00":
-        return None
+    sec, nanosec, frame_id, end = header
     try:
-        return SampleKey.parse(data[16 : end - 1].decode("ascii")), sec, nanosec, end
-    except (MessageError, UnicodeDecodeError):
+        return SampleKey.parse(frame_id), sec, nanosec, end
+    except MessageError:
         return None
 
 

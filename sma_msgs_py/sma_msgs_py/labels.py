@@ -33,6 +33,9 @@ __all__ = [
     "gain_mode",
     "identified_label",
     "identified_trial",
+    "population_label",
+    "parse_sample_key",
+    "stamped_header",
     "key_of_cdr",
     "trial_of",
 ]
@@ -89,19 +92,63 @@ def identified_trial(label: str) -> tuple[int, str] | None:
     return int(trial), population
 
 
-def key_of_cdr(data: bytes) -> tuple[int, int] | None:
-    """``(trial, index)`` of the sample key in a serialized (CDR) stamped message's frame_id, or None.
+def population_label(case: str, population: str) -> str:
+    """The label a case's ``healthy`` or ``damaged`` trials are filed under (:data:`CASE_LABEL`)."""
+    return f"{case}/{population}"
 
-    A ``std_msgs/Header`` leads the message: encapsulation (4 bytes), stamp
-    (8), then frame_id as a length-prefixed string; read without decoding the rest.
+
+def parse_sample_key(text: str) -> tuple[str, int, int]:
+    """``(rig, trial, index)`` of a sample key ``<rig>/<trial>/<index>``.
+
+    Raises
+    ------
+    ValueError
+        If ``text`` is no sample key, or its trial or index is negative; the message says which.
     """
+    parts = text.rsplit("/", 2)
     try:
-        order: Literal["little", "big"] = "little" if data[1] == 1 else "big"
-        length = int.from_bytes(data[12:16], order)
-        _, trial, index = bytes(data[16 : 16 + length - 1]).decode("ascii").rsplit("/", 2)
-        return int(trial), int(index)
-    except (IndexError, ValueError, UnicodeDecodeError):
+        if len(parts) != 3 or not parts[0]:
+            raise ValueError
+        rig, trial, index = parts[0], int(parts[1]), int(parts[2])
+    except ValueError:
+        raise ValueError(f"frame_id {text!r} is not a sample key <rig>/<trial>/<index>") from None
+    if trial < 0 or index < 0:
+        raise ValueError(f"frame_id {text!r} has a negative trial or index")
+    return rig, trial, index
+
+
+def stamped_header(data: bytes) -> tuple[int, int, str, int] | None:
+    """``(sec, nanosec, frame_id, end of frame_id)`` of the ``std_msgs/Header`` that leads a
+    serialized (CDR, either byte order) stamped message; None if the bytes hold none.
+
+    Encapsulation (4 bytes), stamp (8), then frame_id as a length-prefixed, NUL-ended string:
+    read without decoding the rest.
+    """
+    if len(data) < 16 or data[0] != 0 or data[1] not in (0, 1):
         return None
+    order: Literal["little", "big"] = "little" if data[1] == 1 else "big"
+    sec = int.from_bytes(data[4:8], order, signed=True)
+    nanosec = int.from_bytes(data[8:12], order)
+    length = int.from_bytes(data[12:16], order)
+    end = 16 + length
+    if length < 1 or data[end - 1 : end] != b"\x00":
+        return None
+    try:
+        return sec, nanosec, bytes(data[16 : end - 1]).decode("ascii"), end
+    except UnicodeDecodeError:
+        return None
+
+
+def key_of_cdr(data: bytes) -> tuple[int, int] | None:
+    """``(trial, index)`` of the sample key in a serialized stamped message, or None."""
+    header = stamped_header(data)
+    if header is None:
+        return None
+    try:
+        _, trial, index = parse_sample_key(header[2])
+    except ValueError:
+        return None
+    return trial, index
 
 
 def trial_of(msg: Any) -> int | None:
@@ -112,6 +159,6 @@ def trial_of(msg: Any) -> int | None:
     if not hasattr(msg, "header"):
         return None
     try:
-        return int(msg.header.frame_id.rsplit("/", 2)[1])
-    except (ValueError, IndexError):
+        return parse_sample_key(msg.header.frame_id)[1]
+    except ValueError:
         return None

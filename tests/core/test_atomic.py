@@ -5,8 +5,7 @@ import os
 
 import pytest
 
-from sma_nodes.core.support.atomic import atomic_file, write_atomic
-from sma_nodes.identifier.store import write_json
+from sma_nodes.core.support.atomic import atomic_file, write_atomic, write_json
 
 
 def test_a_write_that_fails_leaves_the_old_content_and_no_temporary_file(tmp_path):

@@ -42,7 +42,7 @@ from pathlib import Path
 
 from std_msgs.msg import String
 
-from sma_msgs_py import topics
+from sma_msgs_py import labels, topics
 from sma_msgs_py.convert import MessageError, read_record
 
 from ..core.experiment.config import CampaignConfig
@@ -566,7 +566,9 @@ class GraphCampaign:
             for case in self.config.control.cases:
                 gains[case] = self._design(case)
                 for population in ("healthy", "damaged"):
-                    self._run_population(case, gains[case], population, f"{case}/{population}")
+                    self._run_population(
+                        case, gains[case], population, labels.population_label(case, population)
+                    )
             return self.document(gains)
         finally:
             self.graph.close()
@@ -582,7 +584,11 @@ class GraphCampaign:
         designs = {case: self.store.load_design(case) for case in gains if case != "open_loop"}
         cases = {
             case: case_entry(
-                self.config, case, gain, results(f"{case}/healthy"), results(f"{case}/damaged")
+                self.config,
+                case,
+                gain,
+                results(labels.population_label(case, "healthy")),
+                results(labels.population_label(case, "damaged")),
             )
             for case, gain in gains.items()
         }

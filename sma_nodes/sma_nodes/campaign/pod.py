@@ -17,7 +17,7 @@ import numpy as np
 
 from ..core.statistics.detection import element_name
 from ..core.studies.pod import HITMISS_COLUMNS, Pod, analyse, auto_fractions, hit_miss_rows
-from ..identifier.store import write_json
+from ..core.support.atomic import write_json
 from .sweep import run_campaigns
 
 __all__ = ["run_pod", "write_hitmiss"]

@@ -11,8 +11,8 @@ import time
 from pathlib import Path
 
 from ..core.experiment.offline_campaign import run_campaign
+from ..core.support.atomic import write_json
 from ..core.support.errors import SmaError
-from ..identifier.store import write_json
 from ..report.table import results_table
 
 __all__ = ["run_and_report", "guarded", "write_json"]

@@ -16,7 +16,7 @@ import shutil
 import sys
 from pathlib import Path
 
-from sma_msgs_py import topics
+from sma_msgs_py import labels, topics
 
 from ..core.support.environment import numerics_environment
 from ..identifier.offline import identify_bags
@@ -78,8 +78,24 @@ def record_samples(out: Path, samples: int = 2000, trials: int = 3) -> dict:
         result = client.set_remote("sma_controller", mode="full_state", gain_source="topic")
         if not result.successful:
             raise RuntimeError(result.reason)
-        _population(client, plant, identifier, "full_state/healthy", "healthy", trials, 0.0)
-        _population(client, plant, identifier, "full_state/damaged", "damaged", trials, 0.01)
+        _population(
+            client,
+            plant,
+            identifier,
+            labels.population_label("full_state", "healthy"),
+            "healthy",
+            trials,
+            0.0,
+        )
+        _population(
+            client,
+            plant,
+            identifier,
+            labels.population_label("full_state", "damaged"),
+            "damaged",
+            trials,
+            0.01,
+        )
     finally:
         graph.close()
     expected = identify_bags([out])

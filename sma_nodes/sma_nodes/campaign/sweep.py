@@ -20,8 +20,8 @@ from pathlib import Path
 from ..core.experiment.config import config_from_dict
 from ..core.experiment.offline_campaign import run_campaign
 from ..core.studies.sweep import Sweep, campaign_detections, point_summary
+from ..core.support.atomic import write_json
 from ..core.support.errors import SmaError
-from ..identifier.store import write_json
 
 __all__ = [
     "campaign_key",

@@ -15,7 +15,6 @@ another host writes the same records into its own store
 
 import dataclasses
 import json
-import os
 from pathlib import Path
 
 import numpy as np
@@ -23,21 +22,9 @@ import numpy as np
 from sma_msgs_py.convert import TrialInfo
 
 from ..core.experiment.results import TrialResult, design_record
-from ..core.support.atomic import write_atomic
+from ..core.support.atomic import write_json
 
 __all__ = ["ResultStore"]
-
-
-def write_json(path: Path, document) -> None:
-    """Write ``document`` atomically (:func:`~sma_nodes.core.support.atomic.write_atomic`): a file that
-    exists is complete, also after a power cut, which resuming a campaign relies on."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    # one partial file per writer: a mirror may share the directory with the identifier's store
-    write_atomic(
-        path,
-        json.dumps(document, indent=1, allow_nan=False).encode("utf-8"),
-        path.with_name(f"{path.name}.{os.getpid()}.partial"),
-    )
 
 
 def _array(value):

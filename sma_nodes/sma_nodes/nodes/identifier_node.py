@@ -74,11 +74,11 @@ class Identifier(Node):
         self.settings = ConfigParameters(self, ("identification", "control"))
         own = {
             "reference_population": (
-                "open_loop/healthy",
+                labels.population_label("open_loop", "healthy"),
                 "label of the healthy population of the damage test",
             ),
             "present_population": (
-                "open_loop/damaged",
+                labels.population_label("open_loop", "damaged"),
                 "label of the present population of the damage test",
             ),
             "design_population": (

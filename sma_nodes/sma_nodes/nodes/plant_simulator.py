@@ -74,7 +74,10 @@ class PlantSimulator(Node):
                 0,
                 "trial number within the population (random-stream key); advances after each trial",
             ),
-            "label": ("open_loop/healthy", "population the identifier files the next trial under"),
+            "label": (
+                labels.population_label("open_loop", "healthy"),
+                "population the identifier files the next trial under",
+            ),
             "measurement_noise_std": (
                 [0.0],
                 "absolute sensor noise std per channel [z; z']; [0.0]: from sensors.*",

@@ -6,13 +6,14 @@ power cut a file that exists is complete, which is what resuming a campaign
 and reading a bag back rely on.
 """
 
+import json
 import os
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 from typing import BinaryIO
 
-__all__ = ["atomic_file", "write_atomic", "fsync_directory"]
+__all__ = ["atomic_file", "write_atomic", "write_json", "fsync_directory"]
 
 
 def fsync_directory(directory: Path) -> None:
@@ -59,3 +60,15 @@ def write_atomic(path: Path, data: bytes, temporary: Path | None = None) -> None
     """Replace ``path`` by ``data`` all at once (see :func:`atomic_file`)."""
     with atomic_file(path, temporary) as stream:
         stream.write(data)
+
+
+def write_json(path: Path, document) -> None:
+    """Write ``document`` atomically (:func:`write_atomic`): a file that
+    exists is complete, also after a power cut, which resuming a campaign relies on."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    # one partial file per writer: a mirror may share the directory with the identifier's store
+    write_atomic(
+        path,
+        json.dumps(document, indent=1, allow_nan=False).encode("utf-8"),
+        path.with_name(f"{path.name}.{os.getpid()}.partial"),
+    )
