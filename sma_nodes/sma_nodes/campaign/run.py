@@ -71,7 +71,7 @@ def run_and_report(
         viewer = None
         try:
             if view is not None:
-                viewer = _start_view(view, driver.domain_id, rigs, out)
+                viewer = _start_view(view, driver.domain_id, driver.rig_ids, config, out)
             document = driver.run()
         finally:
             codes = driver.stop()
@@ -90,19 +90,24 @@ def run_and_report(
     return 0
 
 
-def _start_view(port: int, domain_id: int, rigs, out: Path):
-    """``live_view`` on ``port``, its time the first rig's clock; says once where to connect."""
+def _start_view(port: int, domain_id: int, rigs, config, out: Path):
+    """``live_view`` on ``port``, its time the first rig's clock; writes the layout of ``rigs``
+    (None: attached rigs, found later; then the shipped one-rig layout) and says once where."""
     from sma_msgs_py import topics
 
-    from ..nodes.live_view import LAYOUT
+    from ..nodes.live_view_layout import SHIPPED, layout_text
     from .launcher import start_live_view
 
     clock = topics.in_rig(topics.CLOCK, rigs[0] if rigs else topics.DEFAULT_RIG)
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain_id)}
     process, _ = start_live_view(port, env, open(out / "live_view.log", "w"), clock=clock)
+    layout = SHIPPED
+    if rigs is not None:
+        layout = out / "live_view_layout.json"
+        layout.write_text(layout_text(rigs, config.structure.dofs))
     print(
         f"live view: open ws://localhost:{port} in Foxglove (Open connection > Foxglove WebSocket) "
-        f"and import the layout {LAYOUT}; its log is {out / 'live_view.log'}",
+        f"and import the layout {layout}; its log is {out / 'live_view.log'}",
         file=sys.stderr,
     )
     return process

@@ -4,7 +4,8 @@
     sma-rig view
 
 Open ``ws://localhost:8765`` in the Foxglove app and import the layout
-``docs/foxglove/sma_rig.json``. Every rig topic of every rig (``/rig/...``,
+``docs/foxglove/sma_rig.json`` (one rig, ``/rig``; ``sma-rig campaign --view`` writes
+the layout of its own rigs, :mod:`sma_nodes.nodes.live_view_layout`). Every rig topic of every rig (``/rig/...``,
 ``/rig1/...``, a ``bag_replay``'s) and ``/diagnostics`` is a channel under its
 ROS name, with its ROS schema (``ros2msg``) and its CDR bytes unchanged; the
 ``clock`` topic is the server's time.
@@ -62,11 +63,10 @@ from ..campaign.client import RigClient
 from ..core.decimate import Decimation
 from ..core.errors import SmaError
 from .common import run_node, steady_timer
+from .live_view_layout import SHIPPED
 
-__all__ = ["LiveView", "main", "LAYOUT"]
+__all__ = ["LiveView", "main"]
 
-#: The layout to import into the Foxglove app, relative to the repository.
-LAYOUT = "docs/foxglove/sma_rig.json"
 _LOOPBACK = ("127.0.0.1", "localhost", "::1")
 _DISCOVERY_PERIOD_S = 1.0
 _SYNC_PERIOD_S = 0.05
@@ -210,7 +210,8 @@ class LiveView(RigClient):
             )
         host = "localhost" if value["address"] in _LOOPBACK else value["address"]
         self.get_logger().info(
-            f"Foxglove live view on ws://{host}:{self.port}; import the layout {LAYOUT}"
+            f"Foxglove live view on ws://{host}:{self.port}; import the layout {SHIPPED} "
+            "(one rig; a campaign's --view writes the one of its rigs)"
         )
         # subscriptions change on the executor thread (the events executor has no guard conditions)
         self._changed = threading.Event()
