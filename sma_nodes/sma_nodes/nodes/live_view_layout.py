@@ -6,9 +6,9 @@ is ``layout([DEFAULT_RIG])`` (tests/test_layout.py keeps the two equal), and
 
 - Per rig, two plots: the masses' displacements and the actuator commands,
   each series in a colour of its own (:data:`SERIES_COLOURS`), the legend
-  above the plot, never over the traces.
-- Three tables, each fed by a user script of the layout (Lichtblick compiles
-  and runs it in the browser, so a bag opened in the app shows the same):
+  beside the plot, never over the traces.
+- Three tables, each fed by a user script of the layout (the app compiles and
+  runs it in the browser; it reads only rig topics, as a bag records them too):
   the trial each rig runs (label, population, trial index, state), the
   damage report of every rig (every stiffness element with its verdict), and
   the last identified M, D and K as matrices, side by side.
@@ -188,7 +188,20 @@ def _split(direction: str, panels: list, shares: list | None = None):
 
 
 def layout(rigs: list, dofs: int = 3) -> dict:
-    """The layout for rigs ``rigs`` (ids, ``rig``, ``rig1``, ...) of ``dofs`` masses each."""
+    """The layout for the rigs ``rigs`` of ``dofs`` masses each.
+
+    Parameters
+    ----------
+    rigs : list of str
+        Rig ids as the campaign runs them (``["rig"]``, ``["rig1", "rig2"]``).
+    dofs : int
+        Masses per rig: one series per mass in each plot.
+
+    Returns
+    -------
+    dict
+        The layout as the app exports it: ``configById``, ``userNodes``, ``layout``.
+    """
     panels = {}
     plot_rows = []
     for rig in rigs:
