@@ -1,7 +1,9 @@
 # ROS 2 parameters of the rig's nodes for the paper's setup.
 #   ros2 run sma_nodes plant_simulator --ros-args --params-file paper_params.yaml
 # The section keys are the campaign config's (paper.yaml): one schema for the
-# nodes and the offline campaign. force_limit 0.0 means no limit (ROS has no null).
+# nodes and the offline campaign. force_limit 0.0 means no limit (ROS has no null);
+# sensors.channels and actuators.dofs 0.0 mean today's layout (displacement and
+# velocity sensors and an actuator on every mass), the only one the nodes run.
 # A rig's nodes run in its namespace (default /rig): /**/NAME applies in every rig.
 /**:
   ros__parameters:
@@ -18,6 +20,9 @@
       process_noise: 0.005
       measurement_noise: 0.005
       noise_reference: open_loop_signal
+      channels: 0.0
+    actuators:
+      dofs: 0.0
     trial:
       samples: 10000
       trials: 20

@@ -16,11 +16,13 @@ from .cbsi import CBSI_VARIANTS
 from .controller import FEEDBACK_MODES
 from .era import ERA_METHODS
 from .errors import ConfigError
+from .layout import Identifiability, Layout, identifiability
 from .okid import minimum_samples
 
 __all__ = [
     "StructureConfig",
     "SensorConfig",
+    "ActuatorConfig",
     "TrialConfig",
     "DamageConfig",
     "ControlConfig",
@@ -160,6 +162,21 @@ def _orders(value):
     return tuple(value)
 
 
+def _pairs(value):
+    """``sensors.channels``: [dof, kind] pairs; the DOFs and kinds are checked with the layout."""
+    if not isinstance(value, list) or not all(
+        isinstance(item, (list, tuple)) and len(item) == 2 for item in value
+    ):
+        raise ValueError(f"expected a list of [dof, kind] pairs, got {value!r}")
+    return tuple(tuple(item) for item in value)
+
+
+def _dof_list(value):
+    if not isinstance(value, list):
+        raise ValueError(f"expected a list of DOFs, got {value!r}")
+    return tuple(value)
+
+
 def _optional(check):
     return lambda value: None if value is None else check(value)
 
@@ -196,6 +213,23 @@ class SensorConfig:
         "open_loop_signal",
         choice(NOISE_REFERENCES),
         "which signal RMS the noise fractions refer to",
+    )
+    channels: tuple = config_key(
+        None,
+        _optional(_pairs),
+        "[dof, kind] of each sensor channel, kind displacement, velocity or acceleration "
+        "(null: displacement and velocity on every mass)",
+        read_only=True,
+    )
+
+
+@dataclass(frozen=True)
+class ActuatorConfig:
+    dofs: tuple = config_key(
+        None,
+        _optional(_dof_list),
+        "the DOFs that carry an actuator (null: every mass)",
+        read_only=True,
     )
 
 
@@ -257,6 +291,7 @@ class IdentificationConfig:
 class CampaignConfig:
     structure: StructureConfig = field(default_factory=StructureConfig)
     sensors: SensorConfig = field(default_factory=SensorConfig)
+    actuators: ActuatorConfig = field(default_factory=ActuatorConfig)
     trial: TrialConfig = field(default_factory=TrialConfig)
     damage: DamageConfig = field(default_factory=DamageConfig)
     control: ControlConfig = field(default_factory=ControlConfig)
@@ -266,12 +301,22 @@ class CampaignConfig:
     def dt(self) -> float:
         return 1.0 / self.sensors.rate_hz
 
+    @property
+    def layout(self) -> Layout:
+        """The sensor and actuator layout of ``sensors.channels`` and ``actuators.dofs``."""
+        return Layout.from_config(self.structure.dofs, self.sensors.channels, self.actuators.dofs)
+
+    @property
+    def identifiability(self) -> Identifiability:
+        """What the layout lets this identification find (:func:`~sma_nodes.core.layout.identifiability`)."""
+        i = self.identification
+        return identifiability(self.layout, i.observer_order, i.validation_orders[1])
+
     def to_dict(self) -> dict:
         """Plain dict (lists, not tuples) for JSON and YAML."""
         return {
             section.name: {
-                k: list(v) if isinstance(v, tuple) else v
-                for k, v in dataclasses.asdict(getattr(self, section.name)).items()
+                k: _plain(v) for k, v in dataclasses.asdict(getattr(self, section.name)).items()
             }
             for section in dataclasses.fields(self)
         }
@@ -282,6 +327,11 @@ class CampaignConfig:
         for name, values in sections.items():
             data[name].update(values)
         return config_from_dict(data)
+
+
+def _plain(value):
+    """A config value with its tuples (nested ones too) as lists."""
+    return [_plain(item) for item in value] if isinstance(value, tuple) else value
 
 
 def _fields_of(cls, values, where: str, prefix: str, kind: str) -> dict:
@@ -344,17 +394,20 @@ def _check_consistency(config: CampaignConfig, source: str) -> None:
         raise ConfigError(
             f"{source}: damage.spring: must be in 1..{dofs}, got {config.damage.spring}"
         )
+    try:
+        layout = config.layout
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: {exc}") from None
+    outputs = len(layout.identified_channels)
     ident = config.identification
     if ident.validation_orders[0] <= 2 * dofs:
         raise ConfigError(
             f"{source}: identification.validation_orders: must exceed the minimal order {2 * dofs}"
         )
-    if ident.validation_orders[1] > ident.observer_order * dofs:
-        raise ConfigError(
-            f"{source}: identification.validation_orders: {ident.validation_orders[1]} exceeds the highest order "
-            f"observer order {ident.observer_order} can identify with {dofs} outputs ({ident.observer_order * dofs})"
-        )
-    needed = minimum_samples(ident.observer_order, dofs, dofs)
+    verdict = config.identifiability
+    if verdict.level == "nothing":
+        raise ConfigError(f"{source}: identification.validation_orders: {verdict.reason}")
+    needed = minimum_samples(ident.observer_order, layout.inputs, outputs)
     if config.trial.samples < needed:
         raise ConfigError(
             f"{source}: trial.samples: {config.trial.samples} is too few for observer order "
