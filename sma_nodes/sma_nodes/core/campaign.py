@@ -56,9 +56,8 @@ def run_population_trial(
     )
     controller = make_controller(config, mode, gain, population, trial)
     record, simulation = simulate_trial(plant, controller, config.trial.samples, simulation)
-    result = evaluate_trial(
-        config, trial, record.excitation, record.displacements, truth, mode, gain
-    )
+    outputs = record.measured[:, list(config.layout.identified_channels)]
+    result = evaluate_trial(config, trial, record.excitation, outputs, truth, mode, gain)
     return dataclasses.replace(result, simulation=simulation)
 
 

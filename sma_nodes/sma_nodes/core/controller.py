@@ -58,6 +58,9 @@ class ControllerStepper:
     dofs : int
     force_limit : float, optional
         Saturation of each command, in newtons (``inf``: none).
+    outputs : int, optional
+        Sensor channels of a layout other than today's ``[z; z']`` (2N by default);
+        only ``open_loop`` runs on such a layout.
     """
 
     def __init__(
@@ -67,8 +70,16 @@ class ControllerStepper:
         excitation: ExcitationGenerator,
         dofs: int,
         force_limit: float = np.inf,
+        outputs: int | None = None,
     ):
         self.selection = feedback_outputs(mode, dofs)
+        if outputs is not None and outputs != self.selection.shape[1]:
+            if mode != "open_loop":
+                raise DesignError(
+                    f"{mode} feeds back displacement and velocity on every mass; "
+                    f"a layout of {outputs} other channels runs open_loop only"
+                )
+            self.selection = np.zeros((0, outputs))
         self.mode = mode
         r = excitation.inputs
         expected = (r, self.selection.shape[0])

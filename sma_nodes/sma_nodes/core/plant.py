@@ -37,13 +37,15 @@ def stationary_rms(A: np.ndarray, B: np.ndarray, C: np.ndarray, input_std: float
 
 
 class PlantStepper:
-    """Sampled structure with noisy displacement and velocity sensors.
+    """Sampled structure with noisy sensors.
 
     Parameters
     ----------
     model : DiscreteModel
-        The ZOH-sampled true structure, outputs ``[z; z']``.
-    measurement_noise_std : array_like, shape (2N,)
+        The ZOH-sampled true structure with the layout's sensors
+        (:func:`~sma_nodes.core.statespace.sampled_structure`); today's layout
+        reads ``[z; z']``.
+    measurement_noise_std : array_like, shape (q,)
         Standard deviation of the white noise on each sensor channel.
     process_noise_std : array_like, shape (r,)
         Standard deviation of the white noise added to each applied force.

@@ -29,8 +29,8 @@ class TrialRecord:
     ----------
     excitation : ndarray, shape (L, r)
         ``u_c``, the known input used for identification.
-    measured : ndarray, shape (L, 2N)
-        Noisy sensor samples ``[z; z']``.
+    measured : ndarray, shape (L, q)
+        Noisy sensor samples, the layout's channels (``[z; z']`` in today's).
     command : ndarray, shape (L, r)
         ``u = u_c - F y`` as sent to the actuators (before process noise).
     """
@@ -41,7 +41,7 @@ class TrialRecord:
 
     @property
     def displacements(self) -> np.ndarray:
-        """The displacement channels, the outputs used for identification."""
+        """The displacement channels of today's layout ``[z; z']``, the outputs it identifies."""
         return self.measured[:, : self.measured.shape[1] // 2]
 
 

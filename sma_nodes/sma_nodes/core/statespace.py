@@ -11,6 +11,7 @@ from numpy.typing import ArrayLike
 from scipy.linalg import expm
 
 from .errors import IdentificationError
+from .layout import Layout, output_equation
 from .structure import Structure
 
 __all__ = [
@@ -63,12 +64,42 @@ def zoh(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray
     return phi[:n, :n], phi[:n, n:]
 
 
-def sampled_structure(structure: Structure, dt: float) -> DiscreteModel:
-    """ZOH-sampled structure whose outputs are displacements and velocities ``[z; z']``."""
+def sampled_structure(
+    structure: Structure, dt: float, layout: Layout | None = None
+) -> DiscreteModel:
+    """ZOH-sampled structure with the sensors of ``layout``.
+
+    Parameters
+    ----------
+    structure : Structure
+        Its ``B`` is the layout's actuators.
+    dt : float
+    layout : Layout, optional
+        The sensors; None: the state itself, displacements and velocities ``[z; z']``.
+
+    Returns
+    -------
+    DiscreteModel
+        State ``[z; z']``; with accelerometers (read just before the hold update,
+        ``y[k] = Ca x[k] + Da u[k-1]``) the state is ``[z; z'; u[k-1]]``, the force
+        held over the past period: ``r`` poles at z = 0, and no direct feedthrough.
+    """
     A, B = continuous_state_space(structure)
     Ad, Bd = zoh(A, B, dt)
-    n = A.shape[0]
-    return DiscreteModel(A=Ad, B=Bd, C=np.eye(n), D=np.zeros((n, B.shape[1])), dt=dt)
+    n, r = B.shape
+    if layout is None:
+        return DiscreteModel(A=Ad, B=Bd, C=np.eye(n), D=np.zeros((n, r)), dt=dt)
+    C, feedthrough = output_equation(structure, layout)
+    if not layout.has_acceleration:
+        return DiscreteModel(A=Ad, B=Bd, C=C, D=np.zeros((layout.outputs, r)), dt=dt)
+    held = np.block([[Ad, np.zeros((n, r))], [np.zeros((r, n + r))]])
+    return DiscreteModel(
+        A=held,
+        B=np.vstack([Bd, np.eye(r)]),
+        C=np.hstack([C, feedthrough]),
+        D=np.zeros((layout.outputs, r)),
+        dt=dt,
+    )
 
 
 @dataclass(frozen=True)

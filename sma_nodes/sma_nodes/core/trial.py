@@ -8,6 +8,7 @@ draws (common random numbers); healthy and damaged populations are
 independent draws.
 """
 
+import dataclasses
 import math
 
 import numpy as np
@@ -69,8 +70,10 @@ def trial_springs(
 
 
 def trial_structure(config: CampaignConfig, springs: ArrayLike) -> Structure:
+    """The chain of ``springs``, its actuators those of the config's layout."""
     s = config.structure
-    return chain_structure(s.mass, springs, s.damping_alpha, s.damping_beta, dofs=s.dofs)
+    chain = chain_structure(s.mass, springs, s.damping_alpha, s.damping_beta, dofs=s.dofs)
+    return dataclasses.replace(chain, B=config.layout.input_matrix())
 
 
 def identification_settings(config: CampaignConfig) -> IdentificationSettings:
@@ -90,21 +93,23 @@ def identification_settings(config: CampaignConfig) -> IdentificationSettings:
 def noise_levels(
     config: CampaignConfig, mode: str, gain: np.ndarray | None
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Absolute noise stds ``(measurement (2N,), process (r,))`` of a case.
+    """Absolute noise stds ``(measurement (q,), process (r,))`` of a case.
 
-    The signal RMS is the analytic stationary one of the nominal healthy
-    structure under the excitation: in the case's own loop
-    (``loop_signal``) or in open loop (``open_loop_signal``).
+    Each channel's signal RMS is the analytic stationary one of the nominal
+    healthy structure under the excitation, as that channel reads it: in the
+    case's own loop (``loop_signal``) or in open loop (``open_loop_signal``).
     """
     nominal = sampled_structure(
         trial_structure(
             config, np.broadcast_to(config.structure.stiffness, (config.structure.dofs,))
         ),
         config.dt,
+        config.layout,
     )
-    if config.sensors.noise_reference == "open_loop_signal":
-        mode, gain = "open_loop", None
-    loop = closed_loop(nominal, gain, mode)
+    if config.sensors.noise_reference == "open_loop_signal" or mode == "open_loop":
+        loop = nominal  # the closed loop of open_loop is the plant itself, on any layout
+    else:
+        loop = closed_loop(nominal, gain, mode)
     rms = stationary_rms(loop.A, loop.B, nominal.C, config.trial.excitation_std)
     return config.sensors.measurement_noise * rms, np.full(
         nominal.B.shape[1], config.sensors.process_noise * config.trial.excitation_std
@@ -129,7 +134,7 @@ def make_plant(
     streams = trial_streams(config.trial.seed, population, trial)
     structure = trial_structure(config, trial_springs(config, population, trial, damage))
     plant = PlantStepper(
-        sampled_structure(structure, config.dt),
+        sampled_structure(structure, config.dt, config.layout),
         measurement_std,
         process_std,
         streams["measurement"],
@@ -143,7 +148,11 @@ def make_controller(
 ) -> ControllerStepper:
     """The controller stepper of one trial, with its own excitation stream."""
     streams = trial_streams(config.trial.seed, population, trial)
-    dofs = config.structure.dofs
-    excitation = ExcitationGenerator(dofs, config.trial.excitation_std, streams["excitation"])
+    layout = config.layout
+    excitation = ExcitationGenerator(
+        layout.inputs, config.trial.excitation_std, streams["excitation"]
+    )
     limit = config.control.force_limit if config.control.force_limit is not None else math.inf
-    return ControllerStepper(mode, gain, excitation, dofs, force_limit=limit)
+    return ControllerStepper(
+        mode, gain, excitation, layout.dofs, force_limit=limit, outputs=layout.outputs
+    )
