@@ -8,6 +8,14 @@ so ``M``, ``D`` and ``K`` follow from the known actuator influence ``B_in``.
 The transform is basis-free: it holds for complex (non-proportionally
 damped) and real (overdamped) modes alike, with no normal-mode assumption.
 
+A velocity or acceleration sensor reads a mode of pole ``s`` as ``s`` or
+``s^2`` times its displacement shape (the paper's Eq. 12: the accelerometer's
+feedthrough is no mode), so each output's modal row is divided by ``s^k``,
+``k`` the derivative it reads, before the transform. With fewer actuators
+than DOF (``r < N``), ``M^-1 B_in`` gives only ``r`` columns of ``M^-1``;
+the symmetry of ``M``, ``K = M (M^-1 K)`` and ``D = M (M^-1 D)`` closes the
+solve, provided every mode is excited by an actuator.
+
 :func:`normal_mode_cbsi` is the classical real-mode extraction of the
 paper's era instead: it assumes proportional damping (real mode shapes), so
 it is exact there and misreads non-proportional damping elsewhere.
@@ -42,28 +50,105 @@ class SecondOrderModel:
     velocity_feedthrough: float = 0.0
 
 
-def _influence_matrices(modal: ModalModel, input_matrix, displacement_matrix):
+def _influence_matrices(modal: ModalModel, input_matrix, output_dofs):
     """``(dofs, B_in, C_d)`` of a second-order model of ``modal``, checked."""
     order = modal.order
     q, r = modal.output_shapes.shape[0], modal.input_shapes.shape[1]
     if order % 2:
         raise IdentificationError(f"a second-order model needs an even order, got {order}")
     dofs = order // 2
-    Cd = np.eye(q, dofs) if displacement_matrix is None else np.asarray(displacement_matrix, float)
+    Cd = np.eye(q, dofs) if output_dofs is None else np.asarray(output_dofs, float)
     B_in = np.eye(dofs, r) if input_matrix is None else np.asarray(input_matrix, float)
     if q < dofs or Cd.shape != (q, dofs) or np.linalg.matrix_rank(Cd) < dofs:
         raise IdentificationError(
             f"CBSI needs as many independent displacement outputs as DOF ({dofs}); got {q} outputs"
         )
-    if B_in.shape != (dofs, r) or np.linalg.matrix_rank(B_in) < dofs:
-        raise IdentificationError(f"the input matrix must be {dofs} x {r} with full row rank")
+    if B_in.shape != (dofs, r) or np.linalg.matrix_rank(B_in) < min(dofs, r):
+        raise IdentificationError(f"the input matrix must be {dofs} x {r} of full rank")
     return dofs, B_in, Cd
+
+
+def _displacement_shapes(
+    modal: ModalModel, output_orders
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(s, Bc, shapes)``: continuous modes, and each output's modal row divided by ``s^k``."""
+    s, Bc = modal.continuous()
+    shapes = modal.output_shapes
+    if output_orders is not None:
+        orders = np.asarray(output_orders, dtype=int)
+        if orders.shape != (shapes.shape[0],):
+            raise IdentificationError(
+                f"output_orders must give one derivative order per output ({shapes.shape[0]}), "
+                f"got shape {orders.shape}"
+            )
+        derived = orders > 0  # displacement rows are left exactly as they are
+        shapes = shapes.astype(complex)
+        shapes[derived] = shapes[derived] / s[None, :] ** orders[derived, None]
+    return s, Bc, shapes
+
+
+def _symmetric_bases(dofs: int) -> list:
+    """The unit symmetric matrices, one per upper-triangle entry (``np.triu_indices`` order)."""
+    bases = []
+    for a, b in zip(*np.triu_indices(dofs)):
+        E = np.zeros((dofs, dofs))
+        E[a, b] = E[b, a] = 1.0
+        bases.append(E)
+    return bases
+
+
+def _symmetry_equations(matrix: np.ndarray, bases: list) -> np.ndarray:
+    """Rows of ``vech(M) -> upper(M A - A^T M)`` for ``A = matrix``, scaled to unit size."""
+    upper = np.triu_indices(matrix.shape[0], 1)
+    rows = np.array([(E @ matrix - matrix.T @ E)[upper] for E in bases]).T
+    return rows / max(np.linalg.norm(matrix), 1e-300)
+
+
+def _symmetric_mass(
+    inverse_mass_input: np.ndarray, B_in: np.ndarray, stiffness: np.ndarray, damping: np.ndarray
+) -> np.ndarray:
+    """The symmetric ``M`` with ``M X = B_in`` and ``M Ak`` symmetric (``M Ad`` if need be).
+
+    ``X = M^-1 B_in``, ``Ak = M^-1 K`` and ``Ad = M^-1 D`` are identified. ``M X = B_in``
+    and the symmetry of ``K = M Ak`` determine ``M`` when every mode is excited (for one
+    actuator they are square); the symmetry of ``D = M Ad`` is added only when they do
+    not, because ``D`` is identified less precisely than ``K`` (about 2x on the paper's chain).
+
+    Raises
+    ------
+    IdentificationError
+        If the equations do not determine ``M`` (a mode no actuator excites).
+    """
+    dofs = B_in.shape[0]
+    rows, cols = np.triu_indices(dofs)
+    bases = _symmetric_bases(dofs)
+    groups = [
+        np.array([(E @ inverse_mass_input).ravel() for E in bases]).T,
+        _symmetry_equations(stiffness, bases),
+    ]
+    targets = [B_in.ravel(), np.zeros(groups[1].shape[0])]
+    for extra in (None, damping):
+        if extra is not None:
+            groups.append(_symmetry_equations(extra, bases))
+            targets.append(np.zeros(groups[-1].shape[0]))
+        system = np.vstack(groups)
+        singular = np.linalg.svd(system, compute_uv=False)
+        if singular[-1] > 1e-10 * singular[0]:
+            entries = np.linalg.lstsq(system, np.concatenate(targets), rcond=None)[0]
+            M = np.zeros((dofs, dofs))
+            M[rows, cols] = entries
+            M[cols, rows] = entries
+            return M
+    raise IdentificationError(
+        "the actuators do not determine the mass matrix: a mode is not excited by any of them"
+    )
 
 
 def cbsi(
     modal: ModalModel,
     input_matrix: ArrayLike | None = None,
-    displacement_matrix: ArrayLike | None = None,
+    output_dofs: ArrayLike | None = None,
+    output_orders: ArrayLike | None = None,
     max_condition: float = 1e12,
 ) -> SecondOrderModel:
     """Mass, damping and stiffness matrices from a discrete modal model.
@@ -71,22 +156,26 @@ def cbsi(
     Parameters
     ----------
     modal : ModalModel
-        Order 2N, outputs are displacements; converted to continuous time
-        with the ZOH-exact relation of :meth:`ModalModel.continuous`.
+        Order 2N; converted to continuous time with the ZOH-exact relation of
+        :meth:`ModalModel.continuous`.
     input_matrix : ndarray, shape (N, r), optional
-        Known actuator influence ``B_in`` with full row rank (identity by default).
-    displacement_matrix : ndarray, shape (q, N), optional
-        Known sensor influence ``C_d`` with full column rank (identity by default).
+        Known actuator influence ``B_in`` of full rank (identity by default);
+        with ``r < N`` actuators the symmetry of M, D and K completes it.
+    output_dofs : ndarray, shape (q, N), optional
+        Which DOF each output reads, of full column rank (identity by default).
+    output_orders : array_like of int, shape (q,), optional
+        The derivative each output reads: 0 displacement, 1 velocity, 2
+        acceleration (displacements by default).
 
     Raises
     ------
     IdentificationError
-        If the order is odd, there are fewer displacement outputs than DOF,
-        or the transform or the mass matrix is singular.
+        If the order is odd, fewer DOF than N are sensed, the transform or
+        the mass matrix is singular, or the actuators leave a mode unexcited.
     """
-    dofs, B_in, Cd = _influence_matrices(modal, input_matrix, displacement_matrix)
-    s, Bc = modal.continuous()
-    shapes = np.linalg.pinv(Cd) @ modal.output_shapes
+    dofs, B_in, Cd = _influence_matrices(modal, input_matrix, output_dofs)
+    s, Bc, displacement_shapes = _displacement_shapes(modal, output_orders)
+    shapes = np.linalg.pinv(Cd) @ displacement_shapes
     S = np.vstack([shapes, shapes * s])
     cond = np.linalg.cond(S)
     if not np.isfinite(cond) or cond > max_condition:
@@ -105,10 +194,13 @@ def cbsi(
             "the modal model is not closed under conjugation: a complex mode lacks its pair"
         )
     A_phys, B_phys = A_phys.real, B_phys.real
-    Minv = B_phys[dofs:] @ np.linalg.pinv(B_in)
-    if np.linalg.cond(Minv) > max_condition:
-        raise IdentificationError("the identified inverse mass matrix is singular")
-    M = np.linalg.inv(Minv)
+    if B_in.shape[1] >= dofs:
+        Minv = B_phys[dofs:] @ np.linalg.pinv(B_in)
+        if np.linalg.cond(Minv) > max_condition:
+            raise IdentificationError("the identified inverse mass matrix is singular")
+        M = np.linalg.inv(Minv)
+    else:
+        M = _symmetric_mass(B_phys[dofs:], B_in, -A_phys[dofs:, :dofs], -A_phys[dofs:, dofs:])
     return SecondOrderModel(
         M=M,
         D=-M @ A_phys[dofs:, dofs:],
@@ -148,10 +240,22 @@ def _mode_pairs(s, residues) -> list:
     return pairs if conjugate and used == list(range(len(s))) else []
 
 
+def _normal_shape(shape_input: np.ndarray, B_in: np.ndarray) -> tuple[float, np.ndarray]:
+    """``(|phi|^2, phi / |phi|)`` of one mode from ``shape_input = phi phi^T B_in``."""
+    if B_in.shape[1] >= B_in.shape[0]:
+        outer = shape_input @ np.linalg.pinv(B_in)
+        values, vectors = np.linalg.eigh(0.5 * (outer + outer.T))
+        return values[-1], vectors[:, -1]
+    direction = np.linalg.svd(shape_input)[0][:, 0]
+    fitted = np.outer(direction, direction @ B_in)
+    return float(np.vdot(fitted, shape_input) / np.vdot(fitted, fitted)), direction
+
+
 def normal_mode_cbsi(
     modal: ModalModel,
     input_matrix: ArrayLike | None = None,
-    displacement_matrix: ArrayLike | None = None,
+    output_dofs: ArrayLike | None = None,
+    output_orders: ArrayLike | None = None,
     max_condition: float = 1e12,
 ) -> SecondOrderModel:
     """Mass, damping and stiffness matrices by the classical normal-mode extraction.
@@ -165,7 +269,10 @@ def normal_mode_cbsi(
     mass-normalized shape ``phi``; the part ``R1 + R2`` that non-proportional
     damping adds is dropped. Then ``M = (Phi Phi^T)^-1``,
     ``K = Phi^-T diag(w^2) Phi^-1`` and ``D = Phi^-T diag(2 zeta w) Phi^-1``:
-    exact for proportional damping, a misreading of any other.
+    exact for proportional damping, a misreading of any other. With fewer
+    actuators than DOF, ``phi phi^T B_in`` is ``N x r`` of rank one: ``phi``
+    is its left singular vector, scaled so that ``phi phi^T B_in`` fits it
+    (a collocated actuator makes ``phi^T B_in`` non-zero).
 
     Parameters are those of :func:`cbsi`.
 
@@ -175,27 +282,27 @@ def normal_mode_cbsi(
         As :func:`cbsi`, and if the poles do not form N modes or a mode has
         no real shape (its ``phi phi^T`` is not positive).
     """
-    dofs, B_in, Cd = _influence_matrices(modal, input_matrix, displacement_matrix)
-    s, Bc = modal.continuous()
-    residues = modal.output_shapes.T[:, :, None] * Bc[:, None, :]  # continuous c_i b_i^T
+    dofs, B_in, Cd = _influence_matrices(modal, input_matrix, output_dofs)
+    s, Bc, displacement_shapes = _displacement_shapes(modal, output_orders)
+    residues = displacement_shapes.T[:, :, None] * Bc[:, None, :]  # continuous c_i b_i^T
     pairs = _mode_pairs(s, residues)
     if len(pairs) != dofs:
         raise IdentificationError(
             f"normal-mode CBSI needs {dofs} modes (pole pairs); "
             f"the poles {np.round(s, 4).tolist()} do not form them"
         )
-    to_dofs, from_inputs = np.linalg.pinv(Cd), np.linalg.pinv(B_in)
+    to_dofs = np.linalg.pinv(Cd)
     shapes = np.empty((dofs, dofs))
     stiffness, damping = np.empty(dofs), np.empty(dofs)
     for column, (a, b) in enumerate(pairs):
         stiffness[column], damping[column] = (s[a] * s[b]).real, -(s[a] + s[b]).real
-        outer = to_dofs @ (0.5 * (residues[a] - residues[b]) * (s[a] - s[b])).real @ from_inputs
-        values, vectors = np.linalg.eigh(0.5 * (outer + outer.T))
-        if not (values[-1] > 0 and stiffness[column] > 0):
+        shape_input = to_dofs @ (0.5 * (residues[a] - residues[b]) * (s[a] - s[b])).real
+        size, direction = _normal_shape(shape_input, B_in)
+        if not (size > 0 and stiffness[column] > 0):
             raise IdentificationError(
                 f"mode {column + 1} has no real mode shape (its phi phi^T is not positive)"
             )
-        shapes[:, column] = np.sqrt(values[-1]) * vectors[:, -1]
+        shapes[:, column] = np.sqrt(size) * direction
     if np.linalg.cond(shapes) > max_condition:
         raise IdentificationError("the identified normal mode shapes are singular")
     inverse = np.linalg.inv(shapes)

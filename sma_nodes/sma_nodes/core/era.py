@@ -114,20 +114,26 @@ def block_hankel(markov: np.ndarray, rows: int, cols: int, shift: int = 0) -> np
     return markov[index].transpose(0, 2, 1, 3).reshape(rows * q, cols * r)
 
 
-def _realize(U, s, Vt, H1, order, q, r, dt) -> DiscreteModel:
+def _realize(U, s, Vt, H1, order, feedthrough, delay, dt) -> DiscreteModel:
+    q, r = feedthrough.shape
     root = np.sqrt(s[:order])
     Un = U[:, :order] / root
     Vn = Vt[:order].T / root
     A = Un.T @ H1 @ Vn
     B = (root[:, None] * Vt[:order])[:, :r]
+    if delay:
+        # the Hankel matrix began at C A^delay B: undo the A^delay
+        B = np.linalg.solve(np.linalg.matrix_power(A, delay), B)
     C = (U[:, :order] * root)[:q]
-    return DiscreteModel(A=A, B=B, C=C, D=np.zeros((q, r)), dt=dt)
+    return DiscreteModel(A=A, B=B, C=C, D=feedthrough, dt=dt)
 
 
 def hankel_svd(
-    markov: np.ndarray, rows: int, cols: int
+    markov: np.ndarray, rows: int, cols: int, delay: int = 0
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """SVD ``(U, s, Vt)`` of the Hankel matrix ``H(0)``, and the shifted ``H(1)``.
+    """SVD ``(U, s, Vt)`` of the Hankel matrix ``H(delay)``, and the shifted ``H(delay + 1)``.
+
+    ``delay = 1`` starts the Hankel matrix at the second Markov parameter ``C A B``.
 
     Raises
     ------
@@ -135,17 +141,17 @@ def hankel_svd(
         If there are too few Markov parameters for the Hankel size.
     """
     markov = np.asarray(markov, dtype=float)
-    if markov.shape[0] < rows + cols + 1:
+    needed = rows + cols + 1 + delay
+    if markov.shape[0] < needed:
         raise IdentificationError(
-            f"ERA with {rows}x{cols} blocks needs {rows + cols + 1} Markov parameters, got {markov.shape[0]}"
+            f"ERA with {rows}x{cols} blocks needs {needed} Markov parameters, got {markov.shape[0]}"
         )
-    U, s, Vt = np.linalg.svd(block_hankel(markov, rows, cols), full_matrices=False)
-    return U, s, Vt, block_hankel(markov, rows, cols, shift=1)
+    U, s, Vt = np.linalg.svd(block_hankel(markov, rows, cols, shift=delay), full_matrices=False)
+    return U, s, Vt, block_hankel(markov, rows, cols, shift=delay + 1)
 
 
-def _realizations(markov, svd, orders, dt) -> dict:
+def _realizations(markov, svd, orders, dt, delay=0) -> dict:
     U, s, Vt, H1 = svd
-    q, r = markov.shape[1:]
     biggest = max(orders)
     if biggest > s.size:
         raise IdentificationError(
@@ -155,21 +161,26 @@ def _realizations(markov, svd, orders, dt) -> dict:
         raise IdentificationError(
             f"the Hankel matrix has rank below {biggest}: singular values {s[:biggest]}"
         )
-    return {n: _realize(U, s, Vt, H1, n, q, r, dt) for n in orders}
+    return {n: _realize(U, s, Vt, H1, n, markov[0], delay, dt) for n in orders}
 
 
 def era(
-    markov: np.ndarray, orders: Iterable[int], rows: int, cols: int, dt: float
+    markov: np.ndarray, orders: Iterable[int], rows: int, cols: int, dt: float, delay: int = 0
 ) -> tuple[dict, np.ndarray]:
     """Realizations of several orders from one Hankel SVD.
 
     Parameters
     ----------
     markov : ndarray, shape (count+1, q, r)
-        Markov parameters, ``markov[0] = D``; ``count >= rows + cols``.
+        Markov parameters, ``markov[0] = D`` (kept as the realizations' feedthrough);
+        ``count >= rows + cols + delay``.
     orders : sequence of int
     rows, cols : int
     dt : float
+    delay : int
+        Markov parameters left out at the start of the Hankel matrix (1 for
+        accelerometers read before the hold update, whose ``C B + D u[k-1]`` term
+        is no mode of the structure); the realizations' ``B`` is corrected for it.
 
     Returns
     -------
@@ -183,8 +194,8 @@ def era(
         size, or the Hankel matrix is rank deficient at an order.
     """
     markov = np.asarray(markov, dtype=float)
-    svd = hankel_svd(markov, rows, cols)
-    return _realizations(markov, svd, orders, dt), svd[1]
+    svd = hankel_svd(markov, rows, cols, delay)
+    return _realizations(markov, svd, orders, dt, delay), svd[1]
 
 
 def _representatives(modal: ModalModel) -> np.ndarray:
@@ -258,7 +269,11 @@ def _states(modal: ModalModel, representatives) -> int:
 
 
 def robust_era(
-    markov: np.ndarray, true_order: int, dt: float, settings: EraSettings = EraSettings()
+    markov: np.ndarray,
+    true_order: int,
+    dt: float,
+    settings: EraSettings = EraSettings(),
+    delay: int = 0,
 ) -> EraResult:
     """Minimum-order model whose modes two higher-order realizations agree on.
 
@@ -269,6 +284,8 @@ def robust_era(
         The minimum order (2N for an N-DOF structure).
     dt : float
     settings : EraSettings
+    delay : int
+        As in :func:`era`.
 
     Returns
     -------
@@ -281,15 +298,15 @@ def robust_era(
             f"validation orders {settings.validation_orders} must exceed the true order {true_order}"
         )
     markov = np.asarray(markov, dtype=float)
-    svd = hankel_svd(markov, settings.rows, settings.cols)
+    svd = hankel_svd(markov, settings.rows, settings.cols, delay)
     singular_values = svd[1]
-    minimal = modal_form(_realizations(markov, svd, (true_order,), dt)[true_order])
+    minimal = modal_form(_realizations(markov, svd, (true_order,), dt, delay)[true_order])
     if singular_values[true_order] <= RANK_TOLERANCE * singular_values[0]:
         # noise-free data: the Hankel rank itself confirms the minimal order
         return EraResult(
             minimal, singular_values, "validated", "Hankel rank equals the minimal order"
         )
-    models = _realizations(markov, svd, (low, high), dt)
+    models = _realizations(markov, svd, (low, high), dt, delay)
     lower, higher = modal_form(models[low]), modal_form(models[high])
     if settings.method == "minimal":
         wanted = _representatives(minimal).size

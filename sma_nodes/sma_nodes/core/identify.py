@@ -8,6 +8,7 @@ from numpy.typing import ArrayLike
 from .cbsi import CBSI_VARIANTS, SecondOrderModel
 from .era import EraResult, EraSettings, robust_era
 from .errors import IdentificationError
+from .layout import Layout
 from .okid import check_io, okid
 
 __all__ = ["IdentificationSettings", "TrialIdentification", "identify", "stiffness_by_cbsi"]
@@ -33,10 +34,20 @@ class IdentificationSettings:
 
 @dataclass(frozen=True)
 class TrialIdentification:
-    """The identified structure of one trial and the ERA step behind it."""
+    """The identified structure of one trial and the ERA step behind it.
+
+    Attributes
+    ----------
+    model : SecondOrderModel
+    era : EraResult
+    sensing : dict
+        The CBSI keywords of the layout (``input_matrix``, ``output_dofs``,
+        ``output_orders``): what every CBSI variant needs to read ``era``.
+    """
 
     model: SecondOrderModel
     era: EraResult
+    sensing: dict = field(default_factory=dict)
 
     @property
     def quality(self) -> str:
@@ -49,6 +60,7 @@ def identify(
     dt: float,
     settings: IdentificationSettings = IdentificationSettings(),
     input_matrix: np.ndarray | None = None,
+    layout: Layout | None = None,
 ) -> TrialIdentification:
     """Identify ``M``, ``D`` and ``K`` from one record.
 
@@ -56,25 +68,46 @@ def identify(
     ----------
     u : ndarray, shape (L, r)
         The known excitation.
-    y : ndarray, shape (L, N)
-        Measured displacements, one per DOF.
+    y : ndarray, shape (L, q)
+        Measured outputs: without ``layout`` the displacements, one per DOF; with
+        it the layout's :attr:`~sma_nodes.core.layout.Layout.identified_channels`.
     dt : float
         Sample time.
     settings : IdentificationSettings
     input_matrix : ndarray, shape (N, r), optional
-        Actuator influence (identity by default).
+        Actuator influence (identity by default; the layout's with ``layout``).
+    layout : Layout, optional
+        The sensors and actuators: the DOF and kind of every output, and the
+        accelerometers' one-sample delay.
 
     Raises
     ------
     DataError
         On malformed records.
     IdentificationError
-        On too few samples or a singular identified model.
+        On too few samples, a record that does not fit the layout, or a singular
+        identified model.
     """
     u, y = check_io(u, y)
     if not dt > 0:
         raise IdentificationError(f"sample time must be positive, got {dt}")
-    dofs = y.shape[1]
+    sensing: dict = {"input_matrix": input_matrix}
+    delay = 0
+    if layout is None:
+        dofs = y.shape[1]
+    else:
+        dofs, delay = layout.dofs, layout.markov_delay
+        expected = (len(layout.identified_channels), layout.inputs)
+        if (y.shape[1], u.shape[1]) != expected:
+            raise IdentificationError(
+                f"the layout identifies {expected[0]} outputs from {expected[1]} inputs, "
+                f"the record has {y.shape[1]} and {u.shape[1]}"
+            )
+        sensing = {
+            "input_matrix": layout.input_matrix() if input_matrix is None else input_matrix,
+            "output_dofs": layout.identified_dofs(),
+            "output_orders": layout.identified_orders(),
+        }
     era_settings = settings.era
     reachable = settings.observer_order * y.shape[1]
     if era_settings.validation_orders[1] > reachable:
@@ -82,20 +115,18 @@ def identify(
             f"observer order {settings.observer_order} with {y.shape[1]} outputs identifies models of order "
             f"<= {reachable}, below the validation order {era_settings.validation_orders[1]}"
         )
-    markov = okid(u, y, settings.observer_order, era_settings.rows + era_settings.cols)
-    result = robust_era(markov, 2 * dofs, dt, era_settings)
+    markov = okid(u, y, settings.observer_order, era_settings.rows + era_settings.cols + delay)
+    result = robust_era(markov, 2 * dofs, dt, era_settings, delay=delay)
     extract = CBSI_VARIANTS[settings.cbsi]
-    return TrialIdentification(model=extract(result.modal, input_matrix=input_matrix), era=result)
+    return TrialIdentification(model=extract(result.modal, **sensing), era=result, sensing=sensing)
 
 
-def stiffness_by_cbsi(
-    identification: TrialIdentification, input_matrix: np.ndarray | None = None
-) -> dict:
+def stiffness_by_cbsi(identification: TrialIdentification) -> dict:
     """The identified ``K`` diagonal under every CBSI variant (None where one fails)."""
     out = {}
     for name, extract in CBSI_VARIANTS.items():
         try:
-            model = extract(identification.era.modal, input_matrix=input_matrix)
+            model = extract(identification.era.modal, **identification.sensing)
             out[name] = model.K.diagonal().tolist()
         except IdentificationError:
             out[name] = None

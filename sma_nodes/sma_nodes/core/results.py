@@ -95,9 +95,17 @@ def evaluate_trial(
     An identification failure is recorded in the result (quality ``failed``),
     not raised, so one bad trial does not lose a campaign.
     """
-    K_true = effective_structure(sampled_structure(truth, config.dt), gain, mode).K
+    K_true = effective_structure(
+        sampled_structure(truth, config.dt), gain, mode, input_matrix=truth.B
+    ).K
     try:
-        ident = identify(excitation, displacements, config.dt, identification_settings(config))
+        ident = identify(
+            excitation,
+            displacements,
+            config.dt,
+            identification_settings(config),
+            layout=config.layout,
+        )
     except SmaError as exc:
         return TrialResult(trial, "failed", str(exc), None, None, None, K_true)
     m = ident.model
