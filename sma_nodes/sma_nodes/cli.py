@@ -4,7 +4,8 @@
 offline and writes ``DIR/results.json``; ``sma-rig sweep --config FILE --out DIR``
 repeats campaigns over a grid of campaign keys (detection power);
 ``sma-rig pod --config FILE --out DIR`` measures each loop's POD curve and a90/95;
-``sma-rig bag repair DIR`` mends a bag whose recording was killed;
+``sma-rig layout --config FILE`` says what the config's sensor and actuator layout lets the
+identification find; ``sma-rig bag repair DIR`` mends a bag whose recording was killed;
 ``sma-rig view`` serves every rig on the domain to the Foxglove app (the ``live_view`` node).
 """
 
@@ -14,7 +15,7 @@ import time
 from pathlib import Path
 
 from .campaign.run import guarded, run_and_report, write_json
-from .core.campaign import default_jobs
+from .core.campaign import check_campaign_layout, default_jobs
 from .core.config import CampaignConfig, load_config
 from .core.errors import SmaError
 from .report.table import results_table
@@ -57,6 +58,7 @@ def _campaign(args) -> int:
         raise SmaError("--view watches the node graph: give --graph too")
     if args.wait_s <= 0:
         raise SmaError(f"--wait-s must be positive, got {args.wait_s:g}")
+    check_campaign_layout(config, graph=args.graph)
     rigs = _rigs(args)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -65,6 +67,8 @@ def _campaign(args) -> int:
         if args.graph
         else f"offline, {args.jobs} worker(s)"
     )
+    print(f"layout: {config.layout.describe()}", file=sys.stderr)
+    print(config.identifiability.statement(), file=sys.stderr)
     print(
         f"campaign: {config.trial.trials} trials x {config.trial.samples} samples per population, "
         f"cases {', '.join(config.control.cases)}, {how}",
@@ -81,6 +85,14 @@ def _campaign(args) -> int:
         rigs=rigs,
         view=args.view,
     )
+
+
+def _layout(args) -> int:
+    config = load_config(args.config)
+    verdict = config.identifiability
+    print(f"layout: {config.layout.describe()}")
+    print(verdict.statement())
+    return 0 if verdict.level == "full" else 2
 
 
 def _rigs(args):
@@ -270,6 +282,15 @@ def build_parser() -> argparse.ArgumentParser:
     campaign.add_argument("--trials", type=int, help="override trial.trials")
     campaign.add_argument("--seed", type=int, help="override trial.seed")
     campaign.set_defaults(run=_campaign)
+    layout = commands.add_parser(
+        "layout",
+        help="say what the config's sensor and actuator layout lets the identification find",
+        description="Print the layout of FILE (sensors.channels, actuators.dofs) and what it "
+        "identifies: M, D and K in full, only modal data, or nothing, with the reason. Exit 0 "
+        "when M, D and K can be identified, 2 otherwise.",
+    )
+    layout.add_argument("--config", required=True, help="campaign YAML")
+    layout.set_defaults(run=_layout)
     identify = commands.add_parser("identify", help="re-identify recorded bags offline (no DDS)")
     identify.add_argument("bags", nargs="+", help="bag directories, or folders of bags")
     identify.add_argument("--out", required=True, help="output directory for results.json")

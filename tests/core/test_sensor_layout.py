@@ -8,7 +8,7 @@ import yaml
 
 from sma_nodes.core.config import CampaignConfig, config_from_dict
 from sma_nodes.core.errors import ConfigError
-from sma_nodes.core.layout import Layout, output_equation
+from sma_nodes.core.layout import Layout, identifiability, output_equation
 from sma_nodes.core.statespace import continuous_state_space
 
 ACCELEROMETERS = [[1, "acceleration"], [2, "acceleration"], [3, "acceleration"]]
@@ -108,3 +108,35 @@ def test_a_layout_too_small_for_the_validation_orders_is_refused():
         r"observer order 10 can identify with 1 outputs \(10\)",
     ):
         config_from_dict({"sensors": {"channels": [[3, "acceleration"]]}}, source="cfg.yaml")
+
+
+@pytest.mark.parametrize(
+    "channels, actuators, level, reason",
+    [
+        (None, None, "full", "every DOF of 3 is sensed; an actuator on every DOF"),
+        (
+            ((1, "velocity"), (2, "velocity"), (3, "acceleration")),
+            (1,),
+            "full",
+            "every DOF of 3 is sensed; 1 actuator(s) for 3 DOF (at DOF 1, collocated with "
+            "sensors): the symmetry of M and K closes the solve; accelerometers read before the "
+            "hold update (Hankel from the 2nd Markov parameter)",
+        ),
+        (
+            ((1, "displacement"), (2, "velocity"), (2, "acceleration")),
+            (1, 2, 3),
+            "modal",
+            "DOF 3 carries no sensor: the mode shapes are known at DOF 1, 2 only",
+        ),
+        (
+            ((2, "acceleration"), (3, "acceleration")),
+            (3,),
+            "nothing",
+            "16 exceeds the highest order observer order 6 can identify with 2 outputs (12)",
+        ),
+    ],
+)
+def test_the_identifiability_statement_says_what_and_why(channels, actuators, level, reason):
+    layout = Layout.from_config(3, channels, actuators)
+    verdict = identifiability(layout, observer_order=6, validation_order=16)
+    assert (verdict.level, verdict.reason) == (level, reason)

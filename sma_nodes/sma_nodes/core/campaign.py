@@ -20,7 +20,7 @@ import numpy as np
 
 from .config import CampaignConfig
 from .design import GainDesign, check_loop, design_gain
-from .errors import SmaError
+from .errors import ConfigError, SmaError
 from .results import (
     TrialResult,
     average_model,
@@ -33,7 +33,14 @@ from .simulate import DEFAULT_SIMULATION, simulate_trial
 from .statespace import sampled_structure
 from .trial import campaign_damage, make_controller, make_plant, noise_levels, trial_structure
 
-__all__ = ["run_population_trial", "design_case", "run_campaign", "default_jobs"]
+__all__ = [
+    "run_population_trial",
+    "design_case",
+    "check_campaign_layout",
+    "layout_record",
+    "run_campaign",
+    "default_jobs",
+]
 
 
 def run_population_trial(
@@ -99,6 +106,49 @@ def design_case(config: CampaignConfig, design_trials: list, mode: str) -> GainD
     return design
 
 
+def check_campaign_layout(config: CampaignConfig, graph: bool = False) -> None:
+    """Refuse, before any work, a campaign the config's layout cannot run.
+
+    Raises
+    ------
+    ConfigError
+        One line: if the layout does not identify M, D and K in full (the campaign compares
+        them); if a closed loop is asked of a layout other than today's (``full_state`` and
+        ``position`` feed back displacement and velocity on every mass); or, with ``graph``,
+        if the layout is not today's (the nodes run today's layout only).
+    """
+    layout, verdict = config.layout, config.identifiability
+    if verdict.level != "full":
+        raise ConfigError(
+            f"sensors.channels: {verdict.statement()}; a campaign compares M, D and K, so it "
+            "needs them in full"
+        )
+    if layout.is_every_mass:
+        return
+    if graph:
+        raise ConfigError(
+            "sensors.channels: the node graph runs today's layout only (displacement and "
+            "velocity sensors and an actuator on every mass); run this layout offline"
+        )
+    closed = [case for case in config.control.cases if case != "open_loop"]
+    if closed:
+        raise ConfigError(
+            f"control.cases: {closed[0]} feeds back displacement and velocity on every mass; "
+            "on this layout give control.cases: [open_loop]"
+        )
+
+
+def layout_record(config: CampaignConfig) -> dict:
+    """The ``results.json`` entry of the layout: its channels, actuators and identifiability."""
+    layout, verdict = config.layout, config.identifiability
+    return {
+        "channels": [list(channel) for channel in layout.channels],
+        "actuators": list(layout.actuators),
+        "identifiable": verdict.level,
+        "statement": verdict.statement(),
+    }
+
+
 class _Progress:
     """Calls ``callback(case, population, trial, trials, samples_per_s, eta_s, done, total)``."""
 
@@ -152,9 +202,12 @@ def run_campaign(
 
     Raises
     ------
+    ConfigError
+        If the layout cannot run the campaign (:func:`check_campaign_layout`).
     DesignError
         If a gain cannot be designed or would destabilise the nominal loop.
     """
+    check_campaign_layout(config)
     cases = list(config.control.cases)
     n = config.trial.trials
     tracker = _Progress(progress, n * (1 + 2 * len(cases)), config.trial.samples)
@@ -172,7 +225,7 @@ def run_campaign(
         for mode in cases:
             gain = designs[mode].gain if mode in designs else None
             if gain is None:
-                check_loop(_nominal_model(config), None, mode)
+                check_loop(_nominal_model(config), None, mode, config.layout.input_matrix())
             noise = noise_levels(config, mode, gain)
             healthy, damaged = (
                 _run_population(pool, config, mode, gain, pop, noise, tracker, mode, simulation)
@@ -187,6 +240,7 @@ def run_campaign(
             sum(r.simulation == "stepper" for r in trial_results) if simulation == "block" else 0
         )
         document["simulation"] = {"method": simulation, "stepper_fallbacks": fallbacks}
+        document["layout"] = layout_record(config)
         return document
     finally:
         if pool:

@@ -406,7 +406,10 @@ def _check_consistency(config: CampaignConfig, source: str) -> None:
         )
     verdict = config.identifiability
     if verdict.level == "nothing":
-        raise ConfigError(f"{source}: identification.validation_orders: {verdict.reason}")
+        raise ConfigError(
+            f"{source}: identification.validation_orders: {verdict.reason}: "
+            "the layout identifies nothing"
+        )
     needed = minimum_samples(ident.observer_order, layout.inputs, outputs)
     if config.trial.samples < needed:
         raise ConfigError(

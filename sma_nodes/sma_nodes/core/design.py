@@ -80,8 +80,13 @@ def effective_structure(
     return cbsi(modal_form(closed_loop(plant, gain, mode)), input_matrix=input_matrix)
 
 
-def check_loop(plant: DiscreteModel, gain: np.ndarray | None, mode: str) -> float:
-    """Spectral radius of the sampled loop.
+def check_loop(
+    plant: DiscreteModel,
+    gain: np.ndarray | None,
+    mode: str,
+    input_matrix: np.ndarray | None = None,
+) -> float:
+    """Spectral radius of the sampled loop (``input_matrix``: the actuators, as in :func:`effective_structure`).
 
     Raises
     ------
@@ -96,7 +101,7 @@ def check_loop(plant: DiscreteModel, gain: np.ndarray | None, mode: str) -> floa
             f"the {mode} loop is unstable: discrete spectral radius {radius:.4f} >= 1"
         )
     try:
-        K = effective_structure(plant, gain, mode).K
+        K = effective_structure(plant, gain, mode, input_matrix=input_matrix).K
     except SmaError as exc:
         raise DesignError(f"the {mode} loop has no second-order equivalent: {exc}") from exc
     low = float(np.min(np.linalg.eigvalsh(0.5 * (K + K.T))))

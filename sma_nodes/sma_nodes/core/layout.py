@@ -254,7 +254,7 @@ def identifiability(layout: Layout, observer_order: int, validation_order: int) 
         reason += (
             f"; {layout.inputs} actuator(s) for {layout.dofs} DOF (at DOF "
             f"{', '.join(map(str, layout.actuators))}, collocated with sensors): "
-            "the symmetry of M, D and K closes the solve"
+            "the symmetry of M and K closes the solve"
         )
     else:
         reason += "; an actuator on every DOF"

@@ -1,0 +1,134 @@
+"""``sma-rig layout`` and a campaign on another layout, as a user runs them: a real process, real files."""
+
+import json
+
+import numpy as np
+import pytest
+
+from sma_nodes.cli import PAPER_CONFIG
+
+from .test_cli import _sma_rig
+
+ACCELEROMETERS_ONE_ACTUATOR = """
+structure: {scatter: fixed}
+sensors: {channels: [[1, acceleration], [2, acceleration], [3, acceleration]]}
+actuators: {dofs: [3]}
+trial: {samples: 3000, trials: 3, seed: 7}
+control: {cases: [open_loop]}
+"""
+FULL_ONE_ACTUATOR = (
+    "identifiable: M, D and K in full: every DOF of 3 is sensed; 1 actuator(s) for 3 DOF "
+    "(at DOF 3, collocated with sensors): the symmetry of M and K closes the solve; "
+    "accelerometers read before the hold update (Hankel from the 2nd Markov parameter)"
+)
+
+
+def _config(tmp_path, text):
+    path = tmp_path / "layout.yaml"
+    path.write_text(text)
+    return str(path)
+
+
+@pytest.mark.parametrize(
+    "text, code, lines",
+    [
+        (
+            None,
+            0,
+            [
+                "layout: sensors z1, z2, z3, z'1, z'2, z'3; actuators at DOF 1, 2, 3",
+                "identifiable: M, D and K in full: every DOF of 3 is sensed; an actuator on every DOF",
+            ],
+        ),
+        (
+            ACCELEROMETERS_ONE_ACTUATOR,
+            0,
+            ["layout: sensors z''1, z''2, z''3; actuators at DOF 3", FULL_ONE_ACTUATOR],
+        ),
+        (
+            "sensors: {channels: [[1, displacement], [3, displacement], [3, acceleration]]}\n",
+            2,
+            [
+                "layout: sensors z1, z3, z''3; actuators at DOF 1, 2, 3",
+                "identifiable: only modal data (frequencies, damping, shapes at the sensed DOFs): "
+                "DOF 2 carries no sensor: the mode shapes are known at DOF 1, 3 only",
+            ],
+        ),
+    ],
+)
+def test_layout_says_what_the_config_identifies(tmp_path, repo_root, text, code, lines):
+    config = str(repo_root / PAPER_CONFIG) if text is None else _config(tmp_path, text)
+    run = _sma_rig("layout", "--config", config, cwd=tmp_path)
+    assert run.returncode == code, run.stderr
+    assert run.stdout.splitlines() == lines
+
+
+def test_a_layout_that_identifies_nothing_is_one_line_and_exit_2(tmp_path):
+    config = _config(tmp_path, "sensors: {channels: [[3, acceleration]]}\n")
+    run = _sma_rig("layout", "--config", config, cwd=tmp_path)
+    assert run.returncode == 2 and run.stdout == ""
+    assert run.stderr.strip().splitlines() == [
+        f"sma-rig: error: {config}: identification.validation_orders: 16 exceeds the highest "
+        "order observer order 10 can identify with 1 outputs (10): the layout identifies nothing"
+    ]
+
+
+def test_a_campaign_on_another_layout_states_it_first_and_identifies_its_truth(tmp_path):
+    config = _config(tmp_path, ACCELEROMETERS_ONE_ACTUATOR)
+    out = tmp_path / "out"
+    run = _sma_rig("campaign", "--config", config, "--out", str(out), "--jobs", "1", cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    assert run.stderr.splitlines()[:2] == [
+        "layout: sensors z''1, z''2, z''3; actuators at DOF 3",
+        FULL_ONE_ACTUATOR,
+    ]
+    document = json.loads((out / "results.json").read_text())
+    assert document["layout"] == {
+        "channels": [[1, "acceleration"], [2, "acceleration"], [3, "acceleration"]],
+        "actuators": [3],
+        "identifiable": "full",
+        "statement": FULL_ONE_ACTUATOR,
+    }
+    healthy = document["cases"]["open_loop"]["healthy"]
+    # a fixed structure: every trial's true K is the nominal chain's
+    np.testing.assert_allclose(healthy["K_diag_true"], [[20.0, 20.0, 10.0]] * 3, rtol=1e-12)
+    np.testing.assert_allclose(healthy["K_diag"], healthy["K_diag_true"], rtol=5e-3)
+
+
+@pytest.mark.parametrize(
+    "extra, args, message",
+    [
+        (
+            "",
+            (),
+            "sma-rig: error: control.cases: full_state feeds back displacement and velocity on "
+            "every mass; on this layout give control.cases: [open_loop]",
+        ),
+        (
+            "control: {cases: [open_loop]}\n",
+            ("--graph",),
+            "sma-rig: error: sensors.channels: the node graph runs today's layout only "
+            "(displacement and velocity sensors and an actuator on every mass); run this layout "
+            "offline",
+        ),
+        (
+            "control: {cases: [open_loop]}\nactuators: {dofs: [2]}\n"
+            "sensors: {channels: [[1, acceleration], [3, acceleration]]}\n"
+            "identification: {observer_order: 10}\n",
+            (),
+            "sma-rig: error: sensors.channels: identifiable: only modal data",
+        ),
+    ],
+)
+def test_a_campaign_its_layout_cannot_run_is_refused_before_any_work(
+    tmp_path, extra, args, message
+):
+    base = "sensors: {channels: [[1, acceleration], [2, acceleration], [3, acceleration]]}\n"
+    text = extra if "sensors:" in extra else base + extra
+    out = tmp_path / "out"
+    run = _sma_rig(
+        "campaign", "--config", _config(tmp_path, text), "--out", str(out), *args, cwd=tmp_path
+    )
+    assert run.returncode == 2
+    assert len(run.stderr.strip().splitlines()) == 1 and run.stderr.startswith(message)
+    assert not out.exists()
