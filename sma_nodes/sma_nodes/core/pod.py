@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .campaign import check_campaign_layout
 from .config import (
     CampaignConfig,
     Number,
@@ -230,6 +231,10 @@ def pod_from_dict(data: object, source: str = "pod") -> Pod:
     if settings.fractions is None:
         raise ConfigError(f"{source}: pod.fractions: missing; give a list, a list per case or auto")
     base = config_from_dict(data, source)
+    try:
+        check_campaign_layout(base)
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: {exc}") from None
     for dotted, values in (settings.lengths or {}).items():
         section, key = dotted.split(".", 1)
         for value in values:

@@ -36,6 +36,7 @@ from pathlib import Path
 import numpy as np
 from scipy import stats as _stats
 
+from .campaign import check_campaign_layout
 from .config import (
     CampaignConfig,
     Number,
@@ -166,7 +167,7 @@ def _point_error(source: str, settings: dict, base: dict):
     """The one-line problem of a grid point, or None."""
     marker = "\x00"
     try:
-        config_from_dict(_apply(base, settings), source=marker)
+        check_campaign_layout(config_from_dict(_apply(base, settings), source=marker))
     except ConfigError as exc:
         where = ", ".join(f"{k} = {v!r}" for k, v in settings.items())
         return f"{source}: sweep.grid: {where}: {str(exc).removeprefix(marker + ': ')}"
