@@ -132,3 +132,16 @@ def test_a_campaign_its_layout_cannot_run_is_refused_before_any_work(
     assert run.returncode == 2
     assert len(run.stderr.strip().splitlines()) == 1 and run.stderr.startswith(message)
     assert not out.exists()
+
+
+def test_bags_are_not_identified_with_another_layout(tmp_path, repo_root):
+    config = _config(tmp_path, ACCELEROMETERS_ONE_ACTUATOR)
+    bag = repo_root / "bags"
+    run = _sma_rig(
+        "identify", str(bag), "--config", config, "--out", str(tmp_path / "o"), cwd=tmp_path
+    )
+    assert run.returncode == 2
+    assert run.stderr.splitlines() == [
+        f"sma-rig: error: {config}: sensors.channels: the bags carry today's layout only "
+        "(displacement and velocity sensors and an actuator on every mass); identify them with it"
+    ]

@@ -115,6 +115,11 @@ def _identify(args) -> int:
     from .identifier.offline import identify_bags
 
     config = load_config(args.config) if args.config else CampaignConfig()
+    if not config.layout.is_every_mass:
+        raise SmaError(
+            f"{args.config}: sensors.channels: the bags carry today's layout only (displacement "
+            "and velocity sensors and an actuator on every mass); identify them with it"
+        )
     document = identify_bags(args.bags, config)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
