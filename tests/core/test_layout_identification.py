@@ -22,6 +22,7 @@ from sma_nodes.core.errors import IdentificationError
 from sma_nodes.core.identify import identify, stiffness_by_cbsi
 from sma_nodes.core.okid import okid
 from sma_nodes.core.simulate import simulate_trial
+from sma_nodes.core.stabilization import era_example_from_config
 from sma_nodes.core.trial import identification_settings
 
 from .known_systems import random_stable_system
@@ -130,3 +131,11 @@ def test_era_keeps_the_feedthrough_and_undoes_the_hankel_delay(rng, delay):
     model = era(markov, [6], 20, 20, truth.dt, delay=delay)[0][6]
     np.testing.assert_array_equal(model.D, truth.D)
     np.testing.assert_allclose(model.markov(10), truth.markov(10), rtol=0, atol=1e-10)
+
+
+def test_the_stabilization_diagram_of_a_layout_reads_its_channels_and_delay():
+    config = _config("accelerometers, one actuator at mass 3", 0.005, 4000)
+    example = era_example_from_config(config, orders=[6, 8])
+    assert (example["true_order"], example["outputs"], example["inputs"]) == (6, 3, 1)
+    frequencies = sorted(abs(complex(*s)) / (2 * np.pi) for s in example["orders"]["6"])
+    np.testing.assert_allclose(frequencies, example["true_frequencies_hz"], rtol=1e-3)

@@ -32,8 +32,14 @@ def era_example_from_record(
     settings: IdentificationSettings = IdentificationSettings(),
     orders: Iterable[int] | None = None,
     true_frequencies_hz: Iterable[float] | None = None,
+    dofs: int | None = None,
+    delay: int = 0,
 ) -> dict:
     """The data of a stabilization diagram for one input/output record.
+
+    ``dofs`` is the structure's (default: one output per DOF) and ``delay`` the
+    Markov parameters the Hankel matrix leaves out (1 with accelerometers, as in
+    :func:`~sma_nodes.core.era.era`).
 
     OKID with ``settings.observer_order``, one Hankel SVD of
     ``settings.era.rows x cols`` blocks, then ERA realizations at every order
@@ -62,10 +68,10 @@ def era_example_from_record(
     """
     u, y = check_io(u, y)
     q, r = y.shape[1], u.shape[1]
-    true_order = 2 * q
+    true_order = 2 * (q if dofs is None else dofs)
     era_settings = settings.era
-    markov = okid(u, y, settings.observer_order, era_settings.rows + era_settings.cols)
-    s = hankel_svd(markov, era_settings.rows, era_settings.cols)[1]
+    markov = okid(u, y, settings.observer_order, era_settings.rows + era_settings.cols + delay)
+    s = hankel_svd(markov, era_settings.rows, era_settings.cols, delay)[1]
     if orders is None:
         orders = range(true_order, min(40, settings.observer_order * q, s.size) + 1)
     orders = sorted({int(n) for n in orders})
@@ -76,7 +82,7 @@ def era_example_from_record(
             skipped[str(n)] = "Hankel rank below this order"
         else:
             valid.append(n)
-    models = era(markov, valid, era_settings.rows, era_settings.cols, dt)[0] if valid else {}
+    models = era(markov, valid, era_settings.rows, era_settings.cols, dt, delay)[0] if valid else {}
     modal = {}
     for n in valid:
         try:
@@ -142,13 +148,16 @@ def era_example_from_config(
         plant, make_controller(config, "open_loop", None, population, trial), config.trial.samples
     )
     frequencies = np.sqrt(eigh(truth.K, truth.M, eigvals_only=True)) / (2 * np.pi)
+    layout = config.layout
     example = era_example_from_record(
         record.excitation,
-        record.displacements,
+        record.measured[:, list(layout.identified_channels)],
         config.dt,
         identification_settings(config),
         orders,
         frequencies,
+        dofs=layout.dofs,
+        delay=layout.markov_delay,
     )
     example["source"] = f"open-loop {population} trial {trial}"
     return example
