@@ -6,6 +6,8 @@ from .block import *  # noqa: F403
 from .block import __all__ as _block
 from .controller import *  # noqa: F403
 from .controller import __all__ as _controller
+from .layout import *  # noqa: F403
+from .layout import __all__ as _layout
 from .plant import *  # noqa: F403
 from .plant import __all__ as _plant
 from .simulate import *  # noqa: F403
@@ -20,6 +22,7 @@ from .structure import __all__ as _structure
 __all__ = [
     *_block,
     *_controller,
+    *_layout,
     *_plant,
     *_simulate,
     *_statespace,

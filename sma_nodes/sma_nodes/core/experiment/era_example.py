@@ -39,13 +39,16 @@ def era_example_from_config(
         plant, make_controller(config, "open_loop", None, population, trial), config.trial.samples
     )
     frequencies = np.sqrt(eigh(truth.K, truth.M, eigvals_only=True)) / (2 * np.pi)
+    layout = config.layout
     example = era_example_from_record(
         record.excitation,
-        record.displacements,
+        record.measured[:, list(layout.identified_channels)],
         config.dt,
         identification_settings(config),
         orders,
         frequencies,
+        dofs=layout.dofs,
+        delay=layout.markov_delay,
     )
     example["source"] = f"open-loop {population} trial {trial}"
     return example

@@ -103,10 +103,18 @@ def evaluate_trial(
     K_true = (
         None
         if truth is None
-        else effective_structure(sampled_structure(truth, config.dt), gain, mode).K
+        else effective_structure(
+            sampled_structure(truth, config.dt), gain, mode, input_matrix=truth.B
+        ).K
     )
     try:
-        ident = identify(excitation, displacements, config.dt, identification_settings(config))
+        ident = identify(
+            excitation,
+            displacements,
+            config.dt,
+            identification_settings(config),
+            layout=config.layout,
+        )
     except SmaError as exc:
         return TrialResult(trial, "failed", str(exc), None, None, None, K_true)
     m = ident.model

@@ -35,6 +35,7 @@ from ..experiment.config import (
     config_key,
     read_yaml,
 )
+from ..experiment.offline_campaign import check_campaign_layout
 from ..statistics.detection import (
     DEFAULT_SIGNIFICANCE,
     detected_elements,
@@ -238,6 +239,10 @@ def pod_from_dict(data: object, source: str = "pod") -> Pod:
     if settings.fractions is None:
         raise ConfigError(f"{source}: pod.fractions: missing; give a list, a list per case or auto")
     base = config_from_dict(data, source)
+    try:
+        check_campaign_layout(base)
+    except ConfigError as exc:
+        raise ConfigError(f"{source}: {exc}") from None
     for dotted, values in (settings.lengths or {}).items():
         section, key = dotted.split(".", 1)
         for value in values:

@@ -44,6 +44,7 @@ from ..experiment.config import (
     config_key,
     read_yaml,
 )
+from ..experiment.offline_campaign import check_campaign_layout
 from ..statistics.detection import DEFAULT_SIGNIFICANCE, detected_elements, signed_t, true_t
 from ..support.errors import ConfigError
 
@@ -167,7 +168,7 @@ def _point_error(source: str, settings: dict, base: dict):
     """The one-line problem of a grid point, or None."""
     marker = "\x00"
     try:
-        config_from_dict(_apply(base, settings), source=marker)
+        check_campaign_layout(config_from_dict(_apply(base, settings), source=marker))
     except ConfigError as exc:
         where = ", ".join(f"{k} = {v!r}" for k, v in settings.items())
         return f"{source}: sweep.grid: {where}: {str(exc).removeprefix(marker + ': ')}"
