@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from sma_nodes.core.dynamics.layout import Layout
-from sma_nodes.core.dynamics.simulate import run_trial, simulate_trial
+from sma_nodes.core.dynamics.simulate import simulate_trial
 from sma_nodes.core.dynamics.statespace import sampled_structure
+from sma_nodes.core.dynamics.steppers import run_steppers
 from sma_nodes.core.experiment.config import CampaignConfig
 from sma_nodes.core.experiment.offline_campaign import make_controller, make_plant, noise_levels
 from sma_nodes.core.support.errors import DesignError
@@ -55,7 +56,7 @@ def test_an_accelerometer_reads_the_acceleration_just_before_the_hold_update():
     """Every kind on every mass, noise-free: a[k] = M^-1 (B u[k-1] - K z[k] - D z'[k])."""
     config = _config(EVERY_KIND, [2, 3], noise=0.0, samples=200)
     truth, plant, controller = _steppers(config)
-    record = run_trial(plant, controller, 200)
+    record = run_steppers(plant, controller, 200)
     z, velocity, acceleration = (record.measured[:, k::3] for k in range(3))
     held = np.vstack([np.zeros((1, 2)), record.command[:-1]])  # u[-1] = 0: the plant starts at rest
     expected = np.linalg.solve(
@@ -71,7 +72,7 @@ def test_the_block_equals_the_steppers_on_any_layout(name):
     _, plant, controller = _steppers(config, "damaged", 1)
     spare_plant, spare_controller = copy.deepcopy((plant, controller))
     block, path = simulate_trial(plant, controller, config.trial.samples, "block")
-    stepper = run_trial(spare_plant, spare_controller, config.trial.samples)
+    stepper = run_steppers(spare_plant, spare_controller, config.trial.samples)
     assert path == "block"
     for field in ("measured", "command", "excitation"):
         expected = getattr(stepper, field)
