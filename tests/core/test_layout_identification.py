@@ -17,12 +17,12 @@ import pytest
 
 from sma_nodes.core.dynamics.simulate import simulate_trial
 from sma_nodes.core.experiment.config import CampaignConfig
+from sma_nodes.core.experiment.era_example import era_example_from_config
 from sma_nodes.core.experiment.offline_campaign import make_controller, make_plant, noise_levels
 from sma_nodes.core.experiment.trial_setup import identification_settings
 from sma_nodes.core.identification.era import EraSettings, era, robust_era
 from sma_nodes.core.identification.identify import identify, stiffness_by_cbsi
 from sma_nodes.core.identification.okid import okid
-from sma_nodes.core.identification.stabilization import era_example_from_config
 from sma_nodes.core.support.errors import IdentificationError
 
 from .known_systems import random_stable_system

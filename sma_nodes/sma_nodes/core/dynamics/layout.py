@@ -15,6 +15,7 @@ Today's layout, the default, is a displacement and a velocity sensor on every
 mass (in that order: ``y = [z; z']``) and an actuator on every mass.
 """
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -105,7 +106,9 @@ class Layout:
         return cls(dofs, tuple(channels), tuple(masses))
 
     @classmethod
-    def from_config(cls, dofs: int, channels, actuators) -> "Layout":
+    def from_config(
+        cls, dofs: int, channels: Sequence | None, actuators: Sequence | None
+    ) -> "Layout":
         """The layout of the config keys ``sensors.channels`` and ``actuators.dofs`` (None: today's)."""
         default = cls.every_mass(dofs)
         return cls(

@@ -62,7 +62,7 @@ def write_atomic(path: Path, data: bytes, temporary: Path | None = None) -> None
         stream.write(data)
 
 
-def write_json(path: Path, document) -> None:
+def write_json(path: Path, document: object) -> None:
     """Write ``document`` atomically (:func:`write_atomic`): a file that
     exists is complete, also after a power cut, which resuming a campaign relies on."""
     path.parent.mkdir(parents=True, exist_ok=True)
