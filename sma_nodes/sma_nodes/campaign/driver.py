@@ -45,7 +45,7 @@ from std_msgs.msg import String
 from sma_msgs_py import labels, topics
 from sma_msgs_py.convert import MessageError, read_record
 
-from ..core.experiment.config import CampaignConfig
+from ..core.experiment.config import CampaignConfig, dotted_keys
 from ..core.experiment.offline_campaign import design_case
 from ..core.experiment.results import build_document, case_entry
 from ..core.experiment.trial_setup import campaign_damage, noise_levels
@@ -101,12 +101,8 @@ def node_parameters(config: CampaignConfig, out: Path, campaign: str, rig=topics
     the driver's copy of every rig's is ``DIR/trials``.
     """
     data = config.to_dict()
-    common = {
-        f"{section}.{key}": ros_value(value)
-        for section, values in data.items()
-        if section != "damage"
-        for key, value in values.items()
-    }
+    del data["damage"]  # the plant's own, per node below
+    common = {name: ros_value(value) for name, value in dotted_keys(data).items()}
     home = rig_directory(out, rig)
     per_node = {
         "plant_simulator": {"damage.spring": config.damage.spring, "damage.fraction": 0.0},

@@ -5,7 +5,7 @@ raises :class:`ConfigError` naming the file, the key and the problem.
 """
 
 import dataclasses
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -38,6 +38,8 @@ __all__ = [
     "config_key",
     "config_keys",
     "check_section",
+    "dotted_keys",
+    "nested_keys",
 ]
 
 #: ``open_loop_signal`` (default): each sensor's noise std is the fraction
@@ -440,3 +442,48 @@ def read_yaml(path: str | Path) -> Any:
         return yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+
+
+def dotted_keys(data: Mapping[str, Mapping[str, Any]]) -> dict:
+    """``{section: {key: value}}`` as ``{"section.key": value}``, the parameters' and grids' names.
+
+    Parameters
+    ----------
+    data : mapping
+        A config dict (:meth:`CampaignConfig.to_dict`) or a part of one.
+
+    Returns
+    -------
+    dict
+        One entry per key, sections in order.
+    """
+    return {
+        f"{section}.{key}": value
+        for section, values in data.items()
+        for key, value in values.items()
+    }
+
+
+def nested_keys(dotted: Mapping[str, Any], into: dict | None = None) -> dict:
+    """``{"a.b.c": value}`` nested as ``{"a": {"b": {"c": value}}}``: :func:`dotted_keys` undone.
+
+    Parameters
+    ----------
+    dotted : mapping
+        Values by dotted name; a name without a dot (``use_sim_time``) stays at the top.
+    into : dict, optional
+        Nested dict to write into (changed in place); a new one by default.
+
+    Returns
+    -------
+    dict
+        ``into`` with the values written in.
+    """
+    out = {} if into is None else into
+    for name, value in dotted.items():
+        *parents, leaf = name.split(".")
+        node = out
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = value
+    return out

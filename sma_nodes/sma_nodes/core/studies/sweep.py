@@ -42,6 +42,7 @@ from ..experiment.config import (
     choice,
     config_from_dict,
     config_key,
+    nested_keys,
     read_yaml,
 )
 from ..experiment.offline_campaign import check_campaign_layout
@@ -116,10 +117,8 @@ class SweepSettings:
 def _apply(data: dict, settings: dict) -> dict:
     """A campaign dict with the dotted ``settings`` written in (a deep-enough copy)."""
     data = {section: dict(values or {}) for section, values in data.items()}
-    for dotted, value in settings.items():
-        section, key = dotted.split(".", 1)
-        data.setdefault(section, {})[key] = list(value) if isinstance(value, tuple) else value
-    return data
+    plain = {dotted: list(v) if isinstance(v, tuple) else v for dotted, v in settings.items()}
+    return nested_keys(plain, into=data)
 
 
 @dataclass(frozen=True)
