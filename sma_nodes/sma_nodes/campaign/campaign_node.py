@@ -12,12 +12,11 @@ import sys
 from pathlib import Path
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
 from ..core.support.errors import SmaError
 from ..nodes.common import create_node, init_rclpy
-from ..nodes.parameters import ConfigParameters
+from ..nodes.parameters import ConfigParameters, declare_own
 
 __all__ = ["CampaignParameters", "main"]
 
@@ -30,25 +29,21 @@ class CampaignParameters(Node):
         self.settings = ConfigParameters(
             self, ("structure", "sensors", "trial", "damage", "control", "identification")
         )
-        for name, default, doc in (
-            ("out", "out/campaign", "campaign directory: bags, trials, results.json, report"),
-            (
-                "start_nodes",
+        own = {
+            "out": ("out/campaign", "campaign directory: bags, trials, results.json, report"),
+            "start_nodes": (
                 True,
                 "start plant_simulator, sma_controller and identifier as processes; false: attach to running ones",
             ),
-            ("wait_s", 30.0, "attached: how long to wait for a missing or lost node"),
-            ("rigs", 0, "rigs to start, the trials farmed out to them (0: one, /rig)"),
-            (
-                "rig_ids",
+            "wait_s": (30.0, "attached: how long to wait for a missing or lost node"),
+            "rigs": (0, "rigs to start, the trials farmed out to them (0: one, /rig)"),
+            "rig_ids": (
                 "",
                 "comma-separated rig ids (namespaces); attached: the rigs to drive "
                 "(empty: every rig found)",
             ),
-        ):
-            self.declare_parameter(
-                name, default, ParameterDescriptor(description=doc, read_only=True)
-            )
+        }
+        declare_own(self, own, read_only=True)
 
 
 def main(args=None) -> int:

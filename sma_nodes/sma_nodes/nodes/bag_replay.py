@@ -21,9 +21,8 @@ import threading
 import time
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.duration import Duration
-from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -43,6 +42,7 @@ from ..bag.playback import (
 from ..bag.reader import message_class
 from ..core.support.errors import SmaError
 from .common import Diagnostics, run_node
+from .parameters import declare_own
 
 __all__ = ["BagReplay", "qos_from_bag", "main"]
 
@@ -109,14 +109,12 @@ class BagReplay(Node):
 
     def __init__(self, **kwargs):
         super().__init__("bag_replay", **kwargs)
-        for name, (default, doc, changeable) in _PARAMETERS.items():
-            descriptor = ParameterDescriptor(
-                description=doc, read_only=not changeable, dynamic_typing=name in _NUMBERS
-            )
-            try:
-                self.declare_parameter(name, default, descriptor)
-            except ParameterException as exc:
-                raise SmaError(f"parameter {name}: {exc}") from None
+        declare_own(
+            self,
+            {name: (default, doc) for name, (default, doc, _) in _PARAMETERS.items()},
+            read_only={name for name, (_, _, changeable) in _PARAMETERS.items() if not changeable},
+            dynamic_typing=_NUMBERS,
+        )
         value = {name: self._value(name) for name in _PARAMETERS}
         if not value["bag"]:
             raise SmaError("bag_replay needs the parameter bag:=DIR")

@@ -20,7 +20,6 @@ from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
@@ -57,7 +56,7 @@ from ..identifier.assembly import TrialBook
 from ..identifier.recorder import TrialRecorder
 from ..identifier.store import ResultStore
 from .common import Diagnostics, Rejections, rig_of, run_node, steady_timer
-from .parameters import ConfigParameters
+from .parameters import ConfigParameters, declare_own
 
 __all__ = ["Identifier", "main"]
 
@@ -111,12 +110,7 @@ class Identifier(Node):
                 "QoS reliability of the sample subscriptions: reliable, or best_effort on a lossy link",
             ),
         }
-        for name, (default, doc) in own.items():
-            self.declare_parameter(
-                name,
-                default,
-                ParameterDescriptor(description=doc, read_only=name == "sample_reliability"),
-            )
+        declare_own(self, own, read_only={"sample_reliability"})
         self.rig_id = rig_of(self)
         reliability = self.get_parameter("sample_reliability").value
         if reliability not in topics.SAMPLE_QOS:

@@ -50,7 +50,6 @@ from foxglove import (
     StatusLevel,
 )
 from foxglove.websocket import Capability
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.experimental import EventsExecutor
 from rclpy.serialization import deserialize_message, serialize_message
 
@@ -63,6 +62,7 @@ from ..core.support.decimate import Decimation
 from ..core.support.errors import SmaError
 from .common import run_node, steady_timer
 from .live_view_layout import SHIPPED
+from .parameters import declare_own
 from .rig_client import RigClient
 
 __all__ = ["LiveView", "main"]
@@ -164,10 +164,7 @@ class LiveView(RigClient):
 
     def __init__(self, **kwargs):
         super().__init__(kwargs.pop("context", None), "live_view")
-        for name, (default, doc) in _PARAMETERS.items():
-            self.declare_parameter(
-                name, default, ParameterDescriptor(description=doc, read_only=True)
-            )
+        declare_own(self, _PARAMETERS, read_only=True)
         value = {name: self.get_parameter(name).value for name in _PARAMETERS}
         if not 0 <= value["port"] <= 65535 or value["max_rate_hz"] < 0:
             raise SmaError(

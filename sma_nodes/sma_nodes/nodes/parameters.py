@@ -1,13 +1,15 @@
-"""ROS parameters that mirror the campaign configuration's keys.
+"""A node's ROS parameters: its own, and those that mirror the campaign configuration's keys.
 
-A node declares the config sections it needs as parameters named
-``<section>.<key>`` (so one params YAML serves the nodes and the offline
-campaign) with descriptors taken from the schema, and validates every change
+A node declares its own parameters (its topics, files, modes) with :func:`declare_own`, and
+the config sections it needs as parameters named ``<section>.<key>`` (so one params YAML
+serves the nodes and the offline campaign) with descriptors taken from the schema, and validates every change
 through :func:`sma_nodes.core.experiment.config.config_from_dict`: a bad value is refused
 with the schema's reason and the old value stays.
 """
 
 import math
+from collections.abc import Collection, Mapping
+from typing import Any
 
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -15,11 +17,18 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     SetParametersResult,
 )
+from rclpy.exceptions import ParameterException
 
-from ..core.experiment.config import CampaignConfig, ConfigKey, config_from_dict, config_keys
-from ..core.support.errors import ConfigError
+from ..core.experiment.config import (
+    CampaignConfig,
+    ConfigKey,
+    config_from_dict,
+    config_keys,
+    nested_keys,
+)
+from ..core.support.errors import ConfigError, SmaError
 
-__all__ = ["ConfigParameters", "ros_value", "config_value"]
+__all__ = ["ConfigParameters", "declare_own", "ros_value", "config_value"]
 
 _INT_LIMIT = 2**62
 #: ROS has no null: an optional key with no value (``control.force_limit``: no limit) is this.
@@ -40,6 +49,41 @@ def config_value(key: ConfigKey, value):
     if isinstance(value, (list, tuple)) or type(value).__name__ == "array":
         return list(value)
     return value
+
+
+def declare_own(
+    node,
+    parameters: Mapping[str, tuple[Any, str]],
+    read_only: bool | Collection[str] = False,
+    dynamic_typing: Collection[str] = (),
+) -> None:
+    """Declares ``node``'s own parameters, each with its doc as the description.
+
+    Parameters
+    ----------
+    node : rclpy.node.Node
+    parameters : mapping
+        ``{name: (default, doc)}``.
+    read_only : bool or collection of str
+        True: every one is read-only; or the names of the read-only ones.
+    dynamic_typing : collection of str
+        Names that take any type (numbers given as int or float).
+
+    Raises
+    ------
+    SmaError
+        If an override (params file, ``-p``) has the wrong type.
+    """
+    for name, (default, doc) in parameters.items():
+        descriptor = ParameterDescriptor(
+            description=doc,
+            read_only=read_only if isinstance(read_only, bool) else name in read_only,
+            dynamic_typing=name in dynamic_typing,
+        )
+        try:
+            node.declare_parameter(name, default, descriptor)
+        except ParameterException as exc:
+            raise SmaError(f"parameter {name}: {exc}") from None
 
 
 def _descriptor(key: ConfigKey, default) -> ParameterDescriptor:
@@ -96,12 +140,11 @@ class ConfigParameters:
         node.add_on_set_parameters_callback(self._validate)
 
     def _build(self, changes: dict) -> CampaignConfig:
-        data = {}
-        for name, key in self._keys.items():
-            value = changes.get(name, self._node.get_parameter(name).value)
-            section = name.split(".", 1)[0]
-            data.setdefault(section, {})[key.name] = config_value(key, value)
-        return config_from_dict(data, source=f"node {self._node.get_name()}")
+        values = {
+            name: config_value(key, changes.get(name, self._node.get_parameter(name).value))
+            for name, key in self._keys.items()
+        }
+        return config_from_dict(nested_keys(values), source=f"node {self._node.get_name()}")
 
     def _validate(self, parameters) -> SetParametersResult:
         changes = {p.name: p.value for p in parameters if p.name in self.names}

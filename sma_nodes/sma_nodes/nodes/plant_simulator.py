@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -43,7 +43,7 @@ from sma_msgs_py.convert import (
 from ..core.experiment.trial_setup import POPULATIONS, make_plant, noise_levels
 from ..core.support.errors import SmaError
 from .common import Diagnostics, Rejections, rig_of, run_node, steady_timer
-from .parameters import ConfigParameters
+from .parameters import ConfigParameters, declare_own
 
 __all__ = ["PlantSimulator", "main"]
 
@@ -101,8 +101,7 @@ class PlantSimulator(Node):
                 "samples between /clock messages (1: every sample); sample stamps are exact regardless",
             ),
         }
-        for name, (default, doc) in own.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=doc))
+        declare_own(self, own)
         self.add_on_set_parameters_callback(self._validate_own)
         # a bad params file or -p override fails at start-up with the reason a change gets
         checked = self._validate_own([self.get_parameter(name) for name in own])

@@ -11,7 +11,7 @@ import sys
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -30,7 +30,7 @@ from ..core.dynamics.controller import FEEDBACK_MODES, feedback_outputs
 from ..core.experiment.trial_setup import make_controller
 from ..core.support.errors import SmaError
 from .common import Diagnostics, Rejections, rig_of, run_node
-from .parameters import ConfigParameters
+from .parameters import ConfigParameters, declare_own
 
 __all__ = ["SmaController", "main"]
 
@@ -59,8 +59,7 @@ class SmaController(Node):
                 "parameter (the gain parameter) or topic (the identifier's designed gain)",
             ),
         }
-        for name, (default, doc) in own.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=doc))
+        declare_own(self, own)
         self.rig_id = rig_of(self)
         self.dofs = self.settings.config.structure.dofs
         self._sensor_codec, self._force_codec = (
