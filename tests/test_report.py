@@ -30,13 +30,9 @@ from sma_nodes.core.experiment.trial_setup import (
 )
 from sma_nodes.core.identification.stabilization import era_example_from_record
 from sma_nodes.core.statistics.detection import spring_signature
-from sma_nodes.report.markdown import (
-    case_findings,
-    locate_damage,
-    verdict_markdown,
-    write_report,
-)
+from sma_nodes.report.markdown import write_report
 from sma_nodes.report.table import results_table
+from sma_nodes.report.verdict import case_findings, locate_damage, verdict_markdown
 
 SMALL = {
     "trial": {"samples": 1500, "trials": 4},

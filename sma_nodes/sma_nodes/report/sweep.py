@@ -29,13 +29,13 @@ from scipy import stats as _stats
 
 from ..core.statistics.detection import (
     IDENTIFICATION_CAPPED,
+    LARGE_K_ERROR,
     SCATTER_CAPPED,
     element_name,
     spring_signature,
     what_limits,
 )
 from ..core.studies.sweep import wilson_interval
-from .markdown import LARGE_K_ERROR
 from .style import case_color, case_label, new_figure, save_figure, styled
 
 __all__ = [

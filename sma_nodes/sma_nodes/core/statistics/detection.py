@@ -41,6 +41,7 @@ __all__ = [
     "locate",
     "SCATTER_CAPPED",
     "IDENTIFICATION_CAPPED",
+    "LARGE_K_ERROR",
     "what_limits",
 ]
 
@@ -207,6 +208,9 @@ def locate(changed: Iterable[int], dofs: int) -> dict:
 SCATTER_CAPPED = 0.8
 #: ``T / T_true`` below which T counts as capped by identification error.
 IDENTIFICATION_CAPPED = 0.5
+#: Mean relative K error of a population above which its statistics are flagged (an
+#: identification breakdown: its T says nothing about the damage).
+LARGE_K_ERROR = 0.1
 
 
 def what_limits(
