@@ -9,7 +9,7 @@
   the open loop on the damaged spring's own element ``K_ss``, over two grid
   keys (a panel row per combination of any further keys);
 * ``report.md``: the table of detection rates and a verdict generated from
-  the numbers (:func:`sweep_findings`).
+  the numbers (:func:`~sma_nodes.core.studies.sweep_findings.sweep_findings`).
 
 The verdict compares, at every grid point with damage, the closed-loop
 detection rate of ``K_ss`` with the open loop's: SMA *pays off* where the
@@ -25,36 +25,24 @@ import math
 from pathlib import Path
 
 import numpy as np
-from scipy import stats as _stats
 
 from ..core.statistics.detection import (
     IDENTIFICATION_CAPPED,
     LARGE_K_ERROR,
     SCATTER_CAPPED,
     element_name,
-    spring_signature,
-    what_limits,
 )
-from ..core.studies.sweep import wilson_interval
+from ..core.studies.sweep_findings import point_setting, sweep_findings
 from .style import case_color, case_label, new_figure, save_figure, styled
 
 __all__ = [
     "numeric_keys",
-    "sweep_findings",
     "sweep_table",
     "verdict_markdown",
     "detection_figure",
     "gain_heatmap_figure",
     "write_sweep_report",
 ]
-
-
-def _setting(document: dict, point: dict, dotted: str):
-    """A campaign key at a point: the grid's value, else the base config's."""
-    if dotted in point["settings"]:
-        return point["settings"][dotted]
-    section, key = dotted.split(".", 1)
-    return document["config"][section][key]
 
 
 def numeric_keys(document: dict) -> list:
@@ -88,115 +76,6 @@ def _dofs(document: dict) -> int:
 
 def _cases(document: dict) -> list:
     return list(document["config"]["control"]["cases"])
-
-
-# --------------------------------------------------------------------------- findings
-
-
-def _limit(T, T_true) -> str:
-    """What limits an open-loop T mean (``None``: infinite), by :func:`what_limits`."""
-    return what_limits(math.inf if T is None else T, math.inf if T_true is None else T_true)
-
-
-def sweep_findings(document: dict) -> dict:
-    """Where SMA pays off, where not and why, and the false alarms, from ``sweep.json``.
-
-    Returns
-    -------
-    dict
-        ``comparisons``: one entry per damaged point and closed-loop case with
-        ``settings``, ``case``, ``element`` (0-based ``K_ss``), the closed and
-        open rates and intervals, ``gain``, ``verdict`` (``pays_off``,
-        ``worse``, ``saturated``, ``undetected`` or ``unclear``), ``limit``
-        (see :func:`_limit`) and the open-loop ``T``/``T_true`` means;
-        ``false_alarms``: elements the damage does not lower (every element
-        at fraction 0) whose interval lies above the significance level;
-        ``chance_alarms``: how many of those to expect by chance alone over
-        all the elements tested (a detection needs p < significance on the
-        side T > 0, so its chance per campaign is half the significance).
-    """
-    significance = document["sweep"]["significance"]
-    cases = _cases(document)
-    comparisons, false_alarms = [], []
-    chance = 0.0
-    for point in document["points"]:
-        if not point["cases"]:
-            continue
-        dofs = len(next(iter(point["cases"].values()))["detection_rate"])
-        fraction = _setting(document, point, "damage.fraction")
-        spring = _setting(document, point, "damage.spring")
-        lowered = set(spring_signature(spring, dofs)) if fraction > 0 else set()
-        flagged = _flagged_from(point["repeats"], significance)
-        for case, result in point["cases"].items():
-            for i in range(dofs):
-                if i in lowered:
-                    continue
-                chance += float(_stats.binom.sf(flagged - 1, point["repeats"], significance / 2))
-                if result["detection_ci"][i][0] > significance:
-                    false_alarms.append(
-                        {
-                            "settings": point["settings"],
-                            "case": case,
-                            "element": i,
-                            "rate": result["detection_rate"][i],
-                            "ci": result["detection_ci"][i],
-                        }
-                    )
-        if fraction <= 0 or "open_loop" not in point["cases"]:
-            continue
-        element = spring - 1
-        base = point["cases"]["open_loop"]
-        for case in cases:
-            if case == "open_loop" or case not in point["cases"]:
-                continue
-            closed = point["cases"][case]
-            rate, base_rate = closed["detection_rate"][element], base["detection_rate"][element]
-            ci, base_ci = closed["detection_ci"][element], base["detection_ci"][element]
-            if ci[0] > base_ci[1]:
-                verdict = "pays_off"
-            elif (closed["K_error_mean"] or 0) > LARGE_K_ERROR:
-                verdict = "breakdown"
-            elif ci[1] < base_ci[0]:
-                verdict = "worse"
-            elif rate == base_rate == 1:
-                verdict = "saturated"
-            elif rate == base_rate == 0:
-                verdict = "undetected"
-            else:
-                verdict = "unclear"
-            comparisons.append(
-                {
-                    "settings": point["settings"],
-                    "case": case,
-                    "element": element,
-                    "rate": rate,
-                    "ci": ci,
-                    "open_rate": base_rate,
-                    "open_ci": base_ci,
-                    "gain": rate - base_rate,
-                    "K_error": closed["K_error_mean"],
-                    "verdict": verdict,
-                    "limit": _limit(base["T_mean"][element], base["T_true_mean"][element]),
-                    "open_T": base["T_mean"][element],
-                    "open_T_true": base["T_true_mean"][element],
-                    "T": closed["T_mean"][element],
-                    "T_true": closed["T_true_mean"][element],
-                }
-            )
-    return {
-        "comparisons": comparisons,
-        "false_alarms": false_alarms,
-        "chance_alarms": chance,
-        "significance": significance,
-    }
-
-
-def _flagged_from(repeats: int, significance: float) -> int:
-    """Fewest detections of ``repeats`` whose Wilson interval lies above ``significance``."""
-    return next(
-        (k for k in range(repeats + 1) if wilson_interval(k, repeats)[0] > significance),
-        repeats + 1,
-    )
 
 
 # --------------------------------------------------------------------------- text
@@ -330,7 +209,7 @@ def _verdict_groups(rest: list, gamma) -> list:
 
 
 def verdict_markdown(document: dict) -> str:
-    """The ``## Verdict`` section of the sweep report, generated from :func:`sweep_findings`."""
+    """The ``## Verdict`` section of the sweep report, generated from the sweep findings."""
     findings = sweep_findings(document)
     comparisons, significance = findings["comparisons"], findings["significance"]
     lines = ["## Verdict", ""]
@@ -499,7 +378,7 @@ def gain_heatmap_figure(document: dict):
                 for point in points:
                     if case not in point["cases"] or "open_loop" not in point["cases"]:
                         continue
-                    element = _setting(document, point, "damage.spring") - 1
+                    element = point_setting(document, point, "damage.spring") - 1
                     xi = values[x_key].index(point["settings"][x_key])
                     yi = y_values.index(point["settings"][y_key]) if y_key else 0
                     gain[yi, xi] = (
