@@ -9,7 +9,14 @@ import numpy as np
 from ..core.statistics.detection import element_name, has_truth
 from .style import case_label
 from .verdict import ALPHA
-from .wording import join_words, p_text, percent_text, t_text
+from .wording import (
+    fallbacks_text,
+    join_words,
+    mean_std_text,
+    p_text,
+    percent_text,
+    t_text,
+)
 
 __all__ = [
     "results_table_markdown",
@@ -33,11 +40,7 @@ def results_table_markdown(document: dict) -> str:
         damaged = np.asarray(result["damaged"]["K_diag"], float)
         for i in range(healthy.shape[1]):
             h, d = healthy[:, i], damaged[:, i]
-            fallbacks = (
-                f"{result['healthy']['fallbacks']}/{result['damaged']['fallbacks']}"
-                if i == 0
-                else ""
-            )
+            fallbacks = fallbacks_text(result) if i == 0 else ""
             T = "inf" if result["T"][i] is None else f"{result['T'][i]:.2f}"
             T_true = (
                 "n/a"
@@ -47,8 +50,8 @@ def results_table_markdown(document: dict) -> str:
                 else f"{result['T_true'][i]:.2f}"
             )
             lines.append(
-                f"| {case_label(case) if i == 0 else ''} | {element_name(i)} | {h.mean():.4f} ({h.std(ddof=1):.4f}) | "
-                f"{d.mean():.4f} ({d.std(ddof=1):.4f}) | {percent_text((d.mean() - h.mean()) / h.mean())} "
+                f"| {case_label(case) if i == 0 else ''} | {element_name(i)} | {mean_std_text(h)} | "
+                f"{mean_std_text(d)} | {percent_text((d.mean() - h.mean()) / h.mean())} "
                 f"| {T} | {T_true} | {p_text(result['p'][i])} | {fallbacks} |"
             )
     return "\n".join(lines)

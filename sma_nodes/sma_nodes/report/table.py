@@ -3,6 +3,7 @@
 import numpy as np
 
 from ..core.statistics.detection import element_name, has_truth
+from .wording import fallbacks_text, mean_std_text
 
 __all__ = ["results_table"]
 
@@ -24,13 +25,8 @@ def results_table(document: dict) -> str:
         healthy = np.asarray(result["healthy"]["K_diag"])
         damaged = np.asarray(result["damaged"]["K_diag"])
         for i in range(healthy.shape[1]):
-            h = f"{healthy[:, i].mean():.4f} ({healthy[:, i].std(ddof=1):.4f})"
-            d = f"{damaged[:, i].mean():.4f} ({damaged[:, i].std(ddof=1):.4f})"
-            fallbacks = (
-                f"{result['healthy']['fallbacks']}/{result['damaged']['fallbacks']}"
-                if i == 0
-                else ""
-            )
+            h, d = mean_std_text(healthy[:, i]), mean_std_text(damaged[:, i])
+            fallbacks = fallbacks_text(result) if i == 0 else ""
             # n/a: no ground truth from this rig
             T_true = _fmt(result["T_true"][i]) if truth else f"{'n/a':>8}"
             lines.append(

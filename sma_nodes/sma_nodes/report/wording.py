@@ -2,7 +2,14 @@
 
 import math
 
-__all__ = ["join_words", "t_text", "p_text", "percent_text"]
+__all__ = [
+    "join_words",
+    "t_text",
+    "p_text",
+    "percent_text",
+    "mean_std_text",
+    "fallbacks_text",
+]
 
 
 def join_words(items, word="and") -> str:
@@ -33,3 +40,13 @@ def percent_text(fraction: float, digits: int = 2) -> str:
     """A signed percentage; absurd values (identification outliers) in scientific notation."""
     value = 100 * fraction
     return f"{value:+.{digits}f} %" if abs(value) < 1e4 else f"{value:+.1e} %"
+
+
+def mean_std_text(values) -> str:
+    """``mean (std)`` of a population's values, to four decimals (the sample std)."""
+    return f"{values.mean():.4f} ({values.std(ddof=1):.4f})"
+
+
+def fallbacks_text(result: dict) -> str:
+    """``healthy/damaged``: how many trials of a case's two populations fell back."""
+    return f"{result['healthy']['fallbacks']}/{result['damaged']['fallbacks']}"
