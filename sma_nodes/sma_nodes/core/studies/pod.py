@@ -37,7 +37,6 @@ from ..experiment.config import (
 )
 from ..experiment.offline_campaign import check_campaign_layout
 from ..statistics.detection import (
-    DEFAULT_SIGNIFICANCE,
     detected_elements,
     element_name,
     signed_t,
@@ -54,7 +53,7 @@ from ..statistics.hitmiss import (
 )
 from ..statistics.pooled_t import pooled_variance
 from ..support.errors import ConfigError, SmaError
-from .sweep import campaign_seed
+from .sweep import campaign_seed, significance_key
 
 __all__ = [
     "PodSettings",
@@ -77,14 +76,21 @@ _SIZE_LIMIT = 1.0
 _GAIN_CONFIDENCE = 0.95
 
 
-def _fraction_list(value, where=""):
-    if not isinstance(value, list) or not value:
-        raise ValueError(f"{where}expected a non-empty list of damage fractions, got {value!r}")
-    for item in value:
+def _check_list(values, check, where: str, what: str):
+    """Raise ValueError, prefixed ``where``, unless ``values`` is a non-empty list of ``what``
+    that each pass ``check``.
+    """
+    if not isinstance(values, list) or not values:
+        raise ValueError(f"{where}expected a non-empty list of {what}, got {values!r}")
+    for item in values:
         try:
-            Number(0, 1, high_open=True)(item)
+            check(item)
         except ValueError as exc:
             raise ValueError(f"{where}{exc}") from None
+
+
+def _fraction_list(value, where=""):
+    _check_list(value, Number(0, 1, high_open=True), where, "damage fractions")
     if len(set(value)) != len(value):
         raise ValueError(f"{where}fractions repeat: {value}")
     if not any(v > 0 for v in value):
@@ -116,13 +122,7 @@ def _lengths(value):
     ((key, values),) = value.items()
     if key not in LENGTH_KEYS:
         raise ValueError(f"expected one of {', '.join(LENGTH_KEYS)}, got {key!r}")
-    if not isinstance(values, list) or not values:
-        raise ValueError(f"{key}: expected a non-empty list of values, got {values!r}")
-    for item in values:
-        try:
-            Number(2, integer=True)(item)
-        except ValueError as exc:
-            raise ValueError(f"{key}: {exc}") from None
+    _check_list(values, Number(2, integer=True), f"{key}: ", "values")
     if len(set(values)) != len(values):
         raise ValueError(f"{key}: values repeat: {values}")
     return {key: tuple(sorted(values))}
@@ -136,11 +136,7 @@ class PodSettings:
         None, _fractions, "damage fractions: one list, a list per case, or auto (from a pilot)"
     )
     repeats: int = config_key(10, Number(1, integer=True), "campaigns per fraction")
-    significance: float = config_key(
-        DEFAULT_SIGNIFICANCE,
-        Number(0, 1, low_open=True, high_open=True),
-        "p below which an element is a hit",
-    )
+    significance: float = significance_key("a hit")
     link: str = config_key("auto", choice((*LINKS, "auto")), "GLM link; auto: smallest deviance")
     scale: str = config_key(
         "auto", choice((*SCALES, "auto")), "size scale; auto: smallest deviance"

@@ -53,6 +53,7 @@ __all__ = [
     "MAX_CAMPAIGNS",
     "SEEDINGS",
     "campaign_seed",
+    "significance_key",
     "SweepSettings",
     "Sweep",
     "sweep_from_dict",
@@ -68,6 +69,27 @@ MAX_CAMPAIGNS = 10_000
 _CONFIDENCE = 0.95
 #: How the campaigns of a sweep are seeded (see the module docstring).
 SEEDINGS = ("common", "independent")
+
+
+def significance_key(meaning: str):
+    """The ``significance`` key of a study's section: the p below which an element is ``meaning``.
+
+    Parameters
+    ----------
+    meaning : str
+        What such an element is called in the study (``detected``, ``a hit``).
+
+    Returns
+    -------
+    dataclasses.Field
+        A :func:`~sma_nodes.core.experiment.config.config_key` in (0, 1), by default
+        :data:`~sma_nodes.core.statistics.detection.DEFAULT_SIGNIFICANCE`.
+    """
+    return config_key(
+        DEFAULT_SIGNIFICANCE,
+        Number(0, 1, low_open=True, high_open=True),
+        f"p below which an element is {meaning}",
+    )
 
 
 def campaign_seed(seed: int, settings: dict, repeat: int) -> int:
@@ -102,11 +124,7 @@ class SweepSettings:
         None, _grid, "dotted campaign keys -> lists of values; the sweep is their product"
     )
     repeats: int = config_key(8, Number(1, integer=True), "independent campaigns per grid point")
-    significance: float = config_key(
-        DEFAULT_SIGNIFICANCE,
-        Number(0, 1, low_open=True, high_open=True),
-        "p below which an element is detected",
-    )
+    significance: float = significance_key("detected")
     seeding: str = config_key(
         "common",
         choice(SEEDINGS),
