@@ -139,64 +139,81 @@ def _identify(args) -> int:
     return 0
 
 
+def _run_study(args, study, summary: str, run, results: str, report) -> int:
+    """Run a study of many campaigns (``sma-rig sweep``, ``pod``) and print what it found.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        With ``out``, ``jobs`` and ``scheduler``.
+    study
+        What ``run`` runs, loaded and checked.
+    summary : str
+        What is run, announced with the engine it runs on.
+    run : callable
+        ``run(study, out, jobs=, scheduler=, progress=)``: the study's document, with its
+        ``run`` counts.
+    results : str
+        The name of the document's file in ``out``.
+    report : callable
+        ``report(document, out)`` writes the report, prints its tables and returns its path.
+    """
+    from .campaign.sweep import SweepProgress
+
+    if args.jobs < 1:
+        raise SmaError(f"--jobs: must be >= 1, got {args.jobs}")
+    out = Path(args.out)
+    engine = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{args.jobs} worker(s)"
+    print(f"{summary} on {engine}", file=sys.stderr)
+    start = time.monotonic()
+    document = run(
+        study, out, jobs=args.jobs, scheduler=args.scheduler, progress=SweepProgress(sys.stderr)
+    )
+    counts = document.pop("run")
+    report_path = report(document, out)
+    print(
+        f"\n{counts['computed']} campaign(s) run, {counts['loaded']} resumed from "
+        f"{out / 'campaigns'}; wall time {time.monotonic() - start:.1f} s; results in "
+        f"{out / results}; report in {report_path}"
+    )
+    return 0
+
+
 def _sweep(args) -> int:
-    from .campaign.sweep import SweepProgress, run_sweep
+    from .campaign.sweep import run_sweep
     from .core.studies.sweep import load_sweep
     from .report.sweep import sweep_table, verdict_markdown, write_sweep_report
 
     sweep = load_sweep(args.config, force=args.force)
-    if args.jobs < 1:
-        raise SmaError(f"--jobs: must be >= 1, got {args.jobs}")
-    out = Path(args.out)
-    engine = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{args.jobs} worker(s)"
-    print(
+
+    def report(document, out):
+        path = write_sweep_report(document, out / "report")["report"]
+        print(sweep_table(document))
+        print("\n" + verdict_markdown(document))
+        return path
+
+    summary = (
         f"sweep: {len(sweep.points)} points x {sweep.settings.repeats} repeats = "
-        f"{sweep.campaigns} campaigns on {engine}",
-        file=sys.stderr,
+        f"{sweep.campaigns} campaigns"
     )
-    start = time.monotonic()
-    document = run_sweep(
-        sweep, out, jobs=args.jobs, scheduler=args.scheduler, progress=SweepProgress(sys.stderr)
-    )
-    run = document.pop("run")
-    report = write_sweep_report(document, out / "report")["report"]
-    print(sweep_table(document))
-    print("\n" + verdict_markdown(document))
-    print(
-        f"\n{run['computed']} campaign(s) run, {run['loaded']} resumed from {out / 'campaigns'}; "
-        f"wall time {time.monotonic() - start:.1f} s; results in {out / 'sweep.json'}; "
-        f"report in {report}"
-    )
-    return 0
+    return _run_study(args, sweep, summary, run_sweep, "sweep.json", report)
 
 
 def _pod(args) -> int:
     from .campaign.pod import run_pod
-    from .campaign.sweep import SweepProgress
     from .core.studies.pod import load_pod
     from .report.pod import a90_table, headline, write_pod_report
 
     pod = load_pod(args.config)  # every key checked before any work
-    if args.jobs < 1:
-        raise SmaError(f"--jobs: must be >= 1, got {args.jobs}")
-    out = Path(args.out)
-    engine = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{args.jobs} worker(s)"
-    print(f"pod: {', '.join(pod.cases)} on {engine}", file=sys.stderr)
-    start = time.monotonic()
-    document = run_pod(
-        pod, out, jobs=args.jobs, scheduler=args.scheduler, progress=SweepProgress(sys.stderr)
-    )
-    run = document.pop("run")
-    rows = document.pop("rows")
-    report = write_pod_report(document, rows, out / "report")["report"]
-    print(a90_table(document))
-    print("\n" + headline(document))
-    print(
-        f"\n{run['computed']} campaign(s) run, {run['loaded']} resumed from {out / 'campaigns'}; "
-        f"wall time {time.monotonic() - start:.1f} s; results in {out / 'pod.json'}; "
-        f"report in {report}"
-    )
-    return 0
+
+    def report(document, out):
+        rows = document.pop("rows")
+        path = write_pod_report(document, rows, out / "report")["report"]
+        print(a90_table(document))
+        print("\n" + headline(document))
+        return path
+
+    return _run_study(args, pod, f"pod: {', '.join(pod.cases)}", run_pod, "pod.json", report)
 
 
 def _view(args) -> int:
@@ -276,12 +293,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         help="ROS_DOMAIN_ID of the graph (default: $ROS_DOMAIN_ID or one from the pid)",
     )
-    campaign.add_argument(
-        "--jobs",
-        type=int,
-        default=default_jobs(),
-        help="offline worker processes (default: %(default)s)",
-    )
+    _add_jobs(campaign, "offline worker processes")
     campaign.add_argument(
         "--view",
         nargs="?",
@@ -367,17 +379,19 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _add_jobs(command, what: str):
+    """The ``--jobs`` option of ``command``: how many ``what`` (default: :func:`default_jobs`)."""
+    command.add_argument(
+        "--jobs", type=int, default=default_jobs(), help=f"{what} (default: %(default)s)"
+    )
+
+
 def _campaign_runner(commands, name: str, summary: str, config: str, out: str):
     """A command that runs many whole campaigns: --config, --out, --jobs, --scheduler."""
     command = commands.add_parser(name, help=summary)
     command.add_argument("--config", required=True, help=config)
     command.add_argument("--out", required=True, help=out)
-    command.add_argument(
-        "--jobs",
-        type=int,
-        default=default_jobs(),
-        help="local worker processes (default: %(default)s)",
-    )
+    _add_jobs(command, "local worker processes")
     command.add_argument(
         "--scheduler", help="run the campaigns on the Dask distributed scheduler at this address"
     )
