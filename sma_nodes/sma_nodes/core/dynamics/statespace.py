@@ -21,6 +21,7 @@ __all__ = [
     "zoh",
     "sampled_structure",
     "modal_form",
+    "check_conditioned",
 ]
 
 
@@ -162,6 +163,25 @@ class ModalModel:
         )
 
 
+def check_conditioned(
+    matrix: np.ndarray, max_condition: float, problem: str, number: str = "condition number"
+) -> None:
+    """Raise IdentificationError if ``matrix`` is singular or worse conditioned than ``max_condition``.
+
+    Parameters
+    ----------
+    matrix : ndarray
+    max_condition : float
+    problem : str
+        What an ill-conditioned ``matrix`` means; the error reads ``<problem> (<number> <cond>)``.
+    number : str
+        What the condition number is called in the error.
+    """
+    cond = np.linalg.cond(matrix)
+    if not np.isfinite(cond) or cond > max_condition:
+        raise IdentificationError(f"{problem} ({number} {cond:.3g})")
+
+
 def modal_form(model: DiscreteModel, max_condition: float = 1e10) -> ModalModel:
     """Diagonalize a discrete model.
 
@@ -174,11 +194,9 @@ def modal_form(model: DiscreteModel, max_condition: float = 1e10) -> ModalModel:
     if not np.all(np.isfinite(model.A)):
         raise IdentificationError("the model's A matrix has non-finite entries")
     mu, psi = np.linalg.eig(model.A)
-    cond = np.linalg.cond(psi)
-    if not np.isfinite(cond) or cond > max_condition:
-        raise IdentificationError(
-            f"the model is singular or defective (eigenvector condition number {cond:.3g})"
-        )
+    check_conditioned(
+        psi, max_condition, "the model is singular or defective", "eigenvector condition number"
+    )
     return ModalModel(
         eigenvalues=mu,
         input_shapes=np.linalg.solve(psi, model.B.astype(complex)),

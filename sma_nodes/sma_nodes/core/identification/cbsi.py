@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..dynamics.statespace import ModalModel
+from ..dynamics.statespace import ModalModel, check_conditioned
 from ..support.errors import IdentificationError
 
 __all__ = ["SecondOrderModel", "cbsi", "normal_mode_cbsi", "CBSI_VARIANTS"]
@@ -177,11 +177,7 @@ def cbsi(
     s, Bc, displacement_shapes = _displacement_shapes(modal, output_orders)
     shapes = np.linalg.pinv(Cd) @ displacement_shapes
     S = np.vstack([shapes, shapes * s])
-    cond = np.linalg.cond(S)
-    if not np.isfinite(cond) or cond > max_condition:
-        raise IdentificationError(
-            f"the modal-to-physical transform is singular (condition number {cond:.3g})"
-        )
+    check_conditioned(S, max_condition, "the modal-to-physical transform is singular")
     # A_phys = S diag(s) S^-1, computed as a solve
     A_phys = np.linalg.solve(S.T, (S * s).T).T
     B_phys = S @ Bc
