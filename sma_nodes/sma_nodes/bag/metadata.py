@@ -62,6 +62,7 @@ __all__ = [
     "DirectoryLock",
     "FileEntry",
     "TopicEntry",
+    "bag_directory",
     "read_metadata",
     "write_metadata",
 ]
@@ -247,6 +248,14 @@ class BagMetadata:
         )
 
 
+def bag_directory(directory) -> Path:
+    """``directory`` as a Path, if it is a directory; :class:`NotARigBagError` if not."""
+    directory = Path(directory)
+    if not directory.is_dir():
+        raise NotARigBagError(f"{directory}: no such bag directory")
+    return directory
+
+
 def read_metadata(directory: Path) -> BagMetadata:
     """Read ``DIR/metadata.yaml``.
 
@@ -254,9 +263,7 @@ def read_metadata(directory: Path) -> BagMetadata:
     the file is no rosbag2 metadata, :class:`CorruptBagError` when it cannot be
     parsed or misses a field.
     """
-    directory = Path(directory)
-    if not directory.is_dir():
-        raise NotARigBagError(f"{directory}: no such bag directory")
+    directory = bag_directory(directory)
     path = directory / METADATA_FILE
     if not path.is_file():
         raise NotARigBagError(f"{directory} is not a bag: it has no {METADATA_FILE}")

@@ -57,6 +57,7 @@ from .metadata import (
     DirectoryLock,
     FileEntry,
     TopicEntry,
+    bag_directory,
     read_metadata,
     write_metadata,
 )
@@ -173,9 +174,7 @@ def repair_bag(directory: str | Path) -> RepairReport:
     Raises :class:`NotARigBagError` for a directory that holds neither a rig
     bag's ``metadata.yaml`` nor rig MCAP files (a foreign bag is never touched).
     """
-    directory = Path(directory)
-    if not directory.is_dir():
-        raise NotARigBagError(f"{directory}: no such bag directory")
+    directory = bag_directory(directory)
     meta_path = directory / METADATA_FILE
     old: BagMetadata | None = None
     old_text = None
