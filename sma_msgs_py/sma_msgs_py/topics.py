@@ -93,56 +93,38 @@ NEW_TRIAL = "/rig/plant/new_trial"
 #: ``std_srvs/Trigger`` of the identifier: design the SMA gain from the design population.
 DESIGN_GAIN = "/rig/identifier/design_gain"
 
+
+def _keep_last(
+    depth: int,
+    reliability: ReliabilityPolicy = ReliabilityPolicy.RELIABLE,
+    durability: DurabilityPolicy = DurabilityPolicy.VOLATILE,
+) -> QoSProfile:
+    """A keep-last QoS profile of ``depth`` samples, reliable and volatile unless told."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=reliability, durability=durability
+    )
+
+
 #: Sample streams: reliable with a deep history, so a subscriber that falls
 #: behind (the identifier, a recorder, a tool) catches up without losing a
 #: sample unless it lags by thousands. Not keep-all: a killed subscriber stays
 #: matched until its DDS lease expires and would block a keep-all writer.
-STREAM_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=5000,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
+STREAM_QOS = _keep_last(5000)
 #: For a subscriber on a lossy link (Wi-Fi, a congested network) that would
 #: rather lose a sample than hold up the writer; it matches the reliable
 #: writers too. A trial with a lost sample has a gap and is never identified.
-BEST_EFFORT_STREAM_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=5000,
-    reliability=ReliabilityPolicy.BEST_EFFORT,
-    durability=DurabilityPolicy.VOLATILE,
-)
+BEST_EFFORT_STREAM_QOS = _keep_last(5000, reliability=ReliabilityPolicy.BEST_EFFORT)
 #: State a late joiner must still get: the active and designed gains.
-LATCHED_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
+LATCHED_QOS = _keep_last(1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: Per-trial events (announcements, truth): one trial's "complete" and the
 #: next one's "running" follow each other closely, so none may overwrite
 #: another. Volatile: a node that joins (or is restarted) mid-campaign must
 #: not replay old trials; it cannot have their samples anyway.
-EVENT_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=100,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
+EVENT_QOS = _keep_last(100)
 #: Identification results and reports: the last few kept for late joiners.
-REPORT_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=10,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
+REPORT_QOS = _keep_last(10, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: The identifier's stored records: a driver that joins (or resumes) late gets every one.
-RECORDS_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=100_000,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
+RECORDS_QOS = _keep_last(100_000, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: As rclpy's own ``/clock`` subscription expects.
 CLOCK_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE
