@@ -301,23 +301,30 @@ class LiveView(RigClient):
     # -- viewers (server threads) --
 
     def viewer_subscribed(self, client_id: int, channel_id: int):
-        with self._lock:
-            served = self._by_channel.get(channel_id)
-            if served is None:
-                return
+        def add(served: _Served) -> list:
             served.viewers.add(client_id)
-            kept = list(served.kept or ())
-        self._changed.set()
-        for data, log_time in kept:
+            return list(served.kept or ())
+
+        served, kept = self._change_viewers(channel_id, add)
+        for data, log_time in kept or ():
             served.channel.log(data, log_time=log_time)
 
     def viewer_unsubscribed(self, client_id: int, channel_id: int):
+        self._change_viewers(channel_id, lambda served: served.viewers.discard(client_id))
+
+    def _change_viewers(self, channel_id: int, change) -> tuple:
+        """``change(served)`` of the channel's served topic under the lock, then the topics follow.
+
+        Returns the served topic and what ``change`` returned; ``(None, None)`` for a channel
+        that is not served.
+        """
         with self._lock:
             served = self._by_channel.get(channel_id)
             if served is None:
-                return
-            served.viewers.discard(client_id)
+                return None, None
+            result = change(served)
         self._changed.set()
+        return served, result
 
     def _rig_nodes(self) -> list:
         """Fully qualified names of the nodes whose parameters a viewer sees (all but this one)."""
