@@ -13,6 +13,8 @@ from pathlib import Path
 
 from sma_msgs_py import topics
 
+from ..core.experiment.config import nested_keys
+
 __all__ = [
     "installed_executable",
     "NodeProcess",
@@ -101,20 +103,10 @@ def write_params_file(path, common=None, per_node=None) -> Path:
     """
     import yaml
 
-    def nested(values):
-        out = {}
-        for key, value in values.items():
-            *parents, leaf = key.split(".")
-            node = out
-            for part in parents:
-                node = node.setdefault(part, {})
-            node[leaf] = value
-        return out
-
-    document = {"/**": {"ros__parameters": nested(common or {})}}
+    document = {"/**": {"ros__parameters": nested_keys(common or {})}}
     for node, values in (per_node or {}).items():
         key = node if node.startswith("/") else f"/**/{node}"
-        document[key] = {"ros__parameters": nested(values)}
+        document[key] = {"ros__parameters": nested_keys(values)}
     path = Path(path)
     path.write_text(yaml.safe_dump(document, sort_keys=False))
     return path
