@@ -24,7 +24,7 @@ from sma_msgs_py import contract, topics
 from sma_msgs_py.convert import MessageError, SampleKey, force_message, read_sensor
 
 from ..core.support.errors import SmaError
-from ..nodes.common import init_rclpy
+from ..nodes.common import checked_rig_id, init_rclpy
 from ..nodes.rig_client import wait_until
 
 __all__ = ["CLAUSES", "Clause", "check_plant", "format_clauses"]
@@ -472,10 +472,7 @@ def check_plant(rig: str = topics.DEFAULT_RIG, domain_id=None, timeout_s=30.0, h
     SmaError
         For a bad rig id, or when another controller writes the rig's commands.
     """
-    try:
-        topics.check_rig_id(rig)
-    except ValueError as exc:
-        raise SmaError(str(exc)) from None
+    checked_rig_id(rig)
     context = Context()
     init_rclpy(context=context, domain_id=domain_id)
     node = _Checker(context, rig)

@@ -51,7 +51,7 @@ from ..core.experiment.results import build_document, case_entry
 from ..core.experiment.trial_setup import campaign_damage, noise_levels
 from ..core.support.errors import SmaError
 from ..identifier.store import ResultStore
-from ..nodes.common import StopSignals
+from ..nodes.common import StopSignals, checked_rig_id
 from ..nodes.parameters import ros_value
 from ..nodes.rig_client import InProcessGraph, RigClient, wait_until
 from .rigs import NODES, AttachedRig, LaunchedRig, NodeDied, RigLost, find_rigs, rig_directory
@@ -78,10 +78,7 @@ def rig_ids(rigs=None, names=None) -> list:
         if not names:
             raise SmaError("no rig id given")
         for name in names:
-            try:
-                topics.check_rig_id(name)
-            except ValueError as exc:
-                raise SmaError(str(exc)) from None
+            checked_rig_id(name)
         twice = sorted({name for name in names if names.count(name) > 1})
         if twice:
             raise SmaError(f"rig id {', '.join(twice)} given twice: every rig needs its own")

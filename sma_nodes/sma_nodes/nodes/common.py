@@ -18,6 +18,7 @@ from sma_msgs_py import topics
 from ..core.support.errors import SmaError
 
 __all__ = [
+    "checked_rig_id",
     "rig_of",
     "Rejections",
     "Diagnostics",
@@ -28,6 +29,20 @@ __all__ = [
     "security_requested",
     "run_node",
 ]
+
+
+def checked_rig_id(rig: str) -> str:
+    """``rig`` if it can name a rig (:func:`sma_msgs_py.topics.check_rig_id`).
+
+    Raises
+    ------
+    SmaError
+        If it cannot, with the reason.
+    """
+    try:
+        return topics.check_rig_id(rig)
+    except ValueError as exc:
+        raise SmaError(str(exc)) from None
 
 
 def rig_of(node) -> str:
