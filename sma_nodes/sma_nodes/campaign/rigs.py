@@ -217,6 +217,17 @@ class Rig:
     def _not_ready(self, timeout: TimeoutError, what: str, names) -> Exception:
         return timeout
 
+    def _wait_back(self, name: str, since: float, what: str) -> None:
+        """Until node ``name`` is connected in a heartbeat after ``since``, checking the rig's health.
+
+        After the rig's wait a TimeoutError names ``what``.
+        """
+        wait_until(
+            lambda: self.check_health() and self.client.connected(name, since=since),
+            self.wait_s,
+            what,
+        )
+
 
 class LaunchedRig(Rig):
     """A rig whose three nodes the driver starts as processes, and restarts when one dies."""
@@ -270,13 +281,7 @@ class LaunchedRig(Rig):
                 restarted = time.monotonic()
                 self.processes[name] = self._start_node(name)
                 # a killed node stays in DDS discovery for a while: wait for the new one to speak
-                wait_until(
-                    lambda name=name, since=restarted: (
-                        self.check_health() and self.client.connected(name, since=since)
-                    ),
-                    self.wait_s,
-                    f"the restarted {self.node(name)} to connect",
-                )
+                self._wait_back(name, restarted, f"the restarted {self.node(name)} to connect")
                 heard = time.monotonic()
         return heard
 
@@ -346,13 +351,7 @@ class AttachedRig(Rig):
                 "(it cannot be restarted from here)"
             )
             try:
-                wait_until(
-                    lambda name=name, since=last: (
-                        self.check_health() and self.client.connected(name, since=since)
-                    ),
-                    self.wait_s,
-                    f"{self.node(name)} to come back",
-                )
+                self._wait_back(name, last, f"{self.node(name)} to come back")
             except TimeoutError:
                 raise RigLost(
                     f"{self.node(name)} did not come back within {self.wait_s:g} s"
