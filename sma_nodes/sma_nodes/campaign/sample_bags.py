@@ -30,20 +30,31 @@ __all__ = ["CAMPAIGN", "record_samples", "main"]
 CAMPAIGN = "samples"
 
 
+def _trigger(client, service: str):
+    """Call the Trigger ``service``; a refusal raises RuntimeError with its message."""
+    response = client.call(service)
+    if not response.success:
+        raise RuntimeError(response.message)
+
+
+def _set_parameters(client, node_name: str, **values):
+    """Set parameters of ``node_name``; a refusal raises RuntimeError with its reason."""
+    result = client.set_remote(node_name, **values)
+    if not result.successful:
+        raise RuntimeError(result.reason)
+
+
 def _population(client, plant, identifier, label, population, trials, damage):
-    result = client.set_remote(
+    _set_parameters(
+        client,
         "plant_simulator",
         label=label,
         population=population,
         trial_index=0,
         **{"damage.fraction": damage},
     )
-    if not result.successful:
-        raise RuntimeError(result.reason)
     for trial in range(trials):
-        response = client.call(topics.NEW_TRIAL)
-        if not response.success:
-            raise RuntimeError(response.message)
+        _trigger(client, topics.NEW_TRIAL)
         wait_until(
             lambda trial=trial: len(identifier.populations.get(label, [])) == trial + 1,
             120,
@@ -67,35 +78,16 @@ def record_samples(out: Path, samples: int = 2000, trials: int = 3) -> dict:
     graph.start()
     try:
         _population(client, plant, identifier, "design", "design", trials, 0.0)
-        response = client.call(topics.DESIGN_GAIN)
-        if not response.success:
-            raise RuntimeError(response.message)
+        _trigger(client, topics.DESIGN_GAIN)
         wait_until(
             lambda: controller.designed_mode == "full_state",
             30,
             "the controller to receive the gain",
         )
-        result = client.set_remote("sma_controller", mode="full_state", gain_source="topic")
-        if not result.successful:
-            raise RuntimeError(result.reason)
-        _population(
-            client,
-            plant,
-            identifier,
-            labels.population_label("full_state", "healthy"),
-            "healthy",
-            trials,
-            0.0,
-        )
-        _population(
-            client,
-            plant,
-            identifier,
-            labels.population_label("full_state", "damaged"),
-            "damaged",
-            trials,
-            0.01,
-        )
+        _set_parameters(client, "sma_controller", mode="full_state", gain_source="topic")
+        for population, damage in (("healthy", 0.0), ("damaged", 0.01)):
+            label = labels.population_label("full_state", population)
+            _population(client, plant, identifier, label, population, trials, damage)
     finally:
         graph.close()
     expected = identify_bags([out])
