@@ -20,6 +20,7 @@ from ..core.support.errors import SmaError
 __all__ = [
     "checked_rig_id",
     "rig_of",
+    "rig_publisher",
     "Rejections",
     "Diagnostics",
     "steady_timer",
@@ -69,6 +70,11 @@ def rig_of(node) -> str:
             f"start it with --ros-args {' '.join(topics.rig_arguments(rig))}"
         )
     return rig
+
+
+def rig_publisher(node, msg_type, topic: str, qos):
+    """A publisher of ``node`` on its rig's ``topic``, named relative to the node's namespace."""
+    return node.create_publisher(msg_type, topics.relative(topic), qos)
 
 
 class Rejections:

@@ -55,7 +55,7 @@ from ..core.support.errors import SmaError
 from ..identifier.assembly import TrialBook
 from ..identifier.recorder import TrialRecorder
 from ..identifier.store import ResultStore
-from .common import Diagnostics, Rejections, rig_of, run_node, steady_timer
+from .common import Diagnostics, Rejections, rig_of, rig_publisher, run_node, steady_timer
 from .parameters import ConfigParameters, declare_own
 
 __all__ = ["Identifier", "main"]
@@ -119,14 +119,14 @@ class Identifier(Node):
             )
         sample_qos = topics.SAMPLE_QOS[reliability]
 
-        self._identified_pub = self.create_publisher(
-            Float64MultiArray, topics.relative(topics.IDENTIFIED), topics.REPORT_QOS
+        self._identified_pub = rig_publisher(
+            self, Float64MultiArray, topics.IDENTIFIED, topics.REPORT_QOS
         )
-        self._report_pub = self.create_publisher(
-            DiagnosticArray, topics.relative(topics.DAMAGE_REPORT), topics.REPORT_QOS
+        self._report_pub = rig_publisher(
+            self, DiagnosticArray, topics.DAMAGE_REPORT, topics.REPORT_QOS
         )
-        self._designed_pub = self.create_publisher(
-            Float64MultiArray, topics.relative(topics.DESIGNED_GAIN), topics.LATCHED_QOS
+        self._designed_pub = rig_publisher(
+            self, Float64MultiArray, topics.DESIGNED_GAIN, topics.LATCHED_QOS
         )
         subscriptions = (
             (DiagnosticArray, topics.TRIAL, self._on_trial, topics.EVENT_QOS),
@@ -180,9 +180,7 @@ class Identifier(Node):
         self._unannounced_reported = 0
         self._lock = threading.Lock()  # guards populations (worker thread vs service)
         results_dir = self.get_parameter("results_dir").value
-        self._records_pub = self.create_publisher(
-            String, topics.relative(topics.RESULT_RECORDS), topics.RECORDS_QOS
-        )
+        self._records_pub = rig_publisher(self, String, topics.RESULT_RECORDS, topics.RECORDS_QOS)
         self._records_published = 0
         self._records_lock = threading.Lock()
         self.store = (

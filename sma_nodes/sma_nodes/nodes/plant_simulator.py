@@ -42,12 +42,27 @@ from sma_msgs_py.convert import (
 
 from ..core.experiment.trial_setup import POPULATIONS, make_plant, noise_levels
 from ..core.support.errors import SmaError
-from .common import Diagnostics, Rejections, rig_of, run_node, steady_timer
+from .common import Diagnostics, Rejections, rig_of, rig_publisher, run_node, steady_timer
 from .parameters import ConfigParameters, declare_own
 
 __all__ = ["PlantSimulator", "main"]
 
 MODES = ("lockstep", "realtime")
+
+
+def _refusal(name: str, value) -> str | None:
+    """Why the plant refuses ``value`` for its own parameter ``name``; None if it takes it."""
+    if name == "mode" and value not in MODES:
+        return f"mode must be one of {', '.join(MODES)}, got {value!r}"
+    if name == "population" and value not in POPULATIONS:
+        return f"population must be one of {', '.join(POPULATIONS)}, got {value!r}"
+    if name == "trial_index" and not (isinstance(value, int) and value >= 0):
+        return f"trial_index must be an integer >= 0, got {value!r}"
+    if name == "clock_every" and not (isinstance(value, int) and value >= 1):
+        return f"clock_every must be an integer >= 1, got {value!r}"
+    if name in ("max_displacement", "max_force", "command_timeout_s") and not value > 0:
+        return f"{name} must be positive, got {value!r}"
+    return None
 
 
 class PlantSimulator(Node):
@@ -109,18 +124,10 @@ class PlantSimulator(Node):
             raise SmaError(checked.reason)
         self.rig_id = rig_of(self)
 
-        self._sensor_pub = self.create_publisher(
-            JointState, topics.relative(topics.SENSORS), topics.STREAM_QOS
-        )
-        self._clock_pub = self.create_publisher(
-            Clock, topics.relative(topics.CLOCK), topics.CLOCK_QOS
-        )
-        self._trial_pub = self.create_publisher(
-            DiagnosticArray, topics.relative(topics.TRIAL), topics.EVENT_QOS
-        )
-        self._truth_pub = self.create_publisher(
-            Float64MultiArray, topics.relative(topics.TRUTH), topics.EVENT_QOS
-        )
+        self._sensor_pub = rig_publisher(self, JointState, topics.SENSORS, topics.STREAM_QOS)
+        self._clock_pub = rig_publisher(self, Clock, topics.CLOCK, topics.CLOCK_QOS)
+        self._trial_pub = rig_publisher(self, DiagnosticArray, topics.TRIAL, topics.EVENT_QOS)
+        self._truth_pub = rig_publisher(self, Float64MultiArray, topics.TRUTH, topics.EVENT_QOS)
         # taken serialized and read by the sample codec: no message object per command
         commands = self.create_subscription(
             JointState,
@@ -159,28 +166,9 @@ class PlantSimulator(Node):
     # --- parameters -------------------------------------------------------
     def _validate_own(self, parameters) -> SetParametersResult:
         for p in parameters:
-            if p.name == "mode" and p.value not in MODES:
-                return SetParametersResult(
-                    successful=False,
-                    reason=f"mode must be one of {', '.join(MODES)}, got {p.value!r}",
-                )
-            if p.name == "population" and p.value not in POPULATIONS:
-                return SetParametersResult(
-                    successful=False,
-                    reason=f"population must be one of {', '.join(POPULATIONS)}, got {p.value!r}",
-                )
-            if p.name == "trial_index" and not (isinstance(p.value, int) and p.value >= 0):
-                return SetParametersResult(
-                    successful=False, reason=f"trial_index must be an integer >= 0, got {p.value!r}"
-                )
-            if p.name == "clock_every" and not (isinstance(p.value, int) and p.value >= 1):
-                return SetParametersResult(
-                    successful=False, reason=f"clock_every must be an integer >= 1, got {p.value!r}"
-                )
-            if p.name in ("max_displacement", "max_force", "command_timeout_s") and not p.value > 0:
-                return SetParametersResult(
-                    successful=False, reason=f"{p.name} must be positive, got {p.value!r}"
-                )
+            reason = _refusal(p.name, p.value)
+            if reason is not None:
+                return SetParametersResult(successful=False, reason=reason)
         return SetParametersResult(successful=True)
 
     def _noise(self, config):

@@ -29,7 +29,7 @@ from sma_msgs_py.convert import (
 from ..core.dynamics.controller import FEEDBACK_MODES, feedback_outputs
 from ..core.experiment.trial_setup import make_controller
 from ..core.support.errors import SmaError
-from .common import Diagnostics, Rejections, rig_of, run_node
+from .common import Diagnostics, Rejections, rig_of, rig_publisher, run_node
 from .parameters import ConfigParameters, declare_own
 
 __all__ = ["SmaController", "main"]
@@ -72,14 +72,10 @@ class SmaController(Node):
         )
         self.add_on_set_parameters_callback(self._validate_own)
 
-        self._excitation_pub = self.create_publisher(
-            JointState, topics.relative(topics.EXCITATION), topics.STREAM_QOS
-        )
-        self._command_pub = self.create_publisher(
-            JointState, topics.relative(topics.ACTUATOR), topics.STREAM_QOS
-        )
-        self._active_gain_pub = self.create_publisher(
-            Float64MultiArray, topics.relative(topics.ACTIVE_GAIN), topics.LATCHED_QOS
+        self._excitation_pub = rig_publisher(self, JointState, topics.EXCITATION, topics.STREAM_QOS)
+        self._command_pub = rig_publisher(self, JointState, topics.ACTUATOR, topics.STREAM_QOS)
+        self._active_gain_pub = rig_publisher(
+            self, Float64MultiArray, topics.ACTIVE_GAIN, topics.LATCHED_QOS
         )
         inputs = [
             self.create_subscription(
