@@ -14,7 +14,7 @@ from pathlib import Path
 import rclpy
 from rclpy.node import Node
 
-from ..core.support.errors import SmaError
+from ..core.support.errors import SmaError, report_user_error
 from ..nodes.common import create_node, init_rclpy
 from ..nodes.parameters import ConfigParameters, declare_own
 
@@ -61,8 +61,7 @@ def main(args=None) -> int:
         node.destroy_node()
         rigs = rig_ids(count or None, names or None) if count or names else None
     except SmaError as exc:
-        print(f"campaign: error: {exc}", file=sys.stderr)
-        return 2
+        return report_user_error("campaign", exc)
     finally:
         rclpy.try_shutdown()
     # a ROS node exits 0 on Ctrl-C, as every other rig node does; sma-rig keeps the shell's 130

@@ -12,7 +12,7 @@ from pathlib import Path
 
 from ..core.experiment.offline_campaign import run_campaign
 from ..core.support.atomic import write_json
-from ..core.support.errors import SmaError
+from ..core.support.errors import SmaError, report_user_error
 from ..report.table import results_table
 
 __all__ = ["run_and_report", "guarded", "write_json"]
@@ -126,8 +126,7 @@ def guarded(run, prog: str = "sma-rig", interrupted: int = 130) -> int:
     try:
         return run()
     except SmaError as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        return 2
+        return report_user_error(prog, exc)
     except KeyboardInterrupt:
         print(f"{prog}: interrupted; run the same command again to resume", file=sys.stderr)
         return interrupted

@@ -3,7 +3,6 @@
 import os
 import signal
 import socket
-import sys
 import threading
 
 import rclpy
@@ -15,7 +14,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from sma_msgs_py import topics
 
-from ..core.support.errors import SmaError
+from ..core.support.errors import SmaError, report_user_error
 
 __all__ = [
     "checked_rig_id",
@@ -253,8 +252,7 @@ def run_node(node_class, args=None) -> int:
         except ExternalShutdownException:
             pass
         except SmaError as exc:
-            print(f"{node_class.__name__}: error: {exc}", file=sys.stderr)
-            return 2
+            return report_user_error(node_class.__name__, exc)
         finally:
             if node is not None:
                 node.destroy_node()

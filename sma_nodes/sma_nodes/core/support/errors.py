@@ -4,6 +4,8 @@ Every error a user can provoke with bad input derives from :class:`SmaError`,
 so callers (the CLI, the nodes) can report it without a traceback.
 """
 
+import sys
+
 __all__ = [
     "SmaError",
     "StructureError",
@@ -11,6 +13,7 @@ __all__ = [
     "IdentificationError",
     "DesignError",
     "ConfigError",
+    "report_user_error",
 ]
 
 
@@ -36,3 +39,9 @@ class DesignError(SmaError):
 
 class ConfigError(SmaError, ValueError):
     """A campaign configuration with an unknown key, a wrong type or value."""
+
+
+def report_user_error(prog: str, error: SmaError) -> int:
+    """Tell a user mistake in one line on stderr, ``<prog>: error: <what>``; its exit code, 2."""
+    print(f"{prog}: error: {error}", file=sys.stderr)
+    return 2
