@@ -58,8 +58,7 @@ def _campaign(args) -> int:
     if args.wait_s <= 0:
         raise SmaError(f"--wait-s must be positive, got {args.wait_s:g}")
     rigs = _rigs(args)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = _output_directory(args.out)
     how = (
         ("through running nodes (attached)" if args.attach else "through the node graph")
         if args.graph
@@ -83,6 +82,16 @@ def _campaign(args) -> int:
     )
 
 
+def _output_directory(name: str) -> Path:
+    """``--out``, created if missing; one it cannot be (a file on the way, no permission) is a user error."""
+    out = Path(name)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise SmaError(f"--out {name}: cannot create the directory: {exc.strerror}") from None
+    return out
+
+
 def _rigs(args):
     """The rig ids ``--rigs`` and ``--rig-ids`` ask for; None: the default (attached: those found)."""
     if args.rigs is None and args.rig_ids is None:
@@ -104,8 +113,7 @@ def _identify(args) -> int:
 
     config = load_config(args.config) if args.config else CampaignConfig()
     document = identify_bags(args.bags, config)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = _output_directory(args.out)
     write_json(out / "results.json", document)
     if any("T" in case for case in document["cases"].values()):
         print(results_table({"cases": {k: v for k, v in document["cases"].items() if "T" in v}}))
@@ -129,7 +137,7 @@ def _sweep(args) -> int:
     sweep = load_sweep(args.config, force=args.force)
     if args.jobs < 1:
         raise SmaError(f"--jobs: must be >= 1, got {args.jobs}")
-    out = Path(args.out)
+    out = _output_directory(args.out)
     engine = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{args.jobs} worker(s)"
     print(
         f"sweep: {len(sweep.points)} points x {sweep.settings.repeats} repeats = "
@@ -161,7 +169,7 @@ def _pod(args) -> int:
     pod = load_pod(args.config)  # every key checked before any work
     if args.jobs < 1:
         raise SmaError(f"--jobs: must be >= 1, got {args.jobs}")
-    out = Path(args.out)
+    out = _output_directory(args.out)
     engine = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{args.jobs} worker(s)"
     print(f"pod: {', '.join(pod.cases)} on {engine}", file=sys.stderr)
     start = time.monotonic()

@@ -2,7 +2,10 @@
 
 The executables are the colcon-installed ones
 (``ros2_ws/install/sma_nodes/lib/sma_nodes/<name>``), the very files
-``ros2 run sma_nodes <name>`` starts on a full ROS 2 installation.
+``ros2 run sma_nodes <name>`` starts on a full ROS 2 installation. They are
+looked up in the prefixes of ``AMENT_PREFIX_PATH`` (a sourced ROS set-up), then
+in the colcon workspace of the checkout this package is imported from, so that
+a plain shell after ``make venv`` needs nothing set.
 """
 
 import os
@@ -13,7 +16,10 @@ from pathlib import Path
 
 from sma_msgs_py import topics
 
+from ..core.errors import SmaError
+
 __all__ = [
+    "checkout_install",
     "installed_executable",
     "NodeProcess",
     "write_params_file",
@@ -24,7 +30,21 @@ __all__ = [
     "dead_report",
 ]
 
-_REPO = Path(__file__).resolve().parents[2]
+#: The colcon workspace of a checkout, beside the ``sma_nodes`` package folder.
+WORKSPACE = "ros2_ws"
+
+
+def checkout_install() -> Path | None:
+    """The colcon install prefix of ``sma_nodes`` in the checkout this module is imported from.
+
+    The checkout is the nearest folder above this file that holds :data:`WORKSPACE`
+    (found by that marker rather than by a fixed depth, which broke when this
+    module moved). None outside a checkout (an installed wheel).
+    """
+    for folder in Path(__file__).resolve().parents:
+        if (folder / WORKSPACE).is_dir():
+            return folder / WORKSPACE / "install" / "sma_nodes"
+    return None
 
 
 def installed_executable(name: str) -> Path:
@@ -32,20 +52,20 @@ def installed_executable(name: str) -> Path:
 
     Raises
     ------
-    FileNotFoundError
-        If the workspace is not built (run ``make venv``).
+    SmaError
+        If no prefix holds it (the workspace is not built: run ``make venv``).
     """
-    candidates = []
-    for prefix in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) + [
-        str(_REPO / "ros2_ws" / "install" / "sma_nodes")
-    ]:
-        if prefix:
-            candidates.append(Path(prefix) / "lib" / "sma_nodes" / name)
+    prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
+    own = checkout_install()
+    candidates = [Path(p) / "lib" / "sma_nodes" / name for p in prefixes]
+    if own is not None:
+        candidates.append(own / "lib" / "sma_nodes" / name)
     for path in candidates:
         if path.is_file() and os.access(path, os.X_OK):
             return path
-    raise FileNotFoundError(
-        f"executable {name!r} not found in {[str(c.parent) for c in candidates]}: run `make venv`"
+    raise SmaError(
+        f"node executable {name!r} is not installed (looked in "
+        f"{', '.join(str(c.parent) for c in candidates) or 'no prefix'}): run `make venv`"
     )
 
 
@@ -82,6 +102,12 @@ class NodeProcess:
             return text
         self.log.flush()
         return f"{text}; its log ends:\n{Path(self.log.name).read_text()[-tail_chars:]}"
+
+    def last_words(self) -> str:
+        """Its exit code and the last line of its log (a node's one-line error), for a one-line message."""
+        lines = Path(self.log.name).read_text().strip().splitlines() if self.log else []
+        said = f": {lines[-1]}" if lines else ""
+        return f"{self.name} exited with code {self.popen.returncode}{said}"
 
     def kill(self) -> None:
         """SIGKILL, for fault injection."""
@@ -199,7 +225,6 @@ def start_live_view(port: int, env: dict, log, **parameters) -> tuple:
     SmaError
         If it exits instead (the port in use, say), with the end of its log.
     """
-    from ..core.errors import SmaError
     from .client import wait_until
 
     process = start_node("live_view", parameters={"port": port, **parameters}, env=env, log=log)
@@ -210,5 +235,5 @@ def start_live_view(port: int, env: dict, log, **parameters) -> tuple:
 
     wait_until(lambda: not process.alive() or serving() is not None, 30, "live_view to serve")
     if not process.alive():
-        raise SmaError(f"live view: {process.exit_report()}")
+        raise SmaError(f"live view: {process.last_words()}")
     return process, serving()

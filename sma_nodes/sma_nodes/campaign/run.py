@@ -91,7 +91,7 @@ def run_and_report(
 
 
 def _start_view(port: int, domain_id: int, rigs, out: Path):
-    """``live_view`` on ``port``, its time the first rig's clock; says once where to connect."""
+    """``live_view`` on ``port`` (0: a free one), its time the first rig's clock; says once where to connect."""
     from sma_msgs_py import topics
 
     from ..nodes.live_view import LAYOUT
@@ -99,9 +99,9 @@ def _start_view(port: int, domain_id: int, rigs, out: Path):
 
     clock = topics.in_rig(topics.CLOCK, rigs[0] if rigs else topics.DEFAULT_RIG)
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain_id)}
-    process, _ = start_live_view(port, env, open(out / "live_view.log", "w"), clock=clock)
+    process, served = start_live_view(port, env, open(out / "live_view.log", "w"), clock=clock)
     print(
-        f"live view: open ws://localhost:{port} in Foxglove (Open connection > Foxglove WebSocket) "
+        f"live view: open ws://localhost:{served} in Foxglove (Open connection > Foxglove WebSocket) "
         f"and import the layout {LAYOUT}; its log is {out / 'live_view.log'}",
         file=sys.stderr,
     )
