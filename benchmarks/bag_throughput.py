@@ -17,10 +17,6 @@ cost:
    comparison.
 """
 
-import os
-
-os.environ.setdefault("OMP_NUM_THREADS", "1")
-
 import argparse  # noqa: E402
 import statistics  # noqa: E402
 import tempfile  # noqa: E402

@@ -40,22 +40,10 @@ import os
 import sys
 from pathlib import Path
 
-os.environ.setdefault("OMP_NUM_THREADS", "1")  # before numpy loads BLAS
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_LOCALHOST_ONLY", None)  # deprecated in Jazzy; conflicts with the range
-_REPO = Path(__file__).resolve().parents[1]
-_prefixes = [str(_REPO / "ros2_ws" / "install" / p) for p in ("sma_nodes", "sma_msgs_py")] + [
-    sys.prefix
-]
-os.environ["AMENT_PREFIX_PATH"] = os.pathsep.join(
-    _prefixes
-    + [
-        p
-        for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep)
-        if p and p not in _prefixes
-    ]
-)
 
+_REPO = Path(__file__).resolve().parents[1]
 import argparse  # noqa: E402
 import importlib  # noqa: E402
 import signal  # noqa: E402
@@ -112,7 +100,6 @@ def child_env(domain):
         **os.environ,
         "ROS_DOMAIN_ID": str(domain),
         "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
-        "OMP_NUM_THREADS": "1",
     }
 
 

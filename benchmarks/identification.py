@@ -15,10 +15,6 @@
    and through the block path.
 """
 
-import os
-
-os.environ.setdefault("OMP_NUM_THREADS", "1")  # before numpy loads BLAS
-
 import argparse  # noqa: E402
 import statistics  # noqa: E402
 import time  # noqa: E402

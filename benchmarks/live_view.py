@@ -22,7 +22,6 @@ import os
 import sys
 from pathlib import Path
 
-os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 _REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(_REPO))  # the tests' independent Foxglove client

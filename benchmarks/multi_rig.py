@@ -15,19 +15,13 @@ trials of ``--samples`` samples per population, all 7 populations. It prints, si
 
 import argparse
 import os
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-_REPO = Path(__file__).resolve().parents[1]
-_prefixes = [str(_REPO / "ros2_ws" / "install" / p) for p in ("sma_nodes", "sma_msgs_py")] + [
-    sys.prefix
-]
-os.environ["AMENT_PREFIX_PATH"] = os.pathsep.join(_prefixes)
 
+_REPO = Path(__file__).resolve().parents[1]
 import numpy as np  # noqa: E402
 from provenance import recorded  # noqa: E402
 from recording_overhead import cpu_seconds  # noqa: E402  (this script's directory)

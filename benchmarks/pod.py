@@ -11,11 +11,8 @@
    analysis included.
 """
 
-import os
-
-os.environ.setdefault("OMP_NUM_THREADS", "1")  # before numpy loads BLAS
-
 import argparse  # noqa: E402
+import os
 import sys  # noqa: E402
 import tempfile  # noqa: E402
 import time  # noqa: E402

@@ -7,6 +7,9 @@
 prints, before the figures, the date, the commit, the CPU, the BLAS kernels and
 the load average, and after them the load average again and the wall time: a
 figure means little without the machine and the load it was measured under.
+The benchmark's own process runs under the rig's BLAS thread limit, as the
+rig's processes do (``limit_blas_threads``); nothing is set for the commands
+and nodes it starts.
 """
 
 import contextlib
@@ -18,7 +21,7 @@ import sys
 import time
 from pathlib import Path
 
-from sma_nodes.core.environment import numerics_environment
+from sma_nodes.core.environment import limit_blas_threads, numerics_environment
 
 __all__ = ["recorded"]
 
@@ -42,12 +45,13 @@ def _load() -> str:
 @contextlib.contextmanager
 def recorded(stream=sys.stdout):
     """Print the run's provenance before the benchmark and its load and wall time after it."""
+    threads = limit_blas_threads()
     numerics = numerics_environment()
     command = shlex.join([Path(sys.executable).name, *sys.argv])
     print(
         f"# {datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC, commit {_commit()}, "
         f"{numerics['cpu']} ({os.cpu_count()} cores), {numerics['blas']}, "
-        f"load average {_load()} (1, 5, 15 min)\n# {command}",
+        f"load average {_load()} (1, 5, 15 min), {threads}\n# {command}",
         file=stream,
         flush=True,
     )

@@ -22,13 +22,8 @@ import tempfile
 import time
 from pathlib import Path
 
-os.environ.setdefault("OMP_NUM_THREADS", "1")
 _REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(_REPO))
-_prefixes = [str(_REPO / "ros2_ws" / "install" / p) for p in ("sma_nodes", "sma_msgs_py")] + [
-    sys.prefix
-]
-os.environ["AMENT_PREFIX_PATH"] = os.pathsep.join(_prefixes)
 
 import numpy as np  # noqa: E402
 from provenance import recorded  # noqa: E402

@@ -13,7 +13,6 @@
 
 import os
 
-os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 import argparse  # noqa: E402

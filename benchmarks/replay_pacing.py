@@ -12,7 +12,6 @@ last arrival) and messages lost (the bag's count minus those received).
 
 import os
 
-os.environ.setdefault("OMP_NUM_THREADS", "1")
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 
 import argparse  # noqa: E402

@@ -16,6 +16,7 @@ from pathlib import Path
 from .campaign.run import guarded, run_and_report, write_json
 from .core.campaign import default_jobs
 from .core.config import CampaignConfig, load_config
+from .core.environment import limit_blas_threads
 from .core.errors import SmaError
 from .report.table import results_table
 
@@ -354,6 +355,7 @@ def _campaign_runner(commands, name: str, summary: str, config: str, out: str):
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    limit_blas_threads()
     return guarded(lambda: args.run(args))
 
 

@@ -19,6 +19,7 @@ from pathlib import Path
 
 from ..core.campaign import run_campaign
 from ..core.config import config_from_dict
+from ..core.environment import limit_blas_threads
 from ..core.errors import SmaError
 from ..core.sweep import Sweep, campaign_detections, point_summary
 from ..identifier.store import write_json
@@ -61,8 +62,11 @@ def run_sweep_campaign(config_dict: dict) -> dict:
 
     A campaign that cannot be run (a gain that cannot be designed, no
     identifiable design trial) is recorded as failed, not raised, so it does
-    not stop the sweep and is not retried on resume.
+    not stop the sweep and is not retried on resume. It runs on one BLAS thread
+    (:func:`~sma_nodes.core.environment.limit_blas_threads`) in whichever process runs it:
+    a local pool's or a Dask worker.
     """
+    limit_blas_threads()
     try:
         return {"document": run_campaign(config_from_dict(config_dict))}
     except SmaError as exc:

@@ -20,6 +20,7 @@ import numpy as np
 
 from .config import CampaignConfig
 from .design import GainDesign, check_loop, design_gain
+from .environment import limit_blas_threads
 from .errors import SmaError
 from .results import (
     TrialResult,
@@ -33,7 +34,7 @@ from .simulate import DEFAULT_SIMULATION, simulate_trial
 from .statespace import sampled_structure
 from .trial import campaign_damage, make_controller, make_plant, noise_levels, trial_structure
 
-__all__ = ["run_population_trial", "design_case", "run_campaign", "default_jobs"]
+__all__ = ["run_population_trial", "design_case", "run_campaign", "worker_pool", "default_jobs"]
 
 
 def run_population_trial(
@@ -159,7 +160,7 @@ def run_campaign(
     cases = list(config.control.cases)
     n = config.trial.trials
     tracker = _Progress(progress, n * (1 + 2 * len(cases)), config.trial.samples)
-    pool = ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else None
+    pool = worker_pool(jobs)
     try:
         open_noise = noise_levels(config, "open_loop", None)
         design_trials = _run_population(
@@ -192,6 +193,14 @@ def run_campaign(
     finally:
         if pool:
             pool.shutdown(cancel_futures=True)
+
+
+def worker_pool(jobs: int) -> ProcessPoolExecutor | None:
+    """The campaign's ``jobs`` worker processes, each on one BLAS thread
+    (:func:`~sma_nodes.core.environment.limit_blas_threads`); None for one job (run in this process)."""
+    return (
+        ProcessPoolExecutor(max_workers=jobs, initializer=limit_blas_threads) if jobs > 1 else None
+    )
 
 
 def default_jobs() -> int:

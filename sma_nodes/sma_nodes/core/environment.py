@@ -6,16 +6,26 @@ process, or on the same machine with the same libraries: OpenBLAS (built
 differently. Results made elsewhere are compared with the bounds of
 ``docs/reproducibility.md``, and the data the rig ships records where it was
 made, so that a difference can be traced to its cause.
+
+It also holds the rig's thread limit: OpenBLAS starts one thread per core in
+every process, and the rig's processes (campaign, sweep and POD workers, the
+nodes) run side by side on few cores, where BLAS threads only contend
+(2.8x the wall time of the quick start on 2 cores, issue 25). Every such
+process calls :func:`limit_blas_threads` first.
 """
 
+import os
 import platform
 
 import numpy as np
 import scipy
 import scipy.linalg  # noqa: F401  (loads scipy's own OpenBLAS, so that it is listed)
-from threadpoolctl import threadpool_info
+from threadpoolctl import threadpool_info, threadpool_limits
 
-__all__ = ["numerics_environment"]
+__all__ = ["THREAD_VARIABLES", "blas_threads", "limit_blas_threads", "numerics_environment"]
+
+#: The caller's variables that choose the BLAS threads; with any set, the rig keeps that choice.
+THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")
 
 
 def _cpu_model() -> str:
@@ -65,3 +75,28 @@ def numerics_environment() -> dict[str, str]:
         "cpu": _cpu_model(),
         "machine": platform.machine(),
     }
+
+
+def limit_blas_threads() -> str:
+    """Run BLAS on one thread in this process, unless the caller chose otherwise.
+
+    The caller chooses by setting one of :data:`THREAD_VARIABLES`, which
+    OpenBLAS reads when it loads; then nothing is changed. Both BLAS
+    libraries (numpy's and scipy's) are loaded by this module's imports, so
+    the limit covers them. Safe to call more than once.
+
+    Returns
+    -------
+    str
+        What is in force, read back by :func:`blas_threads`, for a log line.
+    """
+    chosen = [f"{name}={os.environ[name]}" for name in THREAD_VARIABLES if os.environ.get(name)]
+    if not chosen:
+        threadpool_limits(1, user_api="blas")
+    who = f"the caller's {', '.join(chosen)}" if chosen else "the rig's limit"
+    return f"BLAS threads {blas_threads()} ({who})"
+
+
+def blas_threads() -> list[int]:
+    """The thread count of every BLAS library loaded in this process, as threadpoolctl reads it."""
+    return sorted(pool["num_threads"] for pool in threadpool_info() if pool["user_api"] == "blas")

@@ -15,6 +15,7 @@ import rclpy
 from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
+from ..core.environment import limit_blas_threads
 from ..core.errors import SmaError
 from .common import create_node, init_rclpy
 from .parameters import ConfigParameters
@@ -55,9 +56,11 @@ def main(args=None) -> int:
     from ..campaign.driver import rig_ids
     from ..campaign.run import guarded, run_and_report
 
+    threads = limit_blas_threads()
     try:
         init_rclpy(args)
         node = create_node(CampaignParameters)
+        node.get_logger().info(threads)
         config = node.settings.config
         out = Path(node.get_parameter("out").value)
         start_nodes = node.get_parameter("start_nodes").value

@@ -15,6 +15,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from sma_msgs_py import topics
 
+from ..core.environment import limit_blas_threads
 from ..core.errors import SmaError
 
 __all__ = [
@@ -206,13 +207,17 @@ def run_node(node_class, args=None) -> int:
 
     A user mistake exits 2 with one line. The executor is the node class's
     ``executor_class`` (default: single-threaded). See :class:`StopSignals`
-    for why rclpy's signal handler is off.
+    for why rclpy's signal handler is off. BLAS runs on one thread unless the
+    caller chose otherwise (:func:`~sma_nodes.core.environment.limit_blas_threads`);
+    the node logs which.
     """
+    threads = limit_blas_threads()
     with StopSignals() as signals:
         node = None
         try:
             init_rclpy(args)
             node = create_node(node_class)
+            node.get_logger().info(threads)
             executor = getattr(node_class, "executor_class", SingleThreadedExecutor)()
             executor.add_node(node)
             done = getattr(node, "done", None)
