@@ -34,12 +34,10 @@ PKG_SETUP := $(foreach p,$(PKGS),$(p)/setup.py $(p)/setup.cfg)
 PKG_META := $(foreach p,$(PKGS),$(p)/package.xml $(p)/resource/$(p)) \
 	$(wildcard sma_nodes/sma_nodes/config/*.yaml)
 
-# The ROS wheels put their ament prefix (share/ament_index, share/<pkg>) at the
-# venv root; the colcon install prefixes of our packages come first.
-AMENT_PATH := $(WS_INSTALL)/sma_nodes:$(WS_INSTALL)/sma_msgs_py:$(VENV_ABS)
-RUN_ENV := OMP_NUM_THREADS=1 \
-	AMENT_PREFIX_PATH="$(AMENT_PATH)$${AMENT_PREFIX_PATH:+:$$AMENT_PREFIX_PATH}" \
-	PATH="$(VENV_ABS)/bin:$$PATH"
+# Nothing for the product: it finds its nodes in this checkout's colcon install and sets its
+# own BLAS thread limit, so the suite and the demo run what a plain shell runs. The venv's bin
+# on PATH is what the docs mean by `sma-rig` (README, Quick start).
+RUN_ENV := PATH="$(VENV_ABS)/bin:$$PATH"
 
 DEMO_CONFIG ?= sma_nodes/sma_nodes/config/paper.yaml
 DEMO_OUT ?= out/paper

@@ -3,27 +3,24 @@
 Runs when pytest loads this file, i.e. before any test module is imported, so
 that numeric libraries and rclpy see the settings below:
 
-* ``OMP_NUM_THREADS=1`` (the machines have 2 cores; BLAS threads only thrash);
 * a per-session ``ROS_DOMAIN_ID`` in 1..101 derived from the pid, so that two
   concurrent test sessions (or a running rig) on one host do not see each
   other's topics; override with ``SMA_TEST_ROS_DOMAIN_ID``;
 * ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` so DDS discovery stays on this
   machine (``ROS_LOCALHOST_ONLY`` is removed: it is deprecated in Jazzy and
-  conflicts with the new variable);
-* ``AMENT_PREFIX_PATH`` starting with the colcon install prefixes of our
-  packages and the venv root (``sys.prefix``), where the ROS wheels keep their
-  ament index.
+  conflicts with the new variable).
+
+Nothing else: the product finds its own nodes and sets its own BLAS thread
+limit (``OMP_NUM_THREADS`` and ``AMENT_PREFIX_PATH`` are not set here), so the
+suite runs what a user's plain shell runs.
 """
 
 import os
-import sys
 from pathlib import Path
 
 import pytest
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
-WS_INSTALL = REPO_ROOT / "ros2_ws" / "install"
-PACKAGES = ("sma_nodes", "sma_msgs_py")
 
 
 def session_domain_id(pid=None):
@@ -35,20 +32,10 @@ def session_domain_id(pid=None):
     return 1 + pid % 101
 
 
-def _prepend_path_var(name, entries):
-    current = [p for p in os.environ.get(name, "").split(os.pathsep) if p]
-    new = [str(e) for e in entries]
-    os.environ[name] = os.pathsep.join(new + [p for p in current if p not in new])
-
-
 def _configure_environment():
-    os.environ["OMP_NUM_THREADS"] = "1"
     os.environ["ROS_DOMAIN_ID"] = str(session_domain_id())
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ.pop("ROS_LOCALHOST_ONLY", None)
-    prefixes = [WS_INSTALL / pkg for pkg in PACKAGES if (WS_INSTALL / pkg).is_dir()]
-    prefixes.append(Path(sys.prefix))
-    _prepend_path_var("AMENT_PREFIX_PATH", prefixes)
 
 
 _configure_environment()
@@ -63,7 +50,7 @@ def pytest_report_header(config):
     return (
         f"ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} "
         f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']} "
-        f"OMP_NUM_THREADS={os.environ['OMP_NUM_THREADS']}"
+        f"OMP_NUM_THREADS={os.environ.get('OMP_NUM_THREADS', '(unset: the rig limits BLAS itself)')}"
     )
 
 
