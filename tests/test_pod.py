@@ -235,3 +235,18 @@ def test_an_unreachable_scheduler_is_one_line_and_exit_2(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert err[-1].startswith("sma-rig: error: cannot reach the Dask scheduler at nowhere://x"), err
     assert not (out / "pod.json").exists()
+
+
+def test_length_of_test_figure_when_no_length_reaches_an_a90_95(tmp_path):
+    """A short study (no a90/95 at any length) still gets its figure: the target line alone."""
+    from matplotlib.image import imread
+
+    from sma_nodes.report.pod import length_of_test_figure
+    from sma_nodes.report.style import save_figure
+
+    lengths = {"key": "trial.samples", "values": [1000, 2000], "element": "K33"}
+    lengths["cases"] = {"open_loop": {"a90_95": [None, None]}}
+    path = save_figure(length_of_test_figure({"lengths": lengths}), tmp_path / "l.png")
+    image = imread(path)
+    assert image.ndim == 3 and image.shape[0] > 100
+    assert (image[..., :3] < 0.9).any()  # something is drawn on the white

@@ -312,6 +312,9 @@ def length_of_test_figure(document: dict):
         # plain numbers: the tested lengths on x, 1-2-5 steps of % loss on y
         plain = FuncFormatter(lambda v, _: f"{v:g}")
         ax.set_xticks(lengths["values"])
+        # the tested lengths set the range: with no point drawn (no length reached an a90/95) a
+        # log axis has none of its own and cannot be drawn
+        ax.set_xlim(min(lengths["values"]) / 1.25, max(lengths["values"]) * 1.25)
         ax.yaxis.set_major_locator(LogLocator(subs=(1.0, 2.0, 5.0)))
         for axis in (ax.xaxis, ax.yaxis):
             axis.set_major_formatter(plain)
