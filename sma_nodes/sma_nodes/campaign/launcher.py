@@ -169,12 +169,17 @@ def node_command(name: str, params_files=(), parameters=None, rig=None) -> list:
     return args + parameter_arguments(parameters or {})
 
 
+def _list_item(value) -> str:
+    # a string quoted: an unquoted ``/a:=/b`` in a YAML flow list is a parse error for rcl
+    return "'" + value.replace("'", "''") + "'" if isinstance(value, str) else str(value)
+
+
 def parameter_arguments(parameters: dict) -> list:
-    """``-p key:=value`` for each of ``parameters``, in ROS's YAML syntax (lists as ``[a, b]``)."""
+    """``-p key:=value`` for each of ``parameters``, in ROS's YAML syntax (lists as ``[a, 'b']``)."""
     args = []
     for key, value in parameters.items():
         text = (
-            "[" + ", ".join(map(str, value)) + "]"
+            "[" + ", ".join(map(_list_item, value)) + "]"
             if isinstance(value, (list, tuple))
             else str(value).lower()
             if isinstance(value, bool)

@@ -9,8 +9,8 @@ unacknowledged messages are bounded by what its writer can resend, and the
 replay waits for its readers' acknowledgements at the end, so no reliable
 reader misses a message (see :mod:`sma_nodes.bag.playback` for the window and
 its limit). ``wait_for_subscribers`` holds the replay until the rig's data
-topics (sensors, excitation, trial announcements) have that many subscribers
-each. Services ``~/pause``, ``~/resume``, ``~/toggle_paused`` and
+topics (sensors, excitation, trial announcements, of whichever rig the bag
+recorded) have that many subscribers each. Services ``~/pause``, ``~/resume``, ``~/toggle_paused`` and
 ``~/play_next`` (``std_srvs/Trigger``) control playback; progress goes to
 stderr once a second. The node exits when the replay is done.
 """
@@ -271,7 +271,7 @@ class BagReplay(Node):
             if all(
                 p.get_subscription_count() >= wanted
                 for t, p in self.publishers_.items()
-                if t in _DATA_TOPICS
+                if rig_topics.default_name(t) in _DATA_TOPICS  # any rig's: /rig1/sensors too
             ):
                 return
             time.sleep(0.01)

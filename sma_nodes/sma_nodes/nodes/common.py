@@ -174,17 +174,21 @@ def init_rclpy(args=None, context=None, domain_id=None) -> None:
     Raises
     ------
     SmaError
-        Security was requested and rcl could not initialise it.
+        Security was requested and rcl could not initialise it, or rcl refused the
+        command line's ROS arguments.
     """
     if security_requested():
         os.environ["ROS_SECURITY_STRATEGY"] = "Enforce"
-    _unless_security_failed(
-        rclpy.init,
-        args=args,
-        context=context,
-        domain_id=domain_id,
-        signal_handler_options=SignalHandlerOptions.NO,
-    )
+    try:
+        _unless_security_failed(
+            rclpy.init,
+            args=args,
+            context=context,
+            domain_id=domain_id,
+            signal_handler_options=SignalHandlerOptions.NO,
+        )
+    except RCLError as exc:  # rcl refuses the command line: a -p it cannot parse, say
+        raise SmaError(f"rcl refused to start: {exc}") from None
 
 
 def create_node(node_class, **kwargs):
