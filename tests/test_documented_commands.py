@@ -19,7 +19,9 @@ What the test changes in a command is declared once, below:
 * :data:`MADE` - the files the docs say a command writes.
 
 A command that none of them names runs by default and must exit 0, so a new
-command in the docs is tested without editing this file.
+command in the docs is tested without editing this file. No documented command
+needs root (the multi-host tests make their own namespaces, tests/graph/hosts.py);
+``--attach`` and ``start_nodes:=false`` drive nodes on another host and are skipped.
 """
 
 import functools
