@@ -18,6 +18,7 @@ from pathlib import Path
 from .campaign.run import guarded, run_and_report, write_json
 from .core.experiment.config import CampaignConfig, load_config
 from .core.experiment.offline_campaign import check_campaign_layout, default_jobs
+from .core.support.environment import limit_blas_threads
 from .core.support.errors import SmaError
 from .report.table import results_table
 
@@ -61,8 +62,7 @@ def _campaign(args) -> int:
         raise SmaError(f"--wait-s must be positive, got {args.wait_s:g}")
     check_campaign_layout(config, graph=args.graph)
     rigs = _rigs(args)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = _output_directory(args.out)
     how = (
         ("through running nodes (attached)" if args.attach else "through the node graph")
         if args.graph
@@ -96,6 +96,16 @@ def _layout(args) -> int:
     return 0 if verdict.level == "full" else 2
 
 
+def _output_directory(name: str) -> Path:
+    """``--out``, created if missing; one it cannot be (a file on the way, no permission) is a user error."""
+    out = Path(name)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise SmaError(f"--out {name}: cannot create the directory: {exc.strerror}") from None
+    return out
+
+
 def _rigs(args):
     """The rig ids ``--rigs`` and ``--rig-ids`` ask for; None: the default (attached: those found)."""
     if args.rigs is None and args.rig_ids is None:
@@ -122,8 +132,7 @@ def _identify(args) -> int:
             "and velocity sensors and an actuator on every mass); identify them with it"
         )
     document = identify_bags(args.bags, config)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = _output_directory(args.out)
     write_json(out / "results.json", document)
     if any("T" in case for case in document["cases"].values()):
         print(results_table({"cases": {k: v for k, v in document["cases"].items() if "T" in v}}))
@@ -147,7 +156,7 @@ def _sweep(args) -> int:
     sweep = load_sweep(args.config, force=args.force)
     if args.jobs < 1:
         raise SmaError(f"--jobs: must be >= 1, got {args.jobs}")
-    out = Path(args.out)
+    out = _output_directory(args.out)
     engine = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{args.jobs} worker(s)"
     print(
         f"sweep: {len(sweep.points)} points x {sweep.settings.repeats} repeats = "
@@ -179,7 +188,7 @@ def _pod(args) -> int:
     pod = load_pod(args.config)  # every key checked before any work
     if args.jobs < 1:
         raise SmaError(f"--jobs: must be >= 1, got {args.jobs}")
-    out = Path(args.out)
+    out = _output_directory(args.out)
     engine = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{args.jobs} worker(s)"
     print(f"pod: {', '.join(pod.cases)} on {engine}", file=sys.stderr)
     start = time.monotonic()
@@ -386,6 +395,7 @@ def _campaign_runner(commands, name: str, summary: str, config: str, out: str):
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    limit_blas_threads()
     return guarded(lambda: args.run(args))
 
 

@@ -91,8 +91,8 @@ def run_and_report(
 
 
 def _start_view(port: int, domain_id: int, rigs, config, out: Path):
-    """``live_view`` on ``port``, its time the first rig's clock; writes the layout of ``rigs``
-    (None: attached rigs, found later; then the shipped one-rig layout) and says once where."""
+    """``live_view`` on ``port`` (0: a free one), its time the first rig's clock; writes the layout
+    of ``rigs`` (None: attached rigs, found later; then the shipped one-rig layout) and says once where."""
     from sma_msgs_py import topics
 
     from ..nodes.live_view_layout import SHIPPED, layout_text
@@ -100,13 +100,13 @@ def _start_view(port: int, domain_id: int, rigs, config, out: Path):
 
     clock = topics.in_rig(topics.CLOCK, rigs[0] if rigs else topics.DEFAULT_RIG)
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain_id)}
-    process, _ = start_live_view(port, env, open(out / "live_view.log", "w"), clock=clock)
+    process, served = start_live_view(port, env, open(out / "live_view.log", "w"), clock=clock)
     layout = SHIPPED
     if rigs is not None:
         layout = out / "live_view_layout.json"
         layout.write_text(layout_text(rigs, config.structure.dofs))
     print(
-        f"live view: open ws://localhost:{port} in Foxglove (Open connection > Foxglove WebSocket) "
+        f"live view: open ws://localhost:{served} in Foxglove (Open connection > Foxglove WebSocket) "
         f"and import the layout {layout}; its log is {out / 'live_view.log'}",
         file=sys.stderr,
     )

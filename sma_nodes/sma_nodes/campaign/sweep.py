@@ -21,6 +21,7 @@ from ..core.experiment.config import config_from_dict
 from ..core.experiment.offline_campaign import run_campaign
 from ..core.studies.sweep import Sweep, campaign_detections, point_summary
 from ..core.support.atomic import write_json
+from ..core.support.environment import limit_blas_threads
 from ..core.support.errors import SmaError
 
 __all__ = [
@@ -61,8 +62,11 @@ def run_sweep_campaign(config_dict: dict) -> dict:
 
     A campaign that cannot be run (a gain that cannot be designed, no
     identifiable design trial) is recorded as failed, not raised, so it does
-    not stop the sweep and is not retried on resume.
+    not stop the sweep and is not retried on resume. It runs on one BLAS thread
+    (:func:`~sma_nodes.core.support.environment.limit_blas_threads`) in whichever process runs it:
+    a local pool's or a Dask worker.
     """
+    limit_blas_threads()
     try:
         return {"document": run_campaign(config_from_dict(config_dict))}
     except SmaError as exc:

@@ -15,6 +15,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from sma_msgs_py import topics
 
+from ..core.support.environment import limit_blas_threads
 from ..core.support.errors import SmaError
 
 __all__ = [
@@ -180,17 +181,21 @@ def init_rclpy(args=None, context=None, domain_id=None) -> None:
     Raises
     ------
     SmaError
-        Security was requested and rcl could not initialise it.
+        Security was requested and rcl could not initialise it, or rcl refused the
+        command line's ROS arguments.
     """
     if security_requested():
         os.environ["ROS_SECURITY_STRATEGY"] = "Enforce"
-    _unless_security_failed(
-        rclpy.init,
-        args=args,
-        context=context,
-        domain_id=domain_id,
-        signal_handler_options=SignalHandlerOptions.NO,
-    )
+    try:
+        _unless_security_failed(
+            rclpy.init,
+            args=args,
+            context=context,
+            domain_id=domain_id,
+            signal_handler_options=SignalHandlerOptions.NO,
+        )
+    except RCLError as exc:  # rcl refuses the command line: a -p it cannot parse, say
+        raise SmaError(f"rcl refused to start: {exc}") from None
 
 
 def create_node(node_class, **kwargs):
@@ -213,13 +218,17 @@ def run_node(node_class, args=None) -> int:
 
     A user mistake exits 2 with one line. The executor is the node class's
     ``executor_class`` (default: single-threaded). See :class:`StopSignals`
-    for why rclpy's signal handler is off.
+    for why rclpy's signal handler is off. BLAS runs on one thread unless the
+    caller chose otherwise (:func:`~sma_nodes.core.support.environment.limit_blas_threads`);
+    the node logs which.
     """
+    threads = limit_blas_threads()
     with StopSignals() as signals:
         node = None
         try:
             init_rclpy(args)
             node = create_node(node_class)
+            node.get_logger().info(threads)
             executor = getattr(node_class, "executor_class", SingleThreadedExecutor)()
             executor.add_node(node)
             done = getattr(node, "done", None)

@@ -21,6 +21,7 @@ import numpy as np
 from ..control.design import GainDesign, check_loop, design_gain
 from ..dynamics.simulate import DEFAULT_SIMULATION, simulate_trial
 from ..dynamics.statespace import sampled_structure
+from ..support.environment import limit_blas_threads
 from ..support.errors import ConfigError, SmaError
 from .config import CampaignConfig
 from .results import (
@@ -39,6 +40,7 @@ __all__ = [
     "check_campaign_layout",
     "layout_record",
     "run_campaign",
+    "worker_pool",
     "default_jobs",
 ]
 
@@ -211,7 +213,7 @@ def run_campaign(
     cases = list(config.control.cases)
     n = config.trial.trials
     tracker = _Progress(progress, n * (1 + 2 * len(cases)), config.trial.samples)
-    pool = ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else None
+    pool = worker_pool(jobs)
     try:
         open_noise = noise_levels(config, "open_loop", None)
         design_trials = _run_population(
@@ -245,6 +247,14 @@ def run_campaign(
     finally:
         if pool:
             pool.shutdown(cancel_futures=True)
+
+
+def worker_pool(jobs: int) -> ProcessPoolExecutor | None:
+    """The campaign's ``jobs`` worker processes, each on one BLAS thread
+    (:func:`~sma_nodes.core.support.environment.limit_blas_threads`); None for one job (run in this process)."""
+    return (
+        ProcessPoolExecutor(max_workers=jobs, initializer=limit_blas_threads) if jobs > 1 else None
+    )
 
 
 def default_jobs() -> int:
