@@ -26,7 +26,7 @@ from pathlib import Path
 import yaml
 from provenance import REPO, recorded
 
-from sma_nodes.core.environment import THREAD_VARIABLES
+from sma_nodes.core.support.environment import THREAD_VARIABLES
 
 SMA_RIG = Path(sys.prefix) / "bin" / "sma-rig"
 PAPER = "sma_nodes/sma_nodes/config/paper.yaml"

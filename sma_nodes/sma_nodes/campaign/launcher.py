@@ -230,7 +230,7 @@ def start_live_view(port: int, env: dict, log, **parameters) -> tuple:
     SmaError
         If it exits instead (the port in use, say), with the end of its log.
     """
-    from .client import wait_until
+    from ..nodes.rig_client import wait_until
 
     process = start_node("live_view", parameters={"port": port, **parameters}, env=env, log=log)
 
