@@ -126,6 +126,10 @@ TREATMENTS = [
     ),
     (r"^ros2 run sma_nodes", Treatment("server", "a node spins until stopped", r"BLAS threads")),
     (r"^sma-rig campaign --graph$", Treatment("mention", "names the mode")),
+    (
+        r"^sma-rig check-plant \[",
+        Treatment("mention", "its usage; tests/graph/test_check_plant.py runs it against plants"),
+    ),
 ]
 
 #: (pattern, files under the command's --out), as the docs say.
