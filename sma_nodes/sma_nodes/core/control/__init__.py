@@ -1,10 +1,14 @@
 """Structural matrix assignment: the output-feedback gain ``F`` of ``u = u_c - F y`` designed
-for the sampled-data loop, and the effective structure of the closed loop.
+for the sampled-data loop, and the effective structure of the closed loop; for today's layout
+and for any layout's assignable block.
 """
 
 from .design import *  # noqa: F403
 from .design import __all__ as _design
+from .layout_design import *  # noqa: F403
+from .layout_design import __all__ as _layout_design
 
 __all__ = [
     *_design,
+    *_layout_design,
 ]

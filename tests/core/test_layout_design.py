@@ -1,0 +1,242 @@
+"""SMA design for any layout against the exact sampled loop, computed independently here."""
+
+import numpy as np
+import pytest
+from scipy.linalg import expm, logm
+
+from sma_nodes.core.control.design import design_gain
+from sma_nodes.core.control.layout_design import (
+    LAYOUT_LOOPS,
+    assignable_statement,
+    design_layout_gain,
+    layout_loop,
+)
+from sma_nodes.core.dynamics.layout import Layout
+from sma_nodes.core.dynamics.statespace import sampled_structure
+from sma_nodes.core.dynamics.structure import Structure
+from sma_nodes.core.support.errors import DesignError
+
+DT = 0.2
+EVERY_KIND = (
+    (1, "displacement"), (2, "displacement"), (3, "displacement"),
+    (1, "velocity"), (2, "velocity"), (3, "velocity"),
+)  # fmt: skip
+TIP_ACTUATOR = Layout(3, EVERY_KIND, (3,))
+MIXED = Layout(
+    3, ((1, "displacement"), (2, "acceleration"), (3, "displacement"), (3, "velocity")), (1, 3)
+)
+
+
+def with_layout(structure: Structure, layout: Layout) -> Structure:
+    return Structure(structure.M, structure.D, structure.K, layout.input_matrix())
+
+
+def exact_loop_structure(structure: Structure, layout: Layout, gain: np.ndarray):
+    """Effective M, D, K of ``u = u_c - F y`` through a 5 Hz hold, by the matrix logarithm.
+
+    Independent of the design's route (modal form, CBSI): sample the continuous plant with
+    ``expm``, close the loop on the displacement and velocity channels, take the principal
+    logarithm, move to the coordinates ``[z; z']`` and solve the symmetric ``M`` from
+    ``M (M^-1 B) = B`` and the symmetry of ``K = M (M^-1 K)``.
+    """
+    n = structure.dofs
+    B = structure.B
+    r = B.shape[1]
+    Minv = np.linalg.inv(structure.M)
+    A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ structure.K, -Minv @ structure.D]])
+    Bc = np.vstack([np.zeros((n, r)), Minv @ B])
+    big = np.zeros((2 * n + r, 2 * n + r))
+    big[: 2 * n, : 2 * n], big[: 2 * n, 2 * n :] = A, Bc
+    phi = expm(big * DT)
+    Ad, Bd = phi[: 2 * n, : 2 * n], phi[: 2 * n, 2 * n :]
+    H = np.zeros((len(layout.channels), 2 * n))
+    for row, (dof, kind) in enumerate(layout.channels):
+        if kind != "acceleration":
+            H[row, dof - 1 + (n if kind == "velocity" else 0)] = 1.0
+    Acl = Ad - Bd @ gain @ H
+    Aeq = logm(Acl).real / DT
+    Beq = np.linalg.solve(Acl - np.eye(2 * n), Aeq @ Bd)
+    C = np.eye(n, 2 * n)
+    T = np.vstack([C, C @ Aeq])
+    A2 = T @ Aeq @ np.linalg.inv(T)
+    G = (T @ Beq)[n:]  # M^-1 B
+    Ak = -A2[n:, :n]
+    pairs = [(i, j) for i in range(n) for j in range(i, n)]
+    basis = []
+    for i, j in pairs:
+        E = np.zeros((n, n))
+        E[i, j] = E[j, i] = 1.0
+        basis.append(E)
+    # the identifier's own definition (cbsi): M X = B and the upper triangle of M Ak - Ak^T M,
+    # scaled by 1 / ||Ak||, in least squares (with r > 1 and r < N the loop is not exactly one)
+    upper = np.triu_indices(n, 1)
+    rows = [
+        np.concatenate([(E @ G).ravel(), (E @ Ak - Ak.T @ E)[upper] / np.linalg.norm(Ak)])
+        for E in basis
+    ]
+    rhs = np.concatenate([B.ravel(), np.zeros(upper[0].size)])
+    system = np.array(rows).T
+    theta = np.linalg.lstsq(system, rhs, rcond=None)[0]
+    M = sum(t * E for t, E in zip(theta, basis))
+    exact_loop_structure.residual = float(np.linalg.norm(system @ theta - rhs))
+    return M, -M @ A2[n:, n:], M @ Ak
+
+
+def assert_spillover_is_independent(model, design, independent, assigned):
+    """The design's spillover report lists exactly the entries the independent loop moves."""
+    tol = {name: 1e-9 * np.abs(getattr(model, name)).max() for name in "MDK"}
+    expected = {
+        (name, i, j)
+        for name in "MDK"
+        for i in range(3)
+        for j in range(3)
+        if abs(independent[name][i, j] - getattr(model, name)[i, j]) > tol[name]
+        and (j >= i or abs(independent[name][i, j] - independent[name][j, i]) > tol[name])
+    }
+    reported = {(name, i, j) for name, i, j, *_ in design.spillover.moves}
+    assert reported == expected
+    for name, i, j, _before, after, assigned_here in design.spillover.moves:
+        assert after == pytest.approx(independent[name][i, j], abs=1e-7)
+        assert assigned_here == ((name, i, j) in assigned)
+
+
+@pytest.mark.parametrize(
+    "loop, mode",
+    [
+        ("full_state", "full_state"),
+        ("position", "position"),
+        ("every_channel", "full_state"),
+        ("displacement_channels", "position"),
+    ],
+)
+def test_todays_layout_keeps_todays_gains_bit_for_bit(paper_structure, loop, mode):
+    ours = design_layout_gain(paper_structure, DT, Layout.every_mass(3), loop, 0.05)
+    np.testing.assert_array_equal(ours.gain, design_gain(paper_structure, DT, mode, 0.05).gain)
+    assert ours.assignment_error() < 1e-9
+    # every K entry is assigned (and D with velocity feedback); the hold moves M
+    assigned = {"K"} | ({"D"} if mode == "full_state" else set())
+    for move in ours.spillover.moves:
+        assert move.assigned == (move.matrix in assigned), move
+    assert ours.spillover.largest("M") > 0.05
+
+
+def test_one_actuator_assigns_K33_exactly_and_reports_every_entry_that_moves(paper_structure):
+    model = with_layout(paper_structure, TIP_ACTUATOR)
+    design = design_layout_gain(model, DT, TIP_ACTUATOR, "displacement_channels", 0.8)
+    M, D, K = exact_loop_structure(model, TIP_ACTUATOR, design.gain)
+    assert exact_loop_structure.residual < 1e-12  # one actuator: the solve is square
+    assert K[2, 2] == pytest.approx(8.0, abs=1e-8)
+    assert design.assignment_error() < 1e-9
+    # the gain acts on z3 alone: actuator 1, channel z3
+    assert np.count_nonzero(design.gain) == 1 and design.gain[0, 2] != 0
+    assert_spillover_is_independent(model, design, {"M": M, "D": D, "K": K}, [("K", 2, 2)])
+    # the hold's spillover: M33 about 0.986, D33 from 0.50 to about 0.69, K22 by -0.008 N/m
+    assert M[2, 2] == pytest.approx(0.98596, abs=1e-5)
+    assert D[2, 2] == pytest.approx(0.69370, abs=1e-5)
+    assert design.spillover.largest("K") == pytest.approx(abs(K[1, 1] - 20.0), rel=1e-6)
+    assert design.spillover.largest("K") == pytest.approx(0.00825, abs=1e-5)
+    assert design.spillover.largest("K", assigned=True) == pytest.approx(2.0, abs=1e-8)
+
+
+def test_the_continuous_rule_misses_the_sampled_loop_that_the_design_hits(paper_structure):
+    """F = K-bar - K (the paper's Eq. 18 read in continuous time) lands off target at 5 Hz."""
+    model = with_layout(paper_structure, TIP_ACTUATOR)
+    continuous = np.zeros((1, 6))
+    continuous[0, 2] = 8.0 - 10.0
+    _, _, K = exact_loop_structure(model, TIP_ACTUATOR, continuous)
+    assert K[2, 2] == pytest.approx(7.99588, abs=1e-5)
+    design = design_layout_gain(model, DT, TIP_ACTUATOR, "displacement_channels", 0.8)
+    assert design.gain[0, 2] == pytest.approx(-1.99589, abs=1e-5)
+
+
+def test_velocity_feedback_holds_D33_where_the_hold_would_move_it(paper_structure):
+    model = with_layout(paper_structure, TIP_ACTUATOR)
+    design = design_layout_gain(model, DT, TIP_ACTUATOR, "every_channel", 0.8)
+    M, D, K = exact_loop_structure(model, TIP_ACTUATOR, design.gain)
+    assert K[2, 2] == pytest.approx(8.0, abs=1e-8)
+    assert D[2, 2] == pytest.approx(np.sqrt(0.8) * 0.5, abs=1e-8)
+    assert np.count_nonzero(design.gain) == 2 and design.gain[0, 5] != 0
+    assert_spillover_is_independent(
+        model, design, {"M": M, "D": D, "K": K}, [("K", 2, 2), ("D", 2, 2)]
+    )
+
+
+def test_an_unreachable_stiffness_is_refused_in_one_line(paper_structure):
+    model = with_layout(paper_structure, TIP_ACTUATOR)
+    with pytest.raises(DesignError, match=r"^K-bar target K33 = 0.5 is unreachable.*K33 > 6.667$"):
+        design_layout_gain(model, DT, TIP_ACTUATOR, "displacement_channels", 0.05)
+
+
+def test_the_nearest_reachable_stiffness_keeps_the_stated_margin(paper_structure):
+    model = with_layout(paper_structure, TIP_ACTUATOR)
+    design = design_layout_gain(
+        model, DT, TIP_ACTUATOR, "displacement_channels", 0.05, nearest=True, margin=0.2
+    )
+    # Schur bound 20/3, open-loop complement 10 - 20/3: the nearest K33 is 20/3 + 0.2 * 10/3
+    assert design.targets["K"][0, 0] == pytest.approx(20 / 3 + 0.2 * 10 / 3, rel=1e-12)
+    _, _, K = exact_loop_structure(model, TIP_ACTUATOR, design.gain)
+    assert K[2, 2] == pytest.approx(22 / 3, abs=1e-8)
+    assert "least-squares nearest K33" in design.choice
+    assert np.linalg.eigvalsh(0.5 * (K + K.T)).min() > 0
+
+
+def test_a_mixed_layout_assigns_its_collocated_blocks(paper_structure):
+    model = with_layout(paper_structure, MIXED)
+    design = design_layout_gain(model, DT, MIXED, "every_channel", 0.8)
+    M, D, K = exact_loop_structure(model, MIXED, design.gain)
+    for i, j in [(0, 0), (0, 2), (2, 2)]:
+        assert K[i, j] == pytest.approx(0.8 * paper_structure.K[i, j], abs=1e-8)
+    assert D[2, 2] == pytest.approx(np.sqrt(0.8) * paper_structure.D[2, 2], abs=1e-8)
+    assert_spillover_is_independent(
+        model,
+        design,
+        {"M": M, "D": D, "K": K},
+        [("K", 0, 0), ("K", 0, 2), ("K", 2, 2), ("D", 2, 2)],
+    )
+    # nothing feeds back the accelerometer
+    assert np.all(design.gain[:, 1] == 0)
+    assert design.spectral_radius < 1
+
+
+def test_a_layout_that_assigns_nothing_is_refused(paper_structure):
+    accelerometers = Layout(3, tuple((d, "acceleration") for d in (1, 2, 3)), (1, 2, 3))
+    model = with_layout(paper_structure, accelerometers)
+    for loop in LAYOUT_LOOPS:
+        with pytest.raises(DesignError, match="assigns nothing"):
+            design_layout_gain(model, DT, accelerometers, loop, 0.5)
+
+
+def test_todays_mode_names_are_refused_on_another_layout(paper_structure):
+    model = with_layout(paper_structure, TIP_ACTUATOR)
+    with pytest.raises(DesignError, match="must be one of every_channel, displacement_channels"):
+        design_layout_gain(model, DT, TIP_ACTUATOR, "full_state", 0.8)
+
+
+def test_the_displacement_and_velocity_loop_refuses_an_acceleration_gain(paper_structure):
+    model = with_layout(paper_structure, MIXED)
+    gain = np.zeros((2, 4))
+    gain[0, 1] = 0.1  # the accelerometer at DOF 2
+    with pytest.raises(DesignError, match="feedthrough-compensated"):
+        layout_loop(sampled_structure(model, DT), gain, MIXED)
+
+
+def test_the_layout_statement_gives_the_assignable_entries_and_bounds(paper_structure):
+    assert assignable_statement(TIP_ACTUATOR, with_layout(paper_structure, TIP_ACTUATOR)) == [
+        "K-bar: 1 of 6 symmetric entries assignable, K33 >= 6.67 N/m for a positive-definite loop",
+        "D-bar: 1 of 6 symmetric entries assignable, D33 >= 0.333 N s/m for a positive-definite "
+        "loop",
+        "M-bar: 0 of 6 symmetric entries assignable (no actuator collocated with an acceleration "
+        "sensor)",
+    ]
+    # DOF 1 and 3 collocated, DOF 2 not: the Schur bound is 10^2 / 20 on every entry
+    assert assignable_statement(MIXED, with_layout(paper_structure, MIXED)) == [
+        "K-bar: 3 of 6 symmetric entries assignable (K11, K13, K33), a positive-definite loop "
+        "while their block minus [5 5; 5 5] N/m is positive definite",
+        "D-bar: 1 of 6 symmetric entries assignable, D33 >= 0.333 N s/m for a positive-definite "
+        "loop",
+        "M-bar: 0 of 6 symmetric entries assignable (no actuator collocated with an acceleration "
+        "sensor)",
+    ]
+    assert assignable_statement(Layout.every_mass(3), paper_structure)[0] == (
+        "K-bar: 6 of 6 symmetric entries assignable; the assigned matrix must stay positive definite"
+    )
