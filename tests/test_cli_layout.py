@@ -29,6 +29,12 @@ def _config(tmp_path, text):
     return str(path)
 
 
+NO_MASS_ASSIGNMENT = (
+    "M-bar: 0 of 6 symmetric entries assignable (no actuator collocated with an acceleration "
+    "sensor)"
+)
+
+
 @pytest.mark.parametrize(
     "text, code, lines",
     [
@@ -38,12 +44,42 @@ def _config(tmp_path, text):
             [
                 "layout: sensors z1, z2, z3, z'1, z'2, z'3; actuators at DOF 1, 2, 3",
                 "identifiable: M, D and K in full: every DOF of 3 is sensed; an actuator on every DOF",
+                "K-bar: 6 of 6 symmetric entries assignable; the assigned matrix must stay "
+                "positive definite",
+                "D-bar: 6 of 6 symmetric entries assignable; the assigned matrix must stay "
+                "positive definite",
+                NO_MASS_ASSIGNMENT,
             ],
         ),
         (
             ACCELEROMETERS_ONE_ACTUATOR,
             0,
-            ["layout: sensors z''1, z''2, z''3; actuators at DOF 3", FULL_ONE_ACTUATOR],
+            [
+                "layout: sensors z''1, z''2, z''3; actuators at DOF 3",
+                FULL_ONE_ACTUATOR,
+                "K-bar: 0 of 6 symmetric entries assignable (no actuator collocated with a "
+                "displacement sensor)",
+                "D-bar: 0 of 6 symmetric entries assignable (no actuator collocated with a "
+                "velocity sensor)",
+                # the masses are uncoupled: no Schur bound beyond M33 itself
+                "M-bar: 1 of 6 symmetric entries assignable, M33 > 0 kg for a positive-definite "
+                "loop",
+            ],
+        ),
+        (
+            "actuators: {dofs: [3]}\ncontrol: {cases: [open_loop]}\n",
+            0,
+            [
+                "layout: sensors z1, z2, z3, z'1, z'2, z'3; actuators at DOF 3",
+                "identifiable: M, D and K in full: every DOF of 3 is sensed; 1 actuator(s) for 3 "
+                "DOF (at DOF 3, collocated with sensors): the symmetry of M and K closes the solve",
+                # K33 - [0 -10] [[20 -10] [-10 20]]^-1 [0 -10]^T = K33 - 20/3 > 0; D = 0.05 K
+                "K-bar: 1 of 6 symmetric entries assignable, K33 > 6.67 N/m for a positive-definite "
+                "loop",
+                "D-bar: 1 of 6 symmetric entries assignable, D33 > 0.333 N s/m for a "
+                "positive-definite loop",
+                NO_MASS_ASSIGNMENT,
+            ],
         ),
         (
             "sensors: {channels: [[1, displacement], [3, displacement], [3, acceleration]]}\n",
@@ -52,6 +88,13 @@ def _config(tmp_path, text):
                 "layout: sensors z1, z3, z''3; actuators at DOF 1, 2, 3",
                 "identifiable: only modal data (frequencies, damping, shapes at the sensed DOFs): "
                 "DOF 2 carries no sensor: the mode shapes are known at DOF 1, 3 only",
+                # DOF 2 is not in the block: its coupling 10^2 / 20 on every entry of it
+                "K-bar: 3 of 6 symmetric entries assignable (K11, K13, K33), a positive-definite "
+                "loop while their block minus [5 5; 5 5] N/m is positive definite",
+                "D-bar: 0 of 6 symmetric entries assignable (no actuator collocated with a "
+                "velocity sensor)",
+                "M-bar: 1 of 6 symmetric entries assignable, M33 > 0 kg for a positive-definite "
+                "loop",
             ],
         ),
     ],

@@ -5,7 +5,8 @@ offline and writes ``DIR/results.json``; ``sma-rig sweep --config FILE --out DIR
 repeats campaigns over a grid of campaign keys (detection power);
 ``sma-rig pod --config FILE --out DIR`` measures each loop's POD curve and a90/95;
 ``sma-rig layout --config FILE`` says what the config's sensor and actuator layout lets the
-identification find; ``sma-rig bag repair DIR`` mends a bag whose recording was killed;
+identification find and the SMA loop assign; ``sma-rig bag repair DIR`` mends a bag whose
+recording was killed;
 ``sma-rig view`` serves every rig on the domain to the Foxglove app (the ``live_view`` node);
 ``sma-rig check-plant`` checks a running plant against the plant contract.
 """
@@ -89,10 +90,15 @@ def _campaign(args) -> int:
 
 
 def _layout(args) -> int:
+    from .core.control.layout_design import assignable_statement
+    from .core.experiment.trial_setup import nominal_structure
+
     config = load_config(args.config)
     verdict = config.identifiability
     print(f"layout: {config.layout.describe()}")
     print(verdict.statement())
+    for line in assignable_statement(config.layout, nominal_structure(config)):
+        print(line)
     return 0 if verdict.level == "full" else 2
 
 
@@ -296,10 +302,13 @@ def build_parser() -> argparse.ArgumentParser:
     campaign.set_defaults(run=_campaign)
     layout = commands.add_parser(
         "layout",
-        help="say what the config's sensor and actuator layout lets the identification find",
-        description="Print the layout of FILE (sensors.channels, actuators.dofs) and what it "
-        "identifies: M, D and K in full, only modal data, or nothing, with the reason. Exit 0 "
-        "when M, D and K can be identified, 2 otherwise.",
+        help="say what the config's sensor and actuator layout lets the identification find "
+        "and the SMA loop assign",
+        description="Print the layout of FILE (sensors.channels, actuators.dofs), what it "
+        "identifies: M, D and K in full, only modal data, or nothing, with the reason, and, for "
+        "K-bar, D-bar and M-bar, how many symmetric entries the loop can assign and the bound "
+        "they must keep for a positive-definite loop. Exit 0 when M, D and K can be identified, "
+        "2 otherwise.",
     )
     layout.add_argument("--config", required=True, help="campaign YAML")
     layout.set_defaults(run=_layout)

@@ -222,8 +222,8 @@ def test_the_displacement_and_velocity_loop_refuses_an_acceleration_gain(paper_s
 
 def test_the_layout_statement_gives_the_assignable_entries_and_bounds(paper_structure):
     assert assignable_statement(TIP_ACTUATOR, with_layout(paper_structure, TIP_ACTUATOR)) == [
-        "K-bar: 1 of 6 symmetric entries assignable, K33 >= 6.67 N/m for a positive-definite loop",
-        "D-bar: 1 of 6 symmetric entries assignable, D33 >= 0.333 N s/m for a positive-definite "
+        "K-bar: 1 of 6 symmetric entries assignable, K33 > 6.67 N/m for a positive-definite loop",
+        "D-bar: 1 of 6 symmetric entries assignable, D33 > 0.333 N s/m for a positive-definite "
         "loop",
         "M-bar: 0 of 6 symmetric entries assignable (no actuator collocated with an acceleration "
         "sensor)",
@@ -232,7 +232,7 @@ def test_the_layout_statement_gives_the_assignable_entries_and_bounds(paper_stru
     assert assignable_statement(MIXED, with_layout(paper_structure, MIXED)) == [
         "K-bar: 3 of 6 symmetric entries assignable (K11, K13, K33), a positive-definite loop "
         "while their block minus [5 5; 5 5] N/m is positive definite",
-        "D-bar: 1 of 6 symmetric entries assignable, D33 >= 0.333 N s/m for a positive-definite "
+        "D-bar: 1 of 6 symmetric entries assignable, D33 > 0.333 N s/m for a positive-definite "
         "loop",
         "M-bar: 0 of 6 symmetric entries assignable (no actuator collocated with an acceleration "
         "sensor)",

@@ -174,7 +174,7 @@ def assignable_statement(layout: Layout, structure: Structure) -> list[str]:
         elif len(block.dofs) == 1:
             least = float(block.lower_bound(getattr(structure, matrix))[0, 0])
             line += (
-                f", {block.entry_names()} >= {least:.3g} {_UNITS[matrix]} "
+                f", {block.entry_names()} > {least:.3g} {_UNITS[matrix]} "
                 "for a positive-definite loop"
             )
         elif len(block.dofs) < layout.dofs:

@@ -31,7 +31,13 @@ from .results import (
     design_record,
     evaluate_trial,
 )
-from .trial_setup import campaign_damage, make_controller, make_plant, noise_levels, trial_structure
+from .trial_setup import (
+    campaign_damage,
+    make_controller,
+    make_plant,
+    noise_levels,
+    nominal_structure,
+)
 
 __all__ = [
     "run_population_trial",
@@ -69,8 +75,7 @@ def run_population_trial(
 
 
 def _nominal_model(config: CampaignConfig):
-    springs = np.broadcast_to(config.structure.stiffness, (config.structure.dofs,))
-    return sampled_structure(trial_structure(config, springs), config.dt)
+    return sampled_structure(nominal_structure(config), config.dt)
 
 
 def design_case(config: CampaignConfig, design_trials: list, mode: str) -> GainDesign:

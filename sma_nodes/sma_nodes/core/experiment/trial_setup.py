@@ -31,6 +31,7 @@ __all__ = [
     "campaign_damage",
     "trial_springs",
     "trial_structure",
+    "nominal_structure",
     "identification_settings",
     "noise_levels",
     "make_plant",
@@ -74,6 +75,12 @@ def trial_structure(config: CampaignConfig, springs: ArrayLike) -> Structure:
     s = config.structure
     chain = chain_structure(s.mass, springs, s.damping_alpha, s.damping_beta, dofs=s.dofs)
     return dataclasses.replace(chain, B=config.layout.input_matrix())
+
+
+def nominal_structure(config: CampaignConfig) -> Structure:
+    """The nominal chain (no scatter, no damage), its actuators those of the config's layout."""
+    s = config.structure
+    return trial_structure(config, np.broadcast_to(np.asarray(s.stiffness, float), (s.dofs,)))
 
 
 def identification_settings(config: CampaignConfig) -> IdentificationSettings:
