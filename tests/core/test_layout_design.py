@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-from scipy.linalg import expm, logm
 
 from sma_nodes.core.control.design import design_gain
 from sma_nodes.core.control.layout_design import (
@@ -15,6 +14,8 @@ from sma_nodes.core.dynamics.layout import Layout
 from sma_nodes.core.dynamics.statespace import sampled_structure
 from sma_nodes.core.dynamics.structure import Structure
 from sma_nodes.core.support.errors import DesignError
+
+from .sampled_loops import effective_by_logm, sampled_plant
 
 DT = 0.2
 EVERY_KIND = (
@@ -34,52 +35,17 @@ def with_layout(structure: Structure, layout: Layout) -> Structure:
 def exact_loop_structure(structure: Structure, layout: Layout, gain: np.ndarray):
     """Effective M, D, K of ``u = u_c - F y`` through a 5 Hz hold, by the matrix logarithm.
 
-    Independent of the design's route (modal form, CBSI): sample the continuous plant with
-    ``expm``, close the loop on the displacement and velocity channels, take the principal
-    logarithm, move to the coordinates ``[z; z']`` and solve the symmetric ``M`` from
-    ``M (M^-1 B) = B`` and the symmetry of ``K = M (M^-1 K)``.
+    Independent of the design's route (modal form, CBSI): see :mod:`.sampled_loops`.
     """
     n = structure.dofs
-    B = structure.B
-    r = B.shape[1]
-    Minv = np.linalg.inv(structure.M)
-    A = np.block([[np.zeros((n, n)), np.eye(n)], [-Minv @ structure.K, -Minv @ structure.D]])
-    Bc = np.vstack([np.zeros((n, r)), Minv @ B])
-    big = np.zeros((2 * n + r, 2 * n + r))
-    big[: 2 * n, : 2 * n], big[: 2 * n, 2 * n :] = A, Bc
-    phi = expm(big * DT)
-    Ad, Bd = phi[: 2 * n, : 2 * n], phi[: 2 * n, 2 * n :]
+    Ad, Bd = sampled_plant(structure, DT)
     H = np.zeros((len(layout.channels), 2 * n))
     for row, (dof, kind) in enumerate(layout.channels):
         if kind != "acceleration":
             H[row, dof - 1 + (n if kind == "velocity" else 0)] = 1.0
-    Acl = Ad - Bd @ gain @ H
-    Aeq = logm(Acl).real / DT
-    Beq = np.linalg.solve(Acl - np.eye(2 * n), Aeq @ Bd)
-    C = np.eye(n, 2 * n)
-    T = np.vstack([C, C @ Aeq])
-    A2 = T @ Aeq @ np.linalg.inv(T)
-    G = (T @ Beq)[n:]  # M^-1 B
-    Ak = -A2[n:, :n]
-    pairs = [(i, j) for i in range(n) for j in range(i, n)]
-    basis = []
-    for i, j in pairs:
-        E = np.zeros((n, n))
-        E[i, j] = E[j, i] = 1.0
-        basis.append(E)
-    # the identifier's own definition (cbsi): M X = B and the upper triangle of M Ak - Ak^T M,
-    # scaled by 1 / ||Ak||, in least squares (with r > 1 and r < N the loop is not exactly one)
-    upper = np.triu_indices(n, 1)
-    rows = [
-        np.concatenate([(E @ G).ravel(), (E @ Ak - Ak.T @ E)[upper] / np.linalg.norm(Ak)])
-        for E in basis
-    ]
-    rhs = np.concatenate([B.ravel(), np.zeros(upper[0].size)])
-    system = np.array(rows).T
-    theta = np.linalg.lstsq(system, rhs, rcond=None)[0]
-    M = sum(t * E for t, E in zip(theta, basis))
-    exact_loop_structure.residual = float(np.linalg.norm(system @ theta - rhs))
-    return M, -M @ A2[n:, n:], M @ Ak
+    M, D, K, residual = effective_by_logm(Ad - Bd @ gain @ H, Bd, structure.B, DT)
+    exact_loop_structure.residual = residual
+    return M, D, K
 
 
 def assert_spillover_is_independent(model, design, independent, assigned):
