@@ -150,14 +150,16 @@ def test_a_mixed_layout_assigns_its_collocated_blocks(paper_structure):
     model = with_layout(paper_structure, MIXED)
     design = design_layout_gain(model, DT, MIXED, "every_channel", 0.8)
     M, D, K = exact_loop_structure(model, MIXED, design.gain)
-    for i, j in [(0, 0), (0, 2), (2, 2)]:
+    # every entry of the block, K31 as well as K13 (the loop is not exactly symmetric)
+    for i, j in [(0, 0), (0, 2), (2, 0), (2, 2)]:
         assert K[i, j] == pytest.approx(0.8 * paper_structure.K[i, j], abs=1e-8)
+    assert design.assignment_error() < 1e-9
     assert D[2, 2] == pytest.approx(np.sqrt(0.8) * paper_structure.D[2, 2], abs=1e-8)
     assert_spillover_is_independent(
         model,
         design,
         {"M": M, "D": D, "K": K},
-        [("K", 0, 0), ("K", 0, 2), ("K", 2, 2), ("D", 2, 2)],
+        [("K", 0, 0), ("K", 0, 2), ("K", 2, 0), ("K", 2, 2), ("D", 2, 2)],
     )
     # nothing feeds back the accelerometer
     assert np.all(design.gain[:, 1] == 0)

@@ -8,9 +8,12 @@ entries). The rest of the structure is not assigned, but the sampled loop moves
 it anyway (the hold couples every DOF): the spillover.
 
 The design is exact for the sampled-data loop, like :func:`design_gain`: the
-symmetric collocated gains are solved so that the loop's effective matrices,
-identified exactly (ZOH-equivalent continuous model, then CBSI), have the
-target on the assignable entries. Today's layout keeps :func:`design_gain`.
+``p x p`` gains of each collocated block (as :func:`design_gain`'s full ``F1`` on
+today's layout) are solved so that the loop's effective matrices, identified
+exactly (ZOH-equivalent continuous model, then CBSI), equal the target on every
+entry of the block: with ``1 < r < N`` the sampled loop is not exactly a symmetric
+second-order system, and a symmetric gain would leave ``K13`` and ``K31`` apart.
+Today's layout keeps :func:`design_gain`.
 
 A symmetric matrix ``X-bar`` equal to a positive-definite ``X`` outside the
 assigned block ``P`` is positive definite if and only if its Schur complement
@@ -106,6 +109,11 @@ class AssignableBlock:
         idx = self.indices
         return [(a, b) for n, a in enumerate(idx) for b in idx[n:]]
 
+    @property
+    def cells(self) -> list[tuple[int, int]]:
+        """Every entry ``(i, j)`` of the block, 0-based, row by row (``p^2`` of them)."""
+        return [(a, b) for a in self.indices for b in self.indices]
+
     def entry_names(self) -> str:
         """The assignable entries by name, e.g. ``K11, K13, K33``."""
         return ", ".join(_entry_name(self.matrix, i, j) for i, j in self.entries)
@@ -130,17 +138,14 @@ class AssignableBlock:
         coupling = open_loop[np.ix_(inside, outside)]
         return coupling @ np.linalg.solve(open_loop[np.ix_(outside, outside)], coupling.T)
 
-    def gain(self, values: np.ndarray, inputs: int, outputs: int) -> np.ndarray:
-        """The gain ``F`` (r, q) whose collocated entries are the symmetric ``values``.
+    def gain(self, block: np.ndarray, inputs: int, outputs: int) -> np.ndarray:
+        """The gain ``F`` (r, q) whose ``B F H`` is ``block`` (p, p) on the collocated DOFs.
 
-        ``values`` holds one number per entry of :attr:`entries`; ``B F H`` then adds it at
-        ``(i, j)`` and ``(j, i)`` of the effective matrix (continuous rule).
+        ``F`` is zero elsewhere: ``block[a, b]`` goes from the channel at ``dofs[b]`` to the
+        actuator at ``dofs[a]``.
         """
         F = np.zeros((inputs, outputs))
-        where = {index: n for n, index in enumerate(self.indices)}
-        for value, (i, j) in zip(values, self.entries):
-            F[self.actuator_rows[where[i]], self.channel_columns[where[j]]] = value
-            F[self.actuator_rows[where[j]], self.channel_columns[where[i]]] = value
+        F[np.ix_(self.actuator_rows, self.channel_columns)] = block
         return F
 
 
@@ -245,7 +250,7 @@ def spillover(
     closed_loop : SecondOrderModel
         The loop's effective structure.
     assigned : dict
-        ``K``, ``D``, ``M`` to their assigned upper-triangle ``(i, j)`` entries, 0-based.
+        ``K``, ``D``, ``M`` to their assigned ``(i, j)`` entries, 0-based.
     """
     moves = []
     for name in ("M", "D", "K"):
@@ -397,7 +402,7 @@ def _todays_design(model: Structure, dt: float, layout: Layout, loop: str, fract
     if today.target_D is not None:
         blocks["D"] = assignable_block(layout, "velocity")
         targets["D"] = today.target_D
-    assigned = {name: block.entries for name, block in blocks.items()}
+    assigned = {name: block.cells for name, block in blocks.items()}
     return LayoutDesign(
         loop,
         today.gain,
@@ -487,26 +492,24 @@ def design_layout_gain(
         )
     plant = sampled_structure(model, dt)
     r, q = layout.inputs, layout.outputs
+    sizes = [len(block.dofs) for block in blocks.values()]
 
     def gain_of(theta):
+        """``theta``: every assigned block's ``p^2`` gains, row by row, block after block."""
         F, start = np.zeros((r, q)), 0
-        for block in blocks.values():
-            count = len(block.entries)
-            F += block.gain(theta[start : start + count], r, q)
-            start += count
+        for block, p in zip(blocks.values(), sizes):
+            F += block.gain(theta[start : start + p * p].reshape(p, p), r, q)
+            start += p * p
         return F
 
-    def assigned_values(matrices, name):
-        """The assigned entries of ``matrices.<name>`` (``matrices`` full N x N)."""
-        return np.array([getattr(matrices, name)[i, j] for i, j in blocks[name].entries])
+    def block_values(matrices, name):
+        """The assigned block of ``matrices.<name>`` (full N x N), row by row."""
+        inside = blocks[name].indices
+        return getattr(matrices, name)[np.ix_(inside, inside)].ravel()
 
-    def target_values(name):
-        where = {index: n for n, index in enumerate(blocks[name].indices)}
-        return np.array([targets[name][where[i], where[j]] for i, j in blocks[name].entries])
-
-    wanted = np.concatenate([target_values(n) for n in blocks])
-    # the continuous design is the starting guess: X + F = X-bar on the collocated block
-    start = wanted - np.concatenate([assigned_values(model, n) for n in blocks])
+    wanted = np.concatenate([targets[n].ravel() for n in blocks])
+    # the continuous design is the starting guess: X + B F H = X-bar on the collocated block
+    start = wanted - np.concatenate([block_values(model, n) for n in blocks])
     scale = np.abs(wanted).max()
 
     def effective(theta):
@@ -517,7 +520,7 @@ def design_layout_gain(
             achieved = effective(theta)
         except SmaError:
             return np.full(start.size, 1e6)
-        got = np.concatenate([assigned_values(achieved, n) for n in blocks])
+        got = np.concatenate([block_values(achieved, n) for n in blocks])
         return (got - wanted) / scale
 
     solution = root(residual, start, method="hybr", options={"xtol": 1e-13})
@@ -539,7 +542,7 @@ def design_layout_gain(
             f"the {loop} loop's effective stiffness is not positive definite "
             f"(smallest eigenvalue {low:.4g})"
         )
-    assigned = {name: block.entries for name, block in blocks.items()}
+    assigned = {name: block.cells for name, block in blocks.items()}
     return LayoutDesign(
         loop,
         gain,

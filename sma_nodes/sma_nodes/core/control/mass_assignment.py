@@ -258,8 +258,7 @@ def mass_assignment(
         )
     target_M = structure.M.copy()
     target_M[np.ix_(inside, inside)] = wanted
-    values = [target_M[i, j] - structure.M[i, j] for i, j in block.entries]
-    gain = block.gain(np.array(values), layout.inputs, layout.outputs)
+    gain = block.gain(wanted - structure.M[np.ix_(inside, inside)], layout.inputs, layout.outputs)
     margin = feedthrough_margin(structure, dt, layout, gain)
     loop = compensated_loop(structure, dt, layout, gain, feedthrough_error)
     radius = spectral_radius(loop)
@@ -283,7 +282,7 @@ def mass_assignment(
         target=SecondOrderModel(target_M, structure.D, structure.K),
         feedthrough_error=feedthrough_error,
         achieved=achieved,
-        spillover=spillover(structure, achieved, {"M": block.entries}),
+        spillover=spillover(structure, achieved, {"M": block.cells}),
         spectral_radius=radius,
         held_poles=modal.eigenvalues[by_size[2 * structure.dofs :]],
         margin=margin,
