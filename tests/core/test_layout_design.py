@@ -8,8 +8,8 @@ from sma_nodes.core.control.layout_design import (
     LAYOUT_LOOPS,
     assignable_statement,
     design_layout_gain,
-    layout_loop,
 )
+from sma_nodes.core.control.layout_loops import layout_loop
 from sma_nodes.core.dynamics.layout import Layout
 from sma_nodes.core.dynamics.statespace import sampled_structure
 from sma_nodes.core.dynamics.structure import Structure
@@ -167,11 +167,95 @@ def test_a_mixed_layout_assigns_its_collocated_blocks(paper_structure):
 
 
 def test_a_layout_that_assigns_nothing_is_refused(paper_structure):
-    accelerometers = Layout(3, tuple((d, "acceleration") for d in (1, 2, 3)), (1, 2, 3))
-    model = with_layout(paper_structure, accelerometers)
+    apart = Layout(3, ((1, "displacement"), (2, "displacement"), (1, "velocity")), (3,))
+    model = with_layout(paper_structure, apart)
     for loop in LAYOUT_LOOPS:
-        with pytest.raises(DesignError, match="assigns nothing"):
-            design_layout_gain(model, DT, accelerometers, loop, 0.5)
+        with pytest.raises(DesignError, match="assigns nothing: no actuator is collocated"):
+            design_layout_gain(model, DT, apart, loop, 0.5)
+
+
+def compensated_loop_structure(structure: Structure, layout: Layout, gain: np.ndarray):
+    """Effective M, D, K of the exactly compensated loop, by the matrix logarithm.
+
+    With ``Da_hat = Da`` the command is ``u = (I + F Da)^-1 (u_c - F C x)`` (``C`` the
+    continuous output matrix of every channel, ``a = Ca x + Da u``): a loop of order 2N.
+    """
+    n = structure.dofs
+    Minv = np.linalg.inv(structure.M)
+    C = np.zeros((len(layout.channels), 2 * n))
+    Da = np.zeros((len(layout.channels), layout.inputs))
+    for row, (dof, kind) in enumerate(layout.channels):
+        if kind == "acceleration":
+            C[row] = np.hstack([-Minv @ structure.K, -Minv @ structure.D])[dof - 1]
+            Da[row] = (Minv @ structure.B)[dof - 1]
+        else:
+            C[row, dof - 1 + (n if kind == "velocity" else 0)] = 1.0
+    Ad, Bd = sampled_plant(structure, DT)
+    solve = np.linalg.inv(np.eye(layout.inputs) + gain @ Da)
+    M, D, K, _ = effective_by_logm(Ad - Bd @ solve @ gain @ C, Bd @ solve, structure.B, DT)
+    return M, D, K
+
+
+EVERY_KIND_AT_THE_TIP = Layout(
+    3,
+    ((1, "displacement"), (2, "displacement"), (3, "displacement"), (3, "velocity"),
+     (3, "acceleration")),
+    (3,),
+)  # fmt: skip
+
+
+def test_every_channel_holds_mass_damping_and_stiffness_at_the_tip(paper_structure):
+    """M33, D33 and K33 all on target in the exact sampled loop, where without the
+    accelerometer's gain the hold moves M33 to 1.013."""
+    layout = EVERY_KIND_AT_THE_TIP
+    model = with_layout(paper_structure, layout)
+    design = design_layout_gain(model, DT, layout, "every_channel", 0.8)
+    M, D, K = compensated_loop_structure(model, layout, design.gain)
+    assert M[2, 2] == pytest.approx(1.0, abs=1e-8)
+    assert D[2, 2] == pytest.approx(np.sqrt(0.8) * 0.5, abs=1e-8)
+    assert K[2, 2] == pytest.approx(8.0, abs=1e-8)
+    assert np.count_nonzero(design.gain) == 3 and design.gain[0, 4] != 0
+    assert_spillover_is_independent(
+        model, design, {"M": M, "D": D, "K": K}, [("K", 2, 2), ("D", 2, 2), ("M", 2, 2)]
+    )
+    assert design.spillover.largest("K") == pytest.approx(0.0117, abs=1e-4)
+    without = design_layout_gain(
+        with_layout(paper_structure, TIP_ACTUATOR), DT, TIP_ACTUATOR, "every_channel", 0.8
+    )
+    assert without.achieved.M[2, 2] == pytest.approx(1.0130, abs=1e-4)
+
+
+def test_adding_mass_at_the_tip_with_damping_held_is_unstable(paper_structure):
+    """One actuator holds D33 but not D32, which the mass gain and the hold move."""
+    model = with_layout(paper_structure, EVERY_KIND_AT_THE_TIP)
+    with pytest.raises(DesignError, match=r"^the every_channel loop is unstable: .* 1\.0219 >= 1$"):
+        design_layout_gain(model, DT, EVERY_KIND_AT_THE_TIP, "every_channel", 0.8, mass_factor=2)
+
+
+EVERY_KIND_EVERYWHERE = Layout(
+    3,
+    tuple((d, kind) for kind in ("displacement", "velocity", "acceleration") for d in (1, 2, 3)),
+    (1, 2, 3),
+)
+
+
+@pytest.mark.parametrize("mass_factor", [2.0, 0.5])
+def test_every_kind_on_every_mass_assigns_all_three_matrices(paper_structure, mass_factor):
+    layout = EVERY_KIND_EVERYWHERE
+    model = with_layout(paper_structure, layout)
+    design = design_layout_gain(model, DT, layout, "every_channel", 0.8, mass_factor=mass_factor)
+    M, D, K = compensated_loop_structure(model, layout, design.gain)
+    np.testing.assert_allclose(M, mass_factor * paper_structure.M, atol=1e-8)
+    np.testing.assert_allclose(D, np.sqrt(0.8) * paper_structure.D, atol=1e-8)
+    np.testing.assert_allclose(K, 0.8 * paper_structure.K, atol=1e-8)
+    assert all(move.assigned for move in design.spillover.moves)
+    assert design.spectral_radius < 1
+
+
+def test_a_mass_factor_must_be_positive(paper_structure):
+    model = with_layout(paper_structure, EVERY_KIND_AT_THE_TIP)
+    with pytest.raises(DesignError, match="mass factor must be positive, got 0"):
+        design_layout_gain(model, DT, EVERY_KIND_AT_THE_TIP, "every_channel", 0.8, mass_factor=0)
 
 
 def test_todays_mode_names_are_refused_on_another_layout(paper_structure):

@@ -5,12 +5,8 @@ continuous equivalent by the matrix logarithm."""
 import numpy as np
 import pytest
 
-from sma_nodes.core.control.mass_assignment import (
-    compensated_loop,
-    feedthrough_margin,
-    mass_assignment,
-    spectral_radius,
-)
+from sma_nodes.core.control.layout_loops import compensated_loop, spectral_radius
+from sma_nodes.core.control.mass_assignment import feedthrough_margin, mass_assignment
 from sma_nodes.core.dynamics.layout import Layout
 from sma_nodes.core.dynamics.structure import Structure
 from sma_nodes.core.support.errors import DesignError

@@ -1,7 +1,9 @@
 """Structural matrix assignment for any sensor and actuator layout (the paper's Eqs. 16-18).
 
-With ``r`` actuators and a layout's channels, ``K-bar = K + B F1 Hd1`` and
-``D-bar = D + B F2 Hv2`` reach only the actuated rows and the sensed columns:
+With ``r`` actuators and a layout's channels, ``K-bar = K + B F1 Hd1``,
+``D-bar = D + B F2 Hv2`` and ``M-bar = M + B F3 Ha3`` (the accelerometers through the
+feedthrough-compensated loop of :mod:`.layout_loops`) reach only the actuated rows and
+the sensed columns:
 a symmetric effective matrix is assignable only on the *collocated* block, the
 DOFs that carry both an actuator and a sensor of the kind (``p (p + 1) / 2``
 entries). The rest of the structure is not assigned, but the sampled loop moves
@@ -28,12 +30,13 @@ from typing import NamedTuple
 import numpy as np
 from scipy.optimize import root
 
-from ..dynamics.layout import Layout
-from ..dynamics.statespace import DiscreteModel, modal_form, sampled_structure
+from ..dynamics.layout import Layout, output_equation
+from ..dynamics.statespace import sampled_structure
 from ..dynamics.structure import Structure
-from ..identification.cbsi import SecondOrderModel, cbsi
+from ..identification.cbsi import SecondOrderModel
 from ..support.errors import DesignError, SmaError
 from .design import design_gain
+from .layout_loops import compensate, layout_loop, loop_structure, spectral_radius
 
 __all__ = [
     "LAYOUT_LOOPS",
@@ -45,7 +48,6 @@ __all__ = [
     "Spillover",
     "spillover",
     "LayoutDesign",
-    "layout_loop",
     "design_layout_gain",
 ]
 
@@ -313,42 +315,6 @@ class LayoutDesign:
         return max(errors)
 
 
-def layout_loop(plant: DiscreteModel, gain: np.ndarray, layout: Layout) -> DiscreteModel:
-    """The sampled loop from ``u_c`` to the displacements under ``u = u_c - F y``.
-
-    Parameters
-    ----------
-    plant : DiscreteModel
-        The sampled structure with the state ``[z; z']`` as its output
-        (:func:`sampled_structure` without a layout).
-    gain : ndarray, shape (r, q)
-        ``F`` on the layout's sensor vector; it may feed back displacement and velocity
-        channels only.
-    layout : Layout
-
-    Raises
-    ------
-    DesignError
-        If ``gain`` has the wrong shape or feeds back an acceleration channel.
-    """
-    if gain.shape != (layout.inputs, layout.outputs):
-        raise DesignError(
-            f"the gain must be {layout.inputs} x {layout.outputs} (actuators x channels), "
-            f"got {gain.shape[0]} x {gain.shape[1]}"
-        )
-    Hd, Hv, Ha = layout.influence()
-    if np.any(gain @ Ha):
-        raise DesignError(
-            "this loop feeds back displacement and velocity channels only; an acceleration "
-            "channel needs the feedthrough-compensated loop"
-        )
-    A = plant.A - plant.B @ gain @ np.hstack([Hd, Hv])
-    dofs = layout.dofs
-    return DiscreteModel(
-        A=A, B=plant.B, C=plant.C[:dofs], D=np.zeros((dofs, plant.B.shape[1])), dt=plant.dt
-    )
-
-
 def _reachable_target(
     block: AssignableBlock,
     target: np.ndarray,
@@ -421,6 +387,7 @@ def design_layout_gain(
     layout: Layout,
     loop: str,
     stiffness_fraction: float,
+    mass_factor: float = 1.0,
     nearest: bool = False,
     margin: float = 0.2,
     tolerance: float = 1e-10,
@@ -435,13 +402,18 @@ def design_layout_gain(
         Sample time of the digital loop.
     layout : Layout
     loop : str
-        ``every_channel`` assigns ``K-bar`` from the displacement channels and ``D-bar`` from
-        the velocity channels; ``displacement_channels`` assigns ``K-bar`` only. On today's
-        layout they are :func:`design_gain`'s ``full_state`` and ``position`` (which names
-        are accepted there too), gains bit for bit.
+        ``every_channel`` assigns ``K-bar`` from the displacement channels, ``D-bar`` from
+        the velocity channels and ``M-bar`` from the acceleration channels (through the
+        feedthrough-compensated loop, :func:`compensated_loop`, with the exact ``Da``);
+        ``displacement_channels`` assigns ``K-bar`` only. On today's layout they are
+        :func:`design_gain`'s ``full_state`` and ``position`` (which names are accepted
+        there too), gains bit for bit.
     stiffness_fraction : float
         ``gamma`` in (0, 1]: the target is ``gamma K`` and ``sqrt(gamma) D`` on the
         assignable blocks.
+    mass_factor : float
+        The target ``M-bar`` block is ``mass_factor M`` (1: hold the mass where the hold
+        would move it), with ``every_channel`` on a layout with collocated accelerometers.
     nearest : bool
         For an unreachable target, design the nearest reachable one (see ``margin``)
         instead of refusing; :attr:`LayoutDesign.choice` says so.
@@ -470,10 +442,12 @@ def design_layout_gain(
         )
     if not 0 < stiffness_fraction <= 1:
         raise DesignError(f"target stiffness fraction must be in (0, 1], got {stiffness_fraction}")
+    if not mass_factor > 0:
+        raise DesignError(f"target mass factor must be positive, got {mass_factor}")
     if not np.array_equal(model.B, layout.input_matrix()):
         raise DesignError("the design model's B is not the layout's actuators")
-    kinds = ("displacement", "velocity") if loop == "every_channel" else ("displacement",)
-    scales = {"K": stiffness_fraction, "D": np.sqrt(stiffness_fraction)}
+    kinds = ("displacement",) if loop == "displacement_channels" else tuple(_ASSIGNED_BY)
+    scales = {"K": stiffness_fraction, "D": np.sqrt(stiffness_fraction), "M": mass_factor}
     blocks, targets, choices = {}, {}, []
     for kind in kinds:
         block = assignable_block(layout, kind)
@@ -488,10 +462,21 @@ def design_layout_gain(
     if not blocks:
         raise DesignError(
             f"the {loop} loop of this layout assigns nothing: no actuator is collocated with a "
-            f"{' or '.join(kinds)} sensor"
+            f"sensor it feeds back ({', '.join(kinds)})"
         )
-    plant = sampled_structure(model, dt)
     r, q = layout.inputs, layout.outputs
+    if "M" in blocks:  # state [x; u[k-1]], the accelerometers' feedthrough compensated exactly
+        sensed = sampled_structure(model, dt, layout)
+        feedthrough = output_equation(model, layout)[1]
+
+        def loop_of(F):
+            return compensate(sensed, feedthrough, F, 0.0)
+    else:
+        plant = sampled_structure(model, dt)
+
+        def loop_of(F):
+            return layout_loop(plant, F, layout)
+
     sizes = [len(block.dofs) for block in blocks.values()]
 
     def gain_of(theta):
@@ -513,7 +498,7 @@ def design_layout_gain(
     scale = np.abs(wanted).max()
 
     def effective(theta):
-        return cbsi(modal_form(layout_loop(plant, gain_of(theta), layout)), input_matrix=model.B)
+        return loop_structure(loop_of(gain_of(theta)), model.B)[0]
 
     def residual(theta):
         try:
@@ -530,7 +515,7 @@ def design_layout_gain(
             f"the {loop} design did not converge (relative residual {final:.3g}): {solution.message}"
         )
     gain = gain_of(solution.x)
-    radius = float(np.max(np.abs(np.linalg.eigvals(layout_loop(plant, gain, layout).A))))
+    radius = spectral_radius(loop_of(gain))
     if not radius < 1.0:
         raise DesignError(
             f"the {loop} loop is unstable: discrete spectral radius {radius:.4f} >= 1"

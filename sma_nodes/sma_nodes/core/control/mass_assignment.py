@@ -1,24 +1,18 @@
 """Mass assignment (the paper's ``M-bar = M + B F3 Ha3``, Eqs. 16, 18) through a digital loop.
 
-An accelerometer reads ``Ca x + Da u``: feeding it back is an algebraic loop. The node
-graph reads it just before the hold update (:mod:`~sma_nodes.core.dynamics.layout`),
-``a[k] = Ca x[k] + Da u[k-1]``, so a naive ``u = u_c - F3 a`` closes a loop of order
-``2N + r`` whose ``r`` extra poles sit near ``-f`` (negative real: no continuous
-equivalent). Compensating the feedthrough with an estimate ``Da_hat`` realises the
-algebraic loop:
-
-``u[k] = (I + F3 Da_hat)^-1 (u_c[k] - F3 (a[k] - Da_hat u[k-1]))``.
-
-With ``Da_hat = Da`` the ``r`` held poles are exactly at z = 0 and the structural modes
-are those of ``M + B F3 Ha3`` through the hold; an error ``Da_hat = (1 + e) Da`` moves
-them off zero. To first order in ``dt`` the hold delays the force by half a period,
+The accelerometers are fed back through the feedthrough-compensated loop of
+:mod:`.layout_loops`,
+``u[k] = (I + F3 Da_hat)^-1 (u_c[k] - F3 (a[k] - Da_hat u[k-1]))``: with ``Da_hat = Da``
+its ``r`` held-force poles are exactly at z = 0; an error ``Da_hat = (1 + e) Da`` moves
+them off zero, and ``e = -1`` is the naive loop. To first order in ``dt`` the hold delays the force by half a period,
 which adds ``(dt / 2) B F3 Ha3 M^-1 K`` to the effective damping (for the paper's
 chain, ``beta = 0.05`` at 5 Hz, that is ``D -> (1 + 2 f) D`` for ``M-bar = (1 + f) M``).
 
 The analysis here takes the continuous rule (``F3`` the collocated block of
 ``M-bar - M``) and reports what the exact sampled loop does with it: the effective
 ``M``, ``D``, ``K`` of its structural modes, the spillover, the spectral radius and the
-range of feedthrough errors it tolerates.
+range of feedthrough errors it tolerates. :func:`design_layout_gain` designs ``F3`` (with
+``F1``, ``F2``) for the exact sampled loop instead.
 """
 
 from dataclasses import dataclass
@@ -26,16 +20,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..dynamics.layout import Layout, output_equation
-from ..dynamics.statespace import DiscreteModel, modal_form, sampled_structure
+from ..dynamics.statespace import sampled_structure
 from ..dynamics.structure import Structure
-from ..identification.cbsi import SecondOrderModel, cbsi
+from ..identification.cbsi import SecondOrderModel
 from ..support.errors import DesignError, SmaError
 from .layout_design import AssignableBlock, Spillover, assignable_block, spillover
+from .layout_loops import compensate, compensated_loop, loop_structure, spectral_radius
 
 __all__ = [
     "FEEDTHROUGH_SEARCH",
-    "compensated_loop",
-    "spectral_radius",
     "feedthrough_margin",
     "MassAssignment",
     "mass_assignment",
@@ -43,78 +36,6 @@ __all__ = [
 
 #: The feedthrough errors searched for the margin: ``Da_hat = (1 + e) Da`` for ``|e| <= this``.
 FEEDTHROUGH_SEARCH = 1.0
-
-
-def _checked_gain(layout: Layout, gain: np.ndarray) -> None:
-    if not layout.has_acceleration:
-        raise DesignError("the compensated loop needs an acceleration channel; the layout has none")
-    if gain.shape != (layout.inputs, layout.outputs):
-        raise DesignError(
-            f"the gain must be {layout.inputs} x {layout.outputs} (actuators x channels), "
-            f"got {gain.shape[0]} x {gain.shape[1]}"
-        )
-
-
-def _closed(plant: DiscreteModel, feedthrough: np.ndarray, gain: np.ndarray, error: float):
-    """The compensated loop of the sampled ``plant`` (state ``[x; u[k-1]]``, see below)."""
-    r, states = gain.shape[0], plant.A.shape[0]
-    estimate = (1.0 + error) * feedthrough
-    algebraic = np.eye(r) + gain @ estimate
-    if np.linalg.cond(algebraic) > 1e12:
-        raise DesignError("I + F3 Da_hat is singular: the compensated loop has no solution u[k]")
-    solve = np.linalg.inv(algebraic)
-    # y[k] - Da_hat u[k-1] from the state [x; u[k-1]]
-    compensated = plant.C - np.hstack([np.zeros((gain.shape[1], states - r)), estimate])
-    dofs = (states - r) // 2
-    return DiscreteModel(
-        A=plant.A - plant.B @ solve @ gain @ compensated,
-        B=plant.B @ solve,
-        C=np.eye(dofs, states),
-        D=np.zeros((dofs, r)),
-        dt=plant.dt,
-    )
-
-
-def compensated_loop(
-    structure: Structure,
-    dt: float,
-    layout: Layout,
-    gain: np.ndarray,
-    feedthrough_error: float = 0.0,
-) -> DiscreteModel:
-    """The sampled loop from ``u_c`` to the displacements under the compensated feedback.
-
-    Parameters
-    ----------
-    structure : Structure
-        Its ``B`` is the layout's actuators.
-    dt : float
-    layout : Layout
-        With at least one accelerometer (read before the hold update).
-    gain : ndarray, shape (r, q)
-        ``F`` on the layout's sensor vector (any kinds).
-    feedthrough_error : float
-        ``e`` in ``Da_hat = (1 + e) Da``: 0 compensates exactly, -1 is the naive loop.
-
-    Returns
-    -------
-    DiscreteModel
-        State ``[z; z'; u[k-1]]`` (order ``2N + r``), input ``u_c``, output ``z``.
-
-    Raises
-    ------
-    DesignError
-        If the layout has no accelerometer, the gain has the wrong shape, or
-        ``I + F Da_hat`` is singular.
-    """
-    _checked_gain(layout, gain)
-    plant = sampled_structure(structure, dt, layout)
-    return _closed(plant, output_equation(structure, layout)[1], gain, feedthrough_error)
-
-
-def spectral_radius(loop: DiscreteModel) -> float:
-    """Largest discrete eigenvalue magnitude of ``loop``."""
-    return float(np.max(np.abs(np.linalg.eigvals(loop.A))))
 
 
 def _stability_edge(radius_at, stable: float, unstable: float, tolerance: float = 1e-4) -> float:
@@ -143,13 +64,12 @@ def feedthrough_margin(
     DesignError
         If the exactly compensated loop (``e = 0``) is itself unstable.
     """
-
-    _checked_gain(layout, gain)
+    compensated_loop(structure, dt, layout, gain)  # checks the layout and the gain
     plant = sampled_structure(structure, dt, layout)
     feedthrough = output_equation(structure, layout)[1]
 
     def radius_at(error):
-        return spectral_radius(_closed(plant, feedthrough, gain, error))
+        return spectral_radius(compensate(plant, feedthrough, gain, error))
 
     exact = radius_at(0.0)
     if not exact < 1.0:
@@ -267,11 +187,8 @@ def mass_assignment(
             f"the compensated acceleration loop with feedthrough error {feedthrough_error:g} is "
             f"unstable: discrete spectral radius {radius:.4f} >= 1"
         )
-    modal = modal_form(loop)
-    by_size = np.argsort(-np.abs(modal.eigenvalues))
-    structural = by_size[: 2 * structure.dofs]
     try:
-        achieved = cbsi(modal.select(structural), input_matrix=structure.B)
+        achieved, held_poles = loop_structure(loop, structure.B)
     except SmaError as exc:
         raise DesignError(
             f"the compensated acceleration loop has no second-order equivalent: {exc}"
@@ -284,6 +201,6 @@ def mass_assignment(
         achieved=achieved,
         spillover=spillover(structure, achieved, {"M": block.cells}),
         spectral_radius=radius,
-        held_poles=modal.eigenvalues[by_size[2 * structure.dofs :]],
+        held_poles=held_poles,
         margin=margin,
     )
