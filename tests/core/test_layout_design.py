@@ -252,10 +252,19 @@ def test_every_kind_on_every_mass_assigns_all_three_matrices(paper_structure, ma
     assert design.spectral_radius < 1
 
 
-def test_a_mass_factor_must_be_positive(paper_structure):
+def test_a_mass_factor_must_be_positive_and_assignable(paper_structure):
     model = with_layout(paper_structure, EVERY_KIND_AT_THE_TIP)
     with pytest.raises(DesignError, match="mass factor must be positive, got 0"):
         design_layout_gain(model, DT, EVERY_KIND_AT_THE_TIP, "every_channel", 0.8, mass_factor=0)
+    for layout, loop in [
+        (EVERY_KIND_AT_THE_TIP, "displacement_channels"),
+        (TIP_ACTUATOR, "every_channel"),
+        (Layout.every_mass(3), "full_state"),
+    ]:
+        with pytest.raises(DesignError, match=r"^a mass factor \(2\) needs the every_channel loop"):
+            design_layout_gain(
+                with_layout(paper_structure, layout), DT, layout, loop, 0.8, mass_factor=2
+            )
 
 
 def test_todays_mode_names_are_refused_on_another_layout(paper_structure):

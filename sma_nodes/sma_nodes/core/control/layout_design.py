@@ -284,7 +284,8 @@ class LayoutDesign:
         On the layout's whole sensor vector; zero on the channels not fed back. On
         today's layout, :func:`design_gain`'s gain on ``[z; z']`` (or ``z``).
     targets : dict
-        ``K`` (and ``D``) to the target block on the collocated DOFs, as designed.
+        ``K``, ``D``, ``M`` (those assigned) to the target block on the collocated DOFs,
+        as designed.
     blocks : dict
         The :class:`AssignableBlock` of each assigned matrix.
     achieved : SecondOrderModel
@@ -413,7 +414,8 @@ def design_layout_gain(
         assignable blocks.
     mass_factor : float
         The target ``M-bar`` block is ``mass_factor M`` (1: hold the mass where the hold
-        would move it), with ``every_channel`` on a layout with collocated accelerometers.
+        would move it), with ``every_channel`` on a layout with collocated accelerometers;
+        elsewhere it must be 1.
     nearest : bool
         For an unreachable target, design the nearest reachable one (see ``margin``)
         instead of refusing; :attr:`LayoutDesign.choice` says so.
@@ -430,10 +432,20 @@ def design_layout_gain(
     Raises
     ------
     DesignError
-        One line: an unknown loop, a fraction out of range, a model whose ``B`` is not the
-        layout's, nothing assignable, an unreachable target (unless ``nearest``), no
-        convergence, an unstable or not positive-definite loop.
+        One line: an unknown loop, a fraction or mass factor out of range (or a mass factor
+        where no mass is assigned), a model whose ``B`` is not the layout's, nothing
+        assignable, an unreachable target (unless ``nearest``), no convergence, an unstable
+        or not positive-definite loop.
     """
+    if not mass_factor > 0:
+        raise DesignError(f"target mass factor must be positive, got {mass_factor}")
+    if mass_factor != 1.0 and (
+        loop != "every_channel" or not assignable_block(layout, "acceleration").dofs
+    ):
+        raise DesignError(
+            f"a mass factor ({mass_factor:g}) needs the every_channel loop and an actuator "
+            "collocated with an accelerometer"
+        )
     if layout.is_every_mass and loop in _TODAYS_MODE:
         return _todays_design(model, dt, layout, loop, stiffness_fraction, tolerance)
     if loop not in LAYOUT_LOOPS:
@@ -442,8 +454,6 @@ def design_layout_gain(
         )
     if not 0 < stiffness_fraction <= 1:
         raise DesignError(f"target stiffness fraction must be in (0, 1], got {stiffness_fraction}")
-    if not mass_factor > 0:
-        raise DesignError(f"target mass factor must be positive, got {mass_factor}")
     if not np.array_equal(model.B, layout.input_matrix()):
         raise DesignError("the design model's B is not the layout's actuators")
     kinds = ("displacement",) if loop == "displacement_channels" else tuple(_ASSIGNED_BY)
