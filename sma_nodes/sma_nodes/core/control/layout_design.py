@@ -3,11 +3,10 @@
 With ``r`` actuators and a layout's channels, ``K-bar = K + B F1 Hd1``,
 ``D-bar = D + B F2 Hv2`` and ``M-bar = M + B F3 Ha3`` (the accelerometers through the
 feedthrough-compensated loop of :mod:`.layout_loops`) reach only the actuated rows and
-the sensed columns:
-a symmetric effective matrix is assignable only on the *collocated* block, the
-DOFs that carry both an actuator and a sensor of the kind (``p (p + 1) / 2``
-entries). The rest of the structure is not assigned, but the sampled loop moves
-it anyway (the hold couples every DOF): the spillover.
+the sensed columns: a symmetric effective matrix is assignable only on the
+*collocated* block, the DOFs that carry both an actuator and a sensor of the kind
+(``p (p + 1) / 2`` entries). The rest of the structure is not assigned, but the
+sampled loop moves it anyway (the hold couples every DOF): the spillover.
 
 The design is exact for the sampled-data loop, like :func:`design_gain`: the
 ``p x p`` gains of each collocated block (as :func:`design_gain`'s full ``F1`` on
