@@ -10,12 +10,11 @@ from sma_nodes.core.dynamics.block import linear_recursion, run_trial_block
 from sma_nodes.core.dynamics.simulate import simulate_trial
 from sma_nodes.core.dynamics.steppers import run_steppers
 from sma_nodes.core.experiment.config import CampaignConfig
-from sma_nodes.core.experiment.offline_campaign import (
+from sma_nodes.core.experiment.offline_campaign import run_campaign, run_population_trial
+from sma_nodes.core.experiment.trial_setup import (
     make_controller,
     make_plant,
     noise_levels,
-    run_campaign,
-    run_population_trial,
     trial_structure,
 )
 from sma_nodes.core.support.errors import ConfigError, DataError
