@@ -27,18 +27,26 @@ from sma_nodes.core.experiment.offline_campaign import worker_pool
 from sma_nodes.core.support.environment import blas_threads
 import sma_nodes.campaign.sweep as sweep
 
-with worker_pool(2) as pool:
-    campaign = pool.submit(blas_threads).result()
-# a sweep's campaign, as its pool runs it (forked: the stand-in campaign reads the threads)
-sweep.run_campaign = lambda config: {"blas_threads": blas_threads()}
-records, _ = sweep.run_campaigns(
-    [({}, {"settings": {}, "repeat": r}) for r in range(2)], sys.argv[1], 2, None
-)
-print(json.dumps({
-    "parent": blas_threads(),
-    "campaign": campaign,
-    "sweep": [r["document"]["blas_threads"] for r in records],
-}))
+
+def stand_in_campaign(config):
+    return {"blas_threads": blas_threads()}
+
+
+# a sweep's campaign, as its pool runs it: the workers import this file as their main module
+# (the fork server's way), so the stand-in reads the threads in each of them
+sweep.run_campaign = stand_in_campaign
+
+if __name__ == "__main__":
+    with worker_pool(2) as pool:
+        campaign = pool.submit(blas_threads).result()
+    records, _ = sweep.run_campaigns(
+        [({}, {"settings": {}, "repeat": r}) for r in range(2)], sys.argv[1], 2, None
+    )
+    print(json.dumps({
+        "parent": blas_threads(),
+        "campaign": campaign,
+        "sweep": [r["document"]["blas_threads"] for r in records],
+    }))
 """
 
 
@@ -48,8 +56,10 @@ def _callers_environment(**chosen) -> dict:
 
 
 def _worker_threads(tmp_path, env) -> dict:
+    script = tmp_path / "workers.py"
+    script.write_text(WORKERS)
     run = subprocess.run(
-        [sys.executable, "-c", WORKERS, str(tmp_path / "campaigns")],
+        [sys.executable, str(script), str(tmp_path / "campaigns")],
         env=env,
         capture_output=True,
         text=True,

@@ -11,7 +11,6 @@ does not depend on the engine, the worker count or the order of completion.
 
 import hashlib
 import json
-import multiprocessing
 import signal
 import sys
 import time
@@ -21,7 +20,7 @@ from ..core.experiment.config import config_from_dict
 from ..core.experiment.offline_campaign import run_campaign
 from ..core.studies.sweep import Sweep, campaign_detections, point_summary
 from ..core.support.atomic import write_json
-from ..core.support.environment import limit_blas_threads
+from ..core.support.environment import limit_blas_threads, worker_context
 from ..core.support.errors import SmaError
 
 __all__ = [
@@ -90,7 +89,7 @@ def _local(tasks, jobs: int):
         for task in tasks:
             yield _indexed(task)
         return
-    pool = multiprocessing.Pool(min(jobs, len(tasks)), initializer=_ignore_interrupts)
+    pool = worker_context().Pool(min(jobs, len(tasks)), initializer=_ignore_interrupts)
     try:
         yield from pool.imap_unordered(_indexed, tasks, chunksize=1)
         pool.close()

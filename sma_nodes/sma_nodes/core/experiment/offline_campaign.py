@@ -21,7 +21,7 @@ import numpy as np
 from ..control.design import GainDesign, check_loop, design_gain
 from ..dynamics.simulate import DEFAULT_SIMULATION, simulate_trial
 from ..dynamics.statespace import sampled_structure
-from ..support.environment import limit_blas_threads
+from ..support.environment import limit_blas_threads, worker_context
 from ..support.errors import ConfigError, SmaError
 from .config import CampaignConfig
 from .results import (
@@ -255,11 +255,12 @@ def run_campaign(
 
 
 def worker_pool(jobs: int) -> ProcessPoolExecutor | None:
-    """The campaign's ``jobs`` worker processes, each on one BLAS thread
+    """The campaign's ``jobs`` worker processes, started by the fork server
+    (:func:`~sma_nodes.core.support.environment.worker_context`), each on one BLAS thread
     (:func:`~sma_nodes.core.support.environment.limit_blas_threads`); None for one job (run in this process)."""
-    return (
-        ProcessPoolExecutor(max_workers=jobs, initializer=limit_blas_threads) if jobs > 1 else None
-    )
+    if jobs <= 1:
+        return None
+    return ProcessPoolExecutor(jobs, mp_context=worker_context(), initializer=limit_blas_threads)
 
 
 def default_jobs() -> int:

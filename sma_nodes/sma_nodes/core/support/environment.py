@@ -11,9 +11,12 @@ It also holds the rig's thread limit: OpenBLAS starts one thread per core in
 every process, and the rig's processes (campaign, sweep and POD workers, the
 nodes) run side by side on few cores, where BLAS threads only contend
 (2.8x the wall time of the quick start on 2 cores, issue 25). Every such
-process calls :func:`limit_blas_threads` first.
+process calls :func:`limit_blas_threads` first, and the worker processes start
+from :func:`worker_context`.
 """
 
+import multiprocessing
+import multiprocessing.context
 import os
 import platform
 
@@ -22,7 +25,13 @@ import scipy
 import scipy.linalg  # noqa: F401  (loads scipy's own OpenBLAS, so that it is listed)
 from threadpoolctl import threadpool_info, threadpool_limits
 
-__all__ = ["THREAD_VARIABLES", "blas_threads", "limit_blas_threads", "numerics_environment"]
+__all__ = [
+    "THREAD_VARIABLES",
+    "blas_threads",
+    "limit_blas_threads",
+    "numerics_environment",
+    "worker_context",
+]
 
 #: The caller's variables that choose the BLAS threads; with any set, the rig keeps that choice.
 THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")
@@ -100,3 +109,21 @@ def limit_blas_threads() -> str:
 def blas_threads() -> list[int]:
     """The thread count of every BLAS library loaded in this process, as threadpoolctl reads it."""
     return sorted(pool["num_threads"] for pool in threadpool_info() if pool["user_api"] == "blas")
+
+
+#: Imported once by the fork server, so that each worker it forks starts with them loaded.
+WORKER_PRELOAD = ["sma_nodes.core.experiment.offline_campaign"]
+
+
+def worker_context() -> multiprocessing.context.BaseContext:
+    """How the rig starts its worker processes (campaign trials, sweep and POD campaigns): a fork server.
+
+    A plain fork copies the parent's memory but not its threads: a parent that
+    holds a ROS node (its DDS listener threads) gives children that hang for
+    good when their garbage collector finalises the copied node. The fork
+    server is a fresh single-threaded interpreter that has imported
+    :data:`WORKER_PRELOAD`, so its forks are safe and still start at once.
+    """
+    context = multiprocessing.get_context("forkserver")
+    context.set_forkserver_preload(WORKER_PRELOAD)
+    return context
