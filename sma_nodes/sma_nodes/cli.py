@@ -5,7 +5,8 @@ offline and writes ``DIR/results.json``; ``sma-rig sweep --config FILE --out DIR
 repeats campaigns over a grid of campaign keys (detection power);
 ``sma-rig pod --config FILE --out DIR`` measures each loop's POD curve and a90/95;
 ``sma-rig layout --config FILE`` says what the config's sensor and actuator layout lets the
-identification find; ``sma-rig bag repair DIR`` mends a bag whose recording was killed;
+identification find and the SMA loop assign; ``sma-rig bag repair DIR`` mends a bag whose
+recording was killed;
 ``sma-rig view`` serves every rig on the domain to the Foxglove app (the ``live_view`` node);
 ``sma-rig check-plant`` checks a running plant against the plant contract.
 """
@@ -18,6 +19,7 @@ from pathlib import Path
 from .campaign.run import guarded, run_and_report, write_json
 from .core.experiment.config import CampaignConfig, load_config
 from .core.experiment.offline_campaign import check_campaign_layout, default_jobs
+from .core.support.environment import limit_blas_threads
 from .core.support.errors import SmaError
 from .report.table import results_table
 
@@ -61,8 +63,7 @@ def _campaign(args) -> int:
         raise SmaError(f"--wait-s must be positive, got {args.wait_s:g}")
     check_campaign_layout(config, graph=args.graph)
     rigs = _rigs(args)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = _output_directory(args.out)
     how = (
         ("through running nodes (attached)" if args.attach else "through the node graph")
         if args.graph
@@ -89,11 +90,26 @@ def _campaign(args) -> int:
 
 
 def _layout(args) -> int:
+    from .core.control.layout_design import assignable_statement
+    from .core.experiment.trial_setup import nominal_structure
+
     config = load_config(args.config)
     verdict = config.identifiability
     print(f"layout: {config.layout.describe()}")
     print(verdict.statement())
+    for line in assignable_statement(config.layout, nominal_structure(config)):
+        print(line)
     return 0 if verdict.level == "full" else 2
+
+
+def _output_directory(name: str) -> Path:
+    """``--out``, created if missing; one it cannot be (a file on the way, no permission) is a user error."""
+    out = Path(name)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise SmaError(f"--out {name}: cannot create the directory: {exc.strerror}") from None
+    return out
 
 
 def _rigs(args):
@@ -122,8 +138,7 @@ def _identify(args) -> int:
             "and velocity sensors and an actuator on every mass); identify them with it"
         )
     document = identify_bags(args.bags, config)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = _output_directory(args.out)
     write_json(out / "results.json", document)
     if any("T" in case for case in document["cases"].values()):
         print(results_table({"cases": {k: v for k, v in document["cases"].items() if "T" in v}}))
@@ -162,7 +177,7 @@ def _run_study(args, study, summary: str, run, results: str, report) -> int:
 
     if args.jobs < 1:
         raise SmaError(f"--jobs: must be >= 1, got {args.jobs}")
-    out = Path(args.out)
+    out = _output_directory(args.out)
     engine = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{args.jobs} worker(s)"
     print(f"{summary} on {engine}", file=sys.stderr)
     start = time.monotonic()
@@ -308,10 +323,13 @@ def build_parser() -> argparse.ArgumentParser:
     campaign.set_defaults(run=_campaign)
     layout = commands.add_parser(
         "layout",
-        help="say what the config's sensor and actuator layout lets the identification find",
-        description="Print the layout of FILE (sensors.channels, actuators.dofs) and what it "
-        "identifies: M, D and K in full, only modal data, or nothing, with the reason. Exit 0 "
-        "when M, D and K can be identified, 2 otherwise.",
+        help="say what the config's sensor and actuator layout lets the identification find "
+        "and the SMA loop assign",
+        description="Print the layout of FILE (sensors.channels, actuators.dofs), what it "
+        "identifies: M, D and K in full, only modal data, or nothing, with the reason, and, for "
+        "K-bar, D-bar and M-bar, how many symmetric entries the loop can assign and the bound "
+        "they must keep for a positive-definite loop. Exit 0 when M, D and K can be identified, "
+        "2 otherwise.",
     )
     layout.add_argument("--config", required=True, help="campaign YAML")
     layout.set_defaults(run=_layout)
@@ -400,6 +418,7 @@ def _campaign_runner(commands, name: str, summary: str, config: str, out: str):
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    limit_blas_threads()
     return guarded(lambda: args.run(args))
 
 

@@ -14,6 +14,7 @@ from pathlib import Path
 import rclpy
 from rclpy.node import Node
 
+from ..core.support.environment import limit_blas_threads
 from ..core.support.errors import SmaError, report_user_error
 from ..nodes.common import create_node, init_rclpy
 from ..nodes.parameters import ConfigParameters, declare_own
@@ -50,9 +51,11 @@ def main(args=None) -> int:
     from .driver import rig_ids
     from .run import guarded, run_and_report
 
+    threads = limit_blas_threads()
     try:
         init_rclpy(args)
         node = create_node(CampaignParameters)
+        node.get_logger().info(threads)
         config = node.settings.config
         out = Path(node.get_parameter("out").value)
         start_nodes = node.get_parameter("start_nodes").value
