@@ -248,7 +248,7 @@ class BagMetadata:
         )
 
 
-def bag_directory(directory) -> Path:
+def bag_directory(directory: str | os.PathLike) -> Path:
     """``directory`` as a Path, if it is a directory; :class:`NotARigBagError` if not."""
     directory = Path(directory)
     if not directory.is_dir():

@@ -31,6 +31,7 @@ import itertools
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from statsmodels.stats.proportion import proportion_confint
@@ -71,7 +72,7 @@ _CONFIDENCE = 0.95
 SEEDINGS = ("common", "independent")
 
 
-def significance_key(meaning: str):
+def significance_key(meaning: str) -> Any:
     """The ``significance`` key of a study's section: the p below which an element is ``meaning``.
 
     Parameters

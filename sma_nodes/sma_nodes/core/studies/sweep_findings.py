@@ -4,6 +4,7 @@ writes them out.
 """
 
 import math
+from typing import Any
 
 from scipy.stats import binom
 
@@ -13,7 +14,7 @@ from .sweep import wilson_interval
 __all__ = ["point_setting", "sweep_findings"]
 
 
-def point_setting(document: dict, point: dict, dotted: str):
+def point_setting(document: dict, point: dict, dotted: str) -> Any:
     """A campaign key at a point: the grid's value, else the base config's."""
     if dotted in point["settings"]:
         return point["settings"][dotted]
