@@ -48,6 +48,20 @@ def _damage_text(config: dict) -> str:
     return f"damage: spring {damage['spring']}, {100 * damage['fraction']:g} % loss"
 
 
+def _points(ax, x, y, **style):
+    """``y`` over ``x`` as markers, no line: ``ax.plot(x, y, ls="none", **style)``."""
+    return ax.plot(x, y, ls="none", **style)
+
+
+def _offset_text(ax, text: str, xy, offset, **style):
+    """``text`` at ``offset`` points from the data point ``xy``."""
+    return ax.annotate(text, xy, xytext=offset, textcoords="offset points", **style)
+
+
+#: a hollow marker: its face white, its edge ``mec``
+_HOLLOW = {"mfc": "white", "mew": 1.2}
+
+
 def _qualities(population: dict):
     """Quality of each row of ``K_diag`` (the trials that were not ``failed``), or None."""
     rows = [t.get("quality") for t in population.get("trials", []) if t.get("quality") != "failed"]
@@ -101,47 +115,29 @@ def k_diag_figure(document: dict, case: str) -> Figure:
                     if q is not None
                     else np.zeros(values.size, bool)
                 )
-                (ident,) = ax.plot(
-                    x[~fallback],
-                    values[~fallback],
-                    ls="none",
-                    marker=marker,
-                    ms=5,
-                    color=color,
-                    zorder=3,
+                (ident,) = _points(
+                    ax, x[~fallback], values[~fallback], marker=marker, ms=5, color=color, zorder=3
                 )
                 legend.setdefault(f"{name} identified", ident)
                 if t.shape[0] == k.shape[0]:
-                    (true,) = ax.plot(
-                        x,
-                        t[:, i],
-                        ls="none",
-                        marker="_",
-                        ms=13,
-                        mew=2.2,
-                        color=color,
-                        alpha=0.4,
-                        zorder=2,
+                    (true,) = _points(
+                        ax, x, t[:, i], marker="_", ms=13, mew=2.2, color=color, alpha=0.4, zorder=2
                     )
                     legend.setdefault(f"{name} true effective (no identification error)", true)
                 legend.setdefault(f"{name} mean \u00b1 1 std", (band, line))
                 if fallback.any():
-                    ax.plot(
+                    hollow = {**_HOLLOW, "ms": 5}
+                    _points(
+                        ax,
                         x[fallback],
                         values[fallback],
-                        ls="none",
                         marker=marker,
-                        ms=5,
-                        mfc="white",
                         mec=color,
-                        mew=1.2,
                         zorder=3,
+                        **hollow,
                     )
                     legend.setdefault(
-                        "fallback",
-                        ax.plot(
-                            [], [], ls="none", marker="o", ms=5, mfc="white", mec="0.3", mew=1.2
-                        )[0],
+                        "fallback", _points(ax, [], [], marker="o", mec="0.3", **hollow)[0]
                     )
             stats_text = "\n".join(
                 f"{name}: {k[:, i].mean():.4f} ({k[:, i].std(ddof=1):.4f})"
@@ -249,6 +245,7 @@ def t_statistics_figure(document: dict, significance: float = DEFAULT_SIGNIFICAN
         ax = fig.subplots()
         width = 0.8 / len(cases)
         groups = np.arange(dofs)
+        true_marker = {**_HOLLOW, "marker": "D", "ms": 6, "mec": "black", "mew": 1.3}
 
         def infinity(xi, v, y):
             ax.annotate(
@@ -284,64 +281,26 @@ def t_statistics_figure(document: dict, significance: float = DEFAULT_SIGNIFICAN
                     continue
                 label = f"{v:.1f}" if abs(v) >= 10 else f"{v:.2f}"
                 if abs(h) > 0.15 * span:  # inside the bar, clear of the T_true marker
-                    ax.annotate(
-                        label,
-                        (xi, h),
-                        xytext=(0, -8 if h > 0 else 8),
-                        textcoords="offset points",
-                        ha="center",
-                        va="top" if h > 0 else "bottom",
-                        fontsize=8.5,
-                        color="white",
-                        fontweight="bold",
-                        zorder=5,
-                    )
-                else:
-                    # above a positive bar's top; above the zero line for a negative bar
-                    ax.annotate(
-                        label,
-                        (xi, max(h, 0.0)),
-                        xytext=(0, 3),
-                        textcoords="offset points",
-                        ha="center",
-                        va="bottom",
-                        fontsize=8,
-                        zorder=5,
-                    )
+                    at, offset = h, (0, -8 if h > 0 else 8)
+                    va = "top" if h > 0 else "bottom"
+                    style = {"va": va, "fontsize": 8.5, "color": "white", "fontweight": "bold"}
+                else:  # above a positive bar's top; above the zero line for a negative bar
+                    at, offset, style = max(h, 0.0), (0, 3), {"va": "bottom", "fontsize": 8}
+                _offset_text(ax, label, (xi, at), offset, ha="center", zorder=5, **style)
             for xi, v in zip(x, T_true[case]):
                 if math.isfinite(v):
-                    ax.plot(
-                        xi,
-                        v,
-                        marker="D",
-                        ms=6,
-                        mfc="white",
-                        mec="black",
-                        mew=1.3,
-                        ls="none",
-                        zorder=4,
-                    )
+                    _points(ax, xi, v, **true_marker, zorder=4)
                 elif math.isinf(v):
                     infinity(xi, v, y_inf)
-        ax.plot(
-            [],
-            [],
-            marker="D",
-            ms=6,
-            mfc="white",
-            mec="black",
-            mew=1.3,
-            ls="none",
-            label="$T_\\mathrm{true}$ (perfect identification)",
-        )
+        _points(ax, [], [], **true_marker, label="$T_\\mathrm{true}$ (perfect identification)")
         if any_inf:
-            ax.plot(
+            _points(
+                ax,
                 [],
                 [],
                 marker=r"$\uparrow$",
                 ms=9,
                 color="black",
-                ls="none",
                 label="infinite (no spread, e.g. no\nstructural scatter)",
             )
         if critical:
@@ -390,6 +349,14 @@ def t_statistics_figure(document: dict, significance: float = DEFAULT_SIGNIFICAN
 # --------------------------------------------------------------------------- ERA stabilization
 
 
+#: The modes of the stabilization diagram, as drawn: marker, size, colour, label, z-order.
+_MODE_KINDS = {
+    "loose": ("x", 4, "0.6", "not stable (noise / computational)", 2),
+    "complex": ("o", 5.5, "#1f5fa8", "stable complex mode", 3),
+    "real": ("^", 5.5, "#e76f51", "stable real (overdamped) mode", 3),
+}
+
+
 def era_stabilization_figure(example: dict) -> Figure:
     """Stabilization diagram (natural frequency per model order) and Hankel singular values.
 
@@ -406,9 +373,7 @@ def era_stabilization_figure(example: dict) -> Figure:
     with styled():
         fig = new_figure(12.5, 5.4)
         left, right = fig.subplots(1, 2, width_ratios=[1.8, 1])
-        stable_complex = ([], [])
-        stable_real = ([], [])
-        loose = ([], [])
+        modes = {kind: ([], []) for kind in _MODE_KINDS}  # kind -> (frequencies, orders)
         for key, eigenvalues in example["orders"].items():
             n = int(key)
             s = (
@@ -419,41 +384,26 @@ def era_stabilization_figure(example: dict) -> Figure:
             f = np.abs(s) / (2 * np.pi)
             real = np.abs(s.imag) <= 1e-9 * np.maximum(np.abs(s), 1e-300)
             for fi, ok, is_real in zip(f, example["matched"][key], real):
-                target = (stable_real if is_real else stable_complex) if ok else loose
+                target = modes[("real" if is_real else "complex") if ok else "loose"]
                 target[0].append(fi)
                 target[1].append(n)
         for fi in example.get("true_frequencies_hz") or []:
             left.axvline(fi, color="0.55", ls="--", lw=0.9, zorder=1)
         if example.get("true_frequencies_hz"):
             left.plot([], [], color="0.55", ls="--", lw=0.9, label="true natural frequencies")
-        left.plot(
-            *loose,
-            ls="none",
-            marker="x",
-            ms=4,
-            color="0.6",
-            label="not stable (noise / computational)",
-            zorder=2,
-        )
-        left.plot(
-            *stable_complex,
-            ls="none",
-            marker="o",
-            ms=5.5,
-            color="#1f5fa8",
-            label="stable complex mode",
-            zorder=3,
-        )
-        if stable_real[0]:
-            left.plot(
-                *stable_real,
-                ls="none",
-                marker="^",
-                ms=5.5,
-                color="#e76f51",
-                label="stable real (overdamped) mode",
-                zorder=3,
-            )
+        for kind, (marker, ms, color, label, zorder) in _MODE_KINDS.items():
+            if (
+                modes[kind][0] or kind != "real"
+            ):  # real modes in the legend only when there are some
+                _points(
+                    left,
+                    *modes[kind],
+                    marker=marker,
+                    ms=ms,
+                    color=color,
+                    label=label,
+                    zorder=zorder,
+                )
         left.axhline(
             true_order,
             color="#2a9d8f",
@@ -463,22 +413,20 @@ def era_stabilization_figure(example: dict) -> Figure:
             label=f"minimal order 2N = {true_order}",
         )
         # heavily damped noise modes can have |s| far above Nyquist; they are left out of view
-        x_max = (
-            min(max([nyquist] + stable_complex[0] + stable_real[0] + loose[0]), 1.2 * nyquist)
-            * 1.02
-        )
-        beyond = sum(f > x_max for f in stable_complex[0] + stable_real[0] + loose[0])
+        frequencies = modes["complex"][0] + modes["real"][0] + modes["loose"][0]
+        x_max = min(max([nyquist] + frequencies), 1.2 * nyquist) * 1.02
+        beyond = sum(f > x_max for f in frequencies)
         left.set_xlim(0, x_max)
         all_orders = [int(k) for k in example["orders"]] or [true_order]
         left.set_ylim(min(all_orders) - 1, max(all_orders) + 1)
         left.set_xlabel("natural frequency $|s|/2\\pi$ (Hz)")
         left.set_ylabel("ERA model order")
         left.axvline(nyquist, color="black", lw=0.8)
-        left.annotate(
+        _offset_text(
+            left,
             "Nyquist",
             (nyquist, max(all_orders) + 1),
-            xytext=(-3, -3),
-            textcoords="offset points",
+            (-3, -3),
             ha="right",
             va="top",
             fontsize=8,
