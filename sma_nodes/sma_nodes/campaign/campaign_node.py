@@ -16,7 +16,7 @@ from rclpy.node import Node
 
 from ..core.support.environment import limit_blas_threads
 from ..core.support.errors import SmaError, report_user_error
-from ..nodes.common import create_node, init_rclpy
+from ..nodes.common import start_node
 from ..nodes.parameters import ConfigParameters, declare_own
 
 __all__ = ["CampaignParameters", "main"]
@@ -53,9 +53,7 @@ def main(args=None) -> int:
 
     threads = limit_blas_threads()
     try:
-        init_rclpy(args)
-        node = create_node(CampaignParameters)
-        node.get_logger().info(threads)
+        node = start_node(CampaignParameters, args, threads)
         config = node.settings.config
         out = Path(node.get_parameter("out").value)
         start_nodes = node.get_parameter("start_nodes").value

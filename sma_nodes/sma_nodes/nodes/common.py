@@ -27,6 +27,7 @@ __all__ = [
     "StopSignals",
     "init_rclpy",
     "create_node",
+    "start_node",
     "security_requested",
     "run_node",
 ]
@@ -223,6 +224,18 @@ def create_node(node_class, **kwargs):
     return _unless_security_failed(node_class, **kwargs)
 
 
+def start_node(node_class, args, threads: str):
+    """rclpy started with the command line ``args``, then ``node_class`` created; it logs ``threads``.
+
+    ``threads`` is what :func:`~sma_nodes.core.support.environment.limit_blas_threads`
+    returned. Raises what :func:`init_rclpy` and :func:`create_node` raise.
+    """
+    init_rclpy(args)
+    node = create_node(node_class)
+    node.get_logger().info(threads)
+    return node
+
+
 def _unless_security_failed(function, **kwargs):
     """``function(**kwargs)``; an rcl failure with security requested becomes one :class:`SmaError`."""
     try:
@@ -246,9 +259,7 @@ def run_node(node_class, args=None) -> int:
     with StopSignals() as signals:
         node = None
         try:
-            init_rclpy(args)
-            node = create_node(node_class)
-            node.get_logger().info(threads)
+            node = start_node(node_class, args, threads)
             executor = getattr(node_class, "executor_class", SingleThreadedExecutor)()
             executor.add_node(node)
             done = getattr(node, "done", None)
