@@ -37,8 +37,9 @@ bag directory while open, so ``repair_bag`` refuses a bag being recorded.
 import os
 import time
 from collections.abc import Callable, Iterable
-from dataclasses import dataclass
+from dataclasses import InitVar, dataclass, field
 from pathlib import Path
+from typing import Any, BinaryIO
 
 from . import yamlfmt
 from .cdr import CdrError, length_function
@@ -99,37 +100,29 @@ class _Topic:
     length: Callable | None  # exact CDR length of a message, None if not walkable
 
 
+@dataclass(slots=True, eq=False)
 class _Trial:
-    __slots__ = (
-        "trial_id",
-        "label",
-        "index",
-        "path",
-        "stream",
-        "mcap",
-        "add",
-        "counts",
-        "first",
-        "last",
-        "count",
-        "last_flush",
-        "start_info",
-    )
+    """The trial being written: its file and what has gone into it."""
 
-    def __init__(self, trial_id, label, index, path, stream, mcap, ntopics, start_info):
-        self.trial_id = trial_id
-        self.label = label
-        self.index = index
-        self.path = path
-        self.stream = stream
-        self.mcap = mcap
-        self.add = mcap.add_message
+    trial_id: str
+    label: str
+    index: int
+    path: Path
+    stream: BinaryIO
+    mcap: Any  # the file's MCAP writer
+    ntopics: InitVar[int]
+    start_info: dict
+    add: Callable = field(init=False)  # mcap.add_message, looked up once
+    counts: list = field(init=False)  # messages per topic
+    first: int | None = field(init=False, default=None)  # log times of the first and last
+    last: int | None = field(init=False, default=None)
+    count: int = field(init=False, default=0)
+    last_flush: int = field(init=False)
+
+    def __post_init__(self, ntopics: int) -> None:
+        self.add = self.mcap.add_message
         self.counts = [0] * ntopics
-        self.first = None
-        self.last = None
-        self.count = 0
         self.last_flush = time.monotonic_ns()
-        self.start_info = start_info
 
 
 def _trial_record_info(info: dict, where: str) -> dict:
