@@ -317,17 +317,10 @@ def t_statistics_figure(document: dict, significance: float = DEFAULT_SIGNIFICAN
                     }
                 )
             )
-            for sign in (1, -1):
-                ax.axhline(
-                    sign * level,
-                    color="0.35",
-                    ls="--",
-                    lw=0.9,
-                    zorder=1,
-                    label=f"$|T|$ at p = {significance:g}\n({level:.2f}, {dofs_text} dof)"
-                    if sign > 0
-                    else None,
-                )
+            text = f"$|T|$ at p = {significance:g}\n({level:.2f}, {dofs_text} dof)"
+            for sign in (1, -1):  # the level's text in the legend once
+                label = text if sign > 0 else None
+                ax.axhline(sign * level, color="0.35", ls="--", lw=0.9, zorder=1, label=label)
         ax.axhline(0, color="black", lw=0.8)
         ax.set_xticks(groups, [f"$K_{{{i + 1}{i + 1}}}$" for i in range(dofs)])
         ax.set_xlabel("diagonal element of the identified stiffness matrix")
@@ -445,13 +438,14 @@ def era_stabilization_figure(example: dict) -> Figure:
         shown = min(sv.size, max(all_orders) + 10)
         index = np.arange(1, shown + 1)
         right.semilogy(index, sv[:shown], marker="o", ms=3.5, color="0.45", lw=0.9)
+        marker, ms, color = _MODE_KINDS["complex"][:3]  # the structural modes, as on the left
         right.semilogy(
             index[:true_order],
             sv[:true_order],
             ls="none",
-            marker="o",
-            ms=5.5,
-            color="#1f5fa8",
+            marker=marker,
+            ms=ms,
+            color=color,
             label=f"first {true_order} (structural)",
         )
         right.axvline(
