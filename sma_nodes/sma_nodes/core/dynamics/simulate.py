@@ -29,9 +29,9 @@ def simulate_trial(
 
     Returns
     -------
-    record : SimulatedTrial
-    simulation : str
-        The path that ran (``block`` may have fallen back to ``stepper``).
+    tuple
+        ``(record, simulation)`` as :func:`~.block.run_trial_block` returns them: ``simulation``
+        is the path that ran (``block`` may have fallen back to ``stepper``).
 
     Raises
     ------
