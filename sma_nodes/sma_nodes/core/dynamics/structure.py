@@ -48,14 +48,22 @@ class Structure:
         n = self.M.shape[0] if np.ndim(self.M) == 2 else -1
         for name in ("M", "D", "K"):
             value = getattr(self, name)
-            if np.ndim(value) != 2 or value.shape != (n, n):
-                raise StructureError(
-                    f"{name} must be a square N x N matrix, got shape {np.shape(value)}"
-                )
-            if not np.all(np.isfinite(value)):
-                raise StructureError(f"{name} has non-finite entries")
+            wrong = f"{name} must be a square N x N matrix, got shape {np.shape(value)}"
+            _check_square(value, n, name, wrong)
         if np.ndim(self.B) != 2 or self.B.shape[0] != n:
             raise StructureError(f"B must have N={n} rows, got shape {np.shape(self.B)}")
+
+
+def _check_square(value, n: int, name: str, wrong_shape: str) -> None:
+    """Raise :class:`StructureError` unless ``value`` is a finite ``n x n`` matrix.
+
+    The error says ``wrong_shape`` for another shape, ``{name} has non-finite entries``
+    for a NaN or an infinity.
+    """
+    if np.ndim(value) != 2 or value.shape != (n, n):
+        raise StructureError(wrong_shape)
+    if not np.all(np.isfinite(value)):
+        raise StructureError(f"{name} has non-finite entries")
 
 
 def _positive_vector(values, dofs, name) -> np.ndarray:
@@ -184,12 +192,8 @@ def checked_truth(M: ArrayLike, D: ArrayLike, K: ArrayLike, dofs: int) -> Struct
     matrices = {}
     for name, value in (("M", M), ("D", D), ("K", K)):
         a = np.asarray(value, dtype=float)
-        if a.shape != (dofs, dofs):
-            raise StructureError(
-                f"true {name} has shape {a.shape}, the trial has {dofs} DOF ({dofs} x {dofs})"
-            )
-        if not np.all(np.isfinite(a)):
-            raise StructureError(f"true {name} has non-finite entries")
+        wrong = f"true {name} has shape {a.shape}, the trial has {dofs} DOF ({dofs} x {dofs})"
+        _check_square(a, dofs, f"true {name}", wrong)
         scale = np.linalg.norm(a)
         if np.linalg.norm(a - a.T) > TRUTH_SYMMETRY_RTOL * scale:
             raise StructureError(f"true {name} is not symmetric")
