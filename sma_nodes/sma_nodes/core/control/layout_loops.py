@@ -121,9 +121,8 @@ def compensated_loop(
 
     Parameters
     ----------
-    structure : Structure
-        Its ``B`` is the layout's actuators.
-    dt : float
+    structure, dt
+        Sampled as :func:`sampled_structure` samples them (its ``B`` the layout's actuators).
     layout : Layout
         With at least one accelerometer (read before the hold update).
     gain : ndarray, shape (r, q)
