@@ -3,7 +3,7 @@
 import os
 from glob import glob
 
-from setuptools import find_packages, setup
+from setuptools import setup
 
 package_name = "sma_nodes"
 here = os.path.dirname(os.path.abspath(__file__))
@@ -13,9 +13,6 @@ config_files = sorted(
 )
 
 setup(
-    name=package_name,
-    version="0.1.0",
-    packages=find_packages(exclude=["test", "test.*", "tests", "tests.*"]),
     include_package_data=True,
     package_data={package_name: ["config/*.yaml", "py.typed"]},
     data_files=[
@@ -23,15 +20,6 @@ setup(
         ("share/" + package_name, ["package.xml"]),
         ("share/" + package_name + "/config", config_files),
     ],
-    install_requires=["setuptools"],
-    zip_safe=False,
-    maintainer="SMA rig maintainers",
-    maintainer_email="maintainer@example.com",
-    description=(
-        "ROS 2 nodes, numerical core and campaign CLI of the SMA "
-        "structural damage identification test rig."
-    ),
-    license="Apache-2.0",
     entry_points={
         "console_scripts": [
             "sma-rig = sma_nodes.cli:main",
