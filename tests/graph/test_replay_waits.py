@@ -2,7 +2,9 @@
 
 docs/bags.md replays rig1's bag (``/rig1/...`` topics) to an identifier started
 in rig1's namespace. The reader here subscribes only after the replay process
-is up; every sample reaches it only if the replay waited for it.
+is up; every sample reaches it only if the replay waited for it. Its readers keep
+all they receive (a keep-last reader of a fast replay overwrites what a busy
+machine has not yet taken: 5,502 of 6,000 in CI, none of them the replay's loss).
 """
 
 import os
@@ -10,6 +12,7 @@ import os
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from mcap.reader import make_reader
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 
 from sma_msgs_py import topics
@@ -21,10 +24,11 @@ pytestmark = pytest.mark.slow
 BAG = "bags/samples__design"
 RIG = "rig1"
 DATA = [
-    (JointState, topics.SENSORS, topics.STREAM_QOS),
-    (JointState, topics.EXCITATION, topics.STREAM_QOS),
-    (DiagnosticArray, topics.TRIAL, topics.EVENT_QOS),
+    (JointState, topics.SENSORS),
+    (JointState, topics.EXCITATION),
+    (DiagnosticArray, topics.TRIAL),
 ]
+KEEP_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def _recorded_sensors(bag) -> int:
@@ -48,8 +52,8 @@ def test_a_rig1_replay_waits_for_its_readers(repo_root, tmp_path):
                 "bag": str(repo_root / BAG),
                 "rate": 0.0,
                 "wait_for_subscribers": 1,
-                "topics": [name for _, name, _ in DATA],
-                "remap": [f"{name}:={topics.in_rig(name, RIG)}" for _, name, _ in DATA],
+                "topics": [name for _, name in DATA],
+                "remap": [f"{name}:={topics.in_rig(name, RIG)}" for _, name in DATA],
             },
             env=env,
             log=log,
@@ -58,7 +62,7 @@ def test_a_rig1_replay_waits_for_its_readers(repo_root, tmp_path):
         try:
             wait_until(lambda: "BLAS threads" in log_path.read_text(), 60, "the replay to start")
             probe = graph.add(
-                Probe, subscriptions=[(t, topics.in_rig(n, RIG), q) for t, n, q in DATA]
+                Probe, subscriptions=[(t, topics.in_rig(n, RIG), KEEP_ALL) for t, n in DATA]
             )
             graph.start()
             wait_until(lambda: not replay.alive(), 120, "the replay to finish")
