@@ -46,7 +46,11 @@ def test_the_nodes_require_exactly_the_contract_s_announcement_keys():
     ]
     message = trial_message(INFO, 0)
     assert read_trial(message) == INFO
-    for index, f in enumerate(contract.TRIAL_FIELDS):
+    # today's layout is announced without the layout's keys, as before they existed
+    required = [f for f in contract.TRIAL_FIELDS if f.required]
+    assert [kv.key for kv in message.status[0].values] == [f.name for f in required]
+    assert [f.name for f in contract.TRIAL_FIELDS if not f.required] == ["sensors", "actuators"]
+    for index, f in enumerate(required):
         message = trial_message(INFO, 0)
         del message.status[0].values[index]
         with pytest.raises(MessageError, match=f"'{f.name}' is missing"):
@@ -80,6 +84,10 @@ def test_the_page_lists_every_sample_field_with_its_stream_type_and_unit():
         for stream in contract.SAMPLE_STREAMS
         for f in stream.arrays
     ]
+    code += [
+        (f.name, topics.ACCELERATIONS, f.type.__name__, f.unit)
+        for f in contract.ACCELERATION_STREAM
+    ]
     assert page == code
 
 
@@ -102,7 +110,12 @@ def test_the_page_lists_the_plant_s_endpoints_with_their_types_roles_and_qos():
 
 
 def test_every_rig_name_the_page_gives_is_one_the_code_knows():
-    known = set(topics.TOPIC_TYPES) | {topics.RESULT_RECORDS, topics.NEW_TRIAL, topics.DESIGN_GAIN}
+    known = set(topics.TOPIC_TYPES) | {
+        topics.RESULT_RECORDS,
+        topics.NEW_TRIAL,
+        topics.DESIGN_GAIN,
+        topics.ACCELERATIONS,
+    }
     named = set(re.findall(r"`(/rig/[a-z_/]+|/clock)`", PAGE.read_text()))
     assert named - known == set()
     plant = {e.name for e in contract.PLANT_ENDPOINTS}
@@ -135,3 +148,38 @@ def test_the_limits_on_the_page_are_the_code_s(rclpy_context):
         "identifier gap_grace_s": grace,
     }
     assert {where: page[where] for where in code} == {k: str(v) for k, v in code.items()}
+
+
+def test_a_plant_declares_its_layout_in_the_announcement():
+    info = dataclasses.replace(
+        INFO, sensors="1:acceleration,2:acceleration,3:acceleration", actuators="3"
+    )
+    message = trial_message(info, 0)
+    assert {kv.key: kv.value for kv in message.status[0].values}["actuators"] == "3"
+    read = read_trial(message)
+    assert read == info
+    assert read.channels == ((1, "acceleration"), (2, "acceleration"), (3, "acceleration"))
+    assert read.actuator_dofs == (3,)
+    # no layout declared: today's
+    assert read_trial(trial_message(INFO, 0)).channels == tuple(
+        [(d, "displacement") for d in (1, 2, 3)] + [(d, "velocity") for d in (1, 2, 3)]
+    )
+    assert read_trial(trial_message(INFO, 0)).actuator_dofs == (1, 2, 3)
+
+
+@pytest.mark.parametrize(
+    "key, value, reason",
+    [
+        ("sensors", "4:acceleration", "out of range 1..3"),
+        ("sensors", "1:strain", "not <dof>:<kind>"),
+        ("sensors", "1:velocity,1:velocity", "appears twice"),
+        ("actuators", "0", "out of range 1..3"),
+        ("actuators", "2,2", "appears twice"),
+        ("actuators", "x", "not an integer"),
+    ],
+)
+def test_a_malformed_layout_is_refused_with_the_key(key, value, reason):
+    message = trial_message(dataclasses.replace(INFO, **{key: value}), 0)
+    with pytest.raises(MessageError, match=f"'{key}' is '{value}': .*{reason}") as raised:
+        read_trial(message)
+    assert raised.value.kind == "layout"

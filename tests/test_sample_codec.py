@@ -90,3 +90,105 @@ def test_malformed_bytes_are_refused_as_the_message_readers_refuse_them():
     with pytest.raises(MessageError) as garbage:
         read_sensor(b"\x00\x01\x00\x00\xff\xff\xff\xff", 3)
     assert garbage.value.kind == "cdr"
+
+
+# layouts (issue 27): the displacements and velocities of a channel list in the JointState, NaN on a
+# mass without such a sensor; the accelerations in their own JointTrajectory
+LAYOUTS = [
+    ((1, 2, 3), ((1, "acceleration"), (2, "acceleration"), (3, "acceleration")), (3,)),
+    ((1, 2, 3), ((1, "displacement"), (2, "displacement"), (3, "acceleration")), (1, 2, 3)),
+    ((1, 2, 3), ((3, "velocity"), (1, "displacement"), (2, "acceleration")), (1, 2)),
+]
+
+
+def _same_joint_state(a, b):
+    """Equal JointStates, NaN equal to NaN (``==`` on messages says NaN != NaN)."""
+    assert a.header == b.header and list(a.name) == list(b.name)
+    for array in ("position", "velocity", "effort"):
+        np.testing.assert_array_equal(getattr(a, array), getattr(b, array), err_msg=array)
+
+
+@pytest.mark.parametrize("masses, channels, actuators", LAYOUTS)
+def test_a_layout_s_samples_read_back_with_rclpy_and_rosbags(masses, channels, actuators):
+    from sma_msgs_py.convert import (
+        acceleration_channels,
+        acceleration_message,
+        joint_channels,
+        merge_channels,
+        read_accelerations,
+    )
+
+    dofs = len(masses)
+    rng = np.random.default_rng(5)
+    measured = rng.standard_normal(len(channels))
+    joint, accel = joint_channels(channels), acceleration_channels(channels)
+    key, stamp = SampleKey("rig", 17, 3), 600_000_000
+    for rig in RIGS:
+        key = SampleKey(rig, 17, 3)
+        data = SampleCodec(dofs, "sensor", channels).encode(key, stamp, measured[list(joint)])
+        msg = sensor_message(key, stamp, measured[list(joint)], dofs, channels)
+        _same_joint_state(deserialize_message(data, JointState), msg)
+        decoded = TYPESTORE.deserialize_cdr(data, "sensor_msgs/msg/JointState")
+        for array, kind in (("position", "displacement"), ("velocity", "velocity")):
+            expected = np.full(dofs, np.nan)
+            for i, (dof, k) in enumerate(channels):
+                if k == kind:
+                    expected[dof - 1] = measured[i]
+            if np.isnan(expected).all():
+                assert len(getattr(decoded, array)) == 0, array
+            else:
+                np.testing.assert_array_equal(getattr(decoded, array), expected)
+        assert len(decoded.effort) == 0
+        back = read_sensor(data, dofs, channels)
+        assert back.key == key and back.stamp_ns == stamp
+        np.testing.assert_array_equal(back.values, measured[list(joint)])
+        np.testing.assert_array_equal(read_sensor(msg, dofs, channels).values, back.values)
+
+    acc = acceleration_message(key, stamp, measured[list(accel)], dofs, channels)
+    from sma_nodes.bag.cdr import length_function
+    from sma_nodes.bag.schema import full_text
+
+    cdr = serialize_message(acc)  # as DDS sends it: its exact length (rmw_fastrtps pads the buffer)
+    trajectory = "trajectory_msgs/msg/JointTrajectory"
+    cdr = cdr[: length_function(trajectory, full_text(trajectory))(cdr)]
+    other = TYPESTORE.deserialize_cdr(cdr, "trajectory_msgs/msg/JointTrajectory")
+    assert other.header.frame_id == key.encode() and list(other.joint_names) == ["m1", "m2", "m3"]
+    (point,) = other.points
+    assert len(point.positions) == len(point.velocities) == len(point.effort) == 0
+    for i in accel:
+        assert point.accelerations[channels[i][0] - 1] == measured[i]
+    assert sum(np.isnan(point.accelerations)) == dofs - len(accel)
+    read_back = read_accelerations(cdr, dofs, channels)
+    assert read_back.key == key and read_back.stamp_ns == stamp
+    np.testing.assert_array_equal(merge_channels(channels, back.values, read_back.values), measured)
+
+    forces = rng.standard_normal(len(actuators))
+    data = SampleCodec(dofs, "force", actuators).encode(key, stamp, forces)
+    effort = np.asarray(TYPESTORE.deserialize_cdr(data, "sensor_msgs/msg/JointState").effort)
+    np.testing.assert_array_equal(effort[[d - 1 for d in actuators]], forces)
+    assert np.isnan(np.delete(effort, [d - 1 for d in actuators])).all()
+    np.testing.assert_array_equal(read_force(data, dofs, actuators).values, forces)
+    _same_joint_state(
+        deserialize_message(data, JointState), force_message(key, stamp, forces, dofs, actuators)
+    )
+
+
+def test_a_layout_s_sample_with_a_number_where_it_has_no_sensor_is_refused():
+    from sma_msgs_py.convert import acceleration_message, read_accelerations
+
+    channels = ((1, "displacement"), (3, "acceleration"))
+    msg = sensor_message(SampleKey("rig", 1, 0), 0, [0.5], 3, channels)
+    msg.position[1] = 0.25  # mass 2 has no displacement sensor
+    with pytest.raises(MessageError, match=r"position\[1\] holds 0.25") as raised:
+        read_sensor(msg, 3, channels)
+    assert raised.value.kind == "layout"
+    with pytest.raises(MessageError, match="layout"):
+        SampleCodec(3, "sensor", channels).decode(serialize_message(msg))
+    acc = acceleration_message(SampleKey("rig", 1, 0), 0, [1.5], 3, channels)
+    acc.points[0].accelerations[0] = 2.0
+    with pytest.raises(MessageError, match="masses without an accelerometer"):
+        read_accelerations(acc, 3, channels)
+    acc.points[0].accelerations = [np.nan, np.nan, np.nan]
+    with pytest.raises(MessageError, match="NaN or inf") as raised:
+        read_accelerations(acc, 3, channels)
+    assert raised.value.kind == "non_finite"

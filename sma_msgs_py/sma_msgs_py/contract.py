@@ -13,7 +13,7 @@ from typing import Any
 from rclpy.qos import QoSProfile
 
 from . import topics
-from .labels import CASE_LABEL, DESIGN_LABEL, POPULATIONS
+from .labels import CASE_LABEL, DESIGN_LABEL, POPULATIONS, SENSOR_KINDS
 
 __all__ = [
     "Field",
@@ -24,6 +24,9 @@ __all__ = [
     "SAMPLE_HEADER",
     "Stream",
     "SAMPLE_STREAMS",
+    "KIND_ARRAYS",
+    "ACCELERATION",
+    "ACCELERATION_STREAM",
     "stream",
     "Endpoint",
     "PLANT_ENDPOINTS",
@@ -49,6 +52,9 @@ class Field:
         The only values allowed, if not empty.
     minimum : int, optional
         The smallest value allowed, for an integer.
+    required : bool
+        Whether an announcement without the key is refused; an optional key that is missing
+        reads as empty text.
     """
 
     name: str
@@ -57,6 +63,7 @@ class Field:
     meaning: str
     choices: tuple = ()
     minimum: int | None = None
+    required: bool = True
 
     def parse(self, text: str) -> Any:
         """The value ``text`` holds; ``ValueError`` naming the field if it is not one."""
@@ -78,7 +85,8 @@ TRIAL_STATES = ("running", "complete", "aborted")
 #: The name of the one ``DiagnosticStatus`` of a trial announcement.
 TRIAL_STATUS = "rig/trial"
 
-#: Every key of a trial announcement, in the order the plant writes them; every one is required.
+#: Every key of a trial announcement, in the order the plant writes them; all but the layout's
+#: (``sensors``, ``actuators``) are required, and a missing layout key means today's layout.
 TRIAL_FIELDS = (
     Field("rig", str, "", "rig id, the plant's namespace; the first part of every sample key"),
     Field(
@@ -119,6 +127,23 @@ TRIAL_FIELDS = (
         minimum=0,
     ),
     Field("note", str, "", "why the trial was aborted; empty otherwise"),
+    Field(
+        "sensors",
+        str,
+        "",
+        "the sensor channels in order, <dof>:<kind> separated by commas, kind one of "
+        f"{', '.join(SENSOR_KINDS)} (1:acceleration,3:displacement); empty or missing: "
+        "a displacement, then a velocity, on every mass",
+        required=False,
+    ),
+    Field(
+        "actuators",
+        str,
+        "",
+        "the DOFs that carry an actuator, in the order of the input vector, separated by "
+        "commas (3); empty or missing: an actuator on every mass",
+        required=False,
+    ),
 )
 
 #: ``header.frame_id`` of every sample message, both directions.
@@ -165,6 +190,26 @@ SAMPLE_STREAMS = (
     ),
 )
 
+#: The ``JointState`` array of the sensor stream that carries each sensor kind but acceleration.
+KIND_ARRAYS = dict(zip(SENSOR_KINDS[:2], (f.name for f in SAMPLE_STREAMS[0].arrays)))
+
+#: The sensor kind that travels on :data:`ACCELERATION_STREAM` rather than in the ``JointState``.
+ACCELERATION = SENSOR_KINDS[2]
+
+#: The accelerometers' stream, ``trajectory_msgs/msg/JointTrajectory``: one message per sample of a
+#: layout with accelerometers, published just before that sample's ``JointState``, with the same
+#: header (stamp and sample key); none on a layout without.
+ACCELERATION_STREAM = (
+    Field("joint_names", str, "", "the masses, m1 .. mN"),
+    Field(
+        "points[0].accelerations",
+        float,
+        "m/s^2",
+        "acceleration z''_i of mass i (measured, noisy, read just before the hold update); "
+        "NaN on a mass without an accelerometer",
+    ),
+)
+
 
 def stream(topic: str) -> Stream:
     """The :class:`Stream` of sample topic ``topic``."""
@@ -199,6 +244,14 @@ def _topic(name: str, role: str, required: bool, meaning: str) -> Endpoint:
 PLANT_ENDPOINTS = (
     _topic(topics.TRIAL, "writes", True, "trial announcements: running, then complete or aborted"),
     _topic(topics.SENSORS, "writes", True, "one sensor sample per index, in index order"),
+    Endpoint(
+        topics.ACCELERATIONS,
+        topics.ACCELERATIONS_TYPE,
+        "writes",
+        False,
+        topics.STREAM_QOS,
+        "a layout with accelerometers: their readings of each sample, just before its sensor sample",
+    ),
     _topic(topics.ACTUATOR, "reads", True, "the controller's command for each sensor sample"),
     Endpoint(
         topics.NEW_TRIAL,

@@ -32,9 +32,10 @@ from numpy.typing import ArrayLike
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from . import labels, topics
-from .contract import TRIAL_FIELDS, TRIAL_STATES, TRIAL_STATUS, stream
+from .contract import ACCELERATION, KIND_ARRAYS, TRIAL_FIELDS, TRIAL_STATES, TRIAL_STATUS, stream
 
 __all__ = [
     "MessageError",
@@ -48,6 +49,11 @@ __all__ = [
     "force_message",
     "read_force",
     "SampleCodec",
+    "joint_channels",
+    "acceleration_channels",
+    "merge_channels",
+    "acceleration_message",
+    "read_accelerations",
     "sample_key",
     "joint_count",
     "matrices_message",
@@ -109,7 +115,45 @@ class Sample:
 
     key: SampleKey
     stamp_ns: int
-    values: np.ndarray  # sensors: [z; z'] (2N,), forces: (N,)
+    values: (
+        np.ndarray
+    )  # sensors: the channels in order ([z; z'] by default), forces: one per actuator
+
+
+#: The ``JointState`` arrays, in the order of the message.
+_ARRAYS = ("position", "velocity", "effort")
+
+
+def joint_channels(channels) -> tuple:
+    """Indices into the sensor vector of the channels ``/rig/sensors`` carries: the
+    displacements and velocities (the accelerations travel in :func:`acceleration_message`)."""
+    return tuple(i for i, (_, kind) in enumerate(channels) if kind in KIND_ARRAYS)
+
+
+def acceleration_channels(channels) -> tuple:
+    """Indices into the sensor vector of the accelerometers (``/rig/accelerations``)."""
+    return tuple(i for i, (_, kind) in enumerate(channels) if kind == ACCELERATION)
+
+
+def merge_channels(channels, joint_values: ArrayLike, accelerations: ArrayLike = ()) -> np.ndarray:
+    """The sensor vector of ``channels``, in order, from the values of the two messages."""
+    values = np.empty(len(channels))
+    values[list(joint_channels(channels))] = np.asarray(joint_values, dtype=float)
+    values[list(acceleration_channels(channels))] = np.asarray(accelerations, dtype=float)
+    return values
+
+
+def _places(dofs: int, kind: str, devices) -> tuple:
+    """``(array, entry)`` of each value of a ``sensor`` or ``force`` sample, in order.
+
+    ``devices``: the ``(dof, kind)`` sensor channels (a sensor ``JointState`` carries those of
+    :func:`joint_channels`) or the actuated DOFs; None for today's.
+    """
+    if kind == "sensor":
+        channels = labels.every_mass_channels(dofs) if devices is None else devices
+        return tuple((KIND_ARRAYS[k], d - 1) for d, k in channels if k in KIND_ARRAYS)
+    actuators = labels.every_mass_actuators(dofs) if devices is None else devices
+    return tuple((_FORCE_ARRAY, d - 1) for d in actuators)
 
 
 def _joint_state(key: SampleKey, stamp_ns: int, dofs: int) -> JointState:
@@ -120,57 +164,158 @@ def _joint_state(key: SampleKey, stamp_ns: int, dofs: int) -> JointState:
     return msg
 
 
-def sensor_message(key: SampleKey, stamp_ns: int, measured: ArrayLike) -> JointState:
-    """``measured = [z; z']`` as a JointState (position = displacement, velocity = velocity)."""
-    values = np.asarray(measured, dtype=float)
-    dofs = values.size // 2
+def _placed_message(key, stamp_ns, dofs, places, values) -> JointState:
+    """A JointState with ``values`` at ``places``: each array used holds N entries, NaN where
+    that mass carries no such device."""
     msg = _joint_state(key, stamp_ns, dofs)
-    msg.position = values[:dofs].tolist()
-    msg.velocity = values[dofs:].tolist()
+    arrays = {name: [math.nan] * dofs for name, _ in places}
+    for (name, entry), value in zip(places, np.asarray(values, dtype=float).ravel().tolist()):
+        arrays[name][entry] = value
+    for name, entries in arrays.items():
+        setattr(msg, name, entries)
     return msg
 
 
-def force_message(key: SampleKey, stamp_ns: int, forces: ArrayLike) -> JointState:
-    """Forces (excitation or actuator command) in ``effort``."""
+def sensor_message(
+    key: SampleKey,
+    stamp_ns: int,
+    measured: ArrayLike,
+    dofs: int | None = None,
+    channels: tuple | None = None,
+) -> JointState:
+    """The displacement and velocity channels ``measured`` as a JointState: displacements in
+    ``position``, velocities in ``velocity``, NaN where a mass has no such sensor, an array
+    empty if the layout has no sensor of its kind.
+
+    ``channels``: the layout's ``(dof, kind)`` channels, None for today's ``[z; z']`` (then
+    ``dofs`` defaults to half the values); ``measured`` holds the values of its
+    :func:`joint_channels`, in order (an accelerometer's travel in :func:`acceleration_message`).
+    """
+    values = np.asarray(measured, dtype=float)
+    dofs = values.size // 2 if dofs is None else dofs
+    return _placed_message(key, stamp_ns, dofs, _places(dofs, "sensor", channels), values)
+
+
+def force_message(
+    key: SampleKey,
+    stamp_ns: int,
+    forces: ArrayLike,
+    dofs: int | None = None,
+    actuators: tuple | None = None,
+) -> JointState:
+    """Forces (excitation or actuator command) in ``effort``, NaN on a mass without an actuator.
+
+    ``actuators``: the DOF of each force, None for one on every mass (then ``dofs`` defaults to
+    the number of forces).
+    """
     values = np.asarray(forces, dtype=float)
-    msg = _joint_state(key, stamp_ns, values.size)
-    msg.effort = values.tolist()
-    return msg
+    dofs = values.size if dofs is None else dofs
+    return _placed_message(key, stamp_ns, dofs, _places(dofs, "force", actuators), values)
 
 
-def _check_joint_state(msg: JointState, dofs: int, fields) -> Sample:
+def _check_joint_state(msg: JointState, dofs: int, places) -> Sample:
     key = SampleKey.parse(msg.header.frame_id)
     if list(msg.name) != dof_names(dofs):
         raise MessageError("names", f"joint names {list(msg.name)} are not {dof_names(dofs)}")
-    arrays = []
-    for name in fields:
-        values = np.asarray(getattr(msg, name), dtype=float)
-        if values.size != dofs:
-            raise MessageError("length", f"{name} has {values.size} entries, expected {dofs}")
-        arrays.append(values)
-    values = np.concatenate(arrays)
+    used = [name for name in _ARRAYS if any(name == n for n, _ in places)]
+    arrays = {}
+    for name in used:
+        arrays[name] = np.asarray(getattr(msg, name), dtype=float)
+        if arrays[name].size != dofs:
+            raise MessageError("length", f"{name} has {arrays[name].size} entries, expected {dofs}")
+    values = np.array([arrays[name][entry] for name, entry in places])
     if not np.all(np.isfinite(values)):
-        raise MessageError("non_finite", f"{'/'.join(fields)} holds NaN or inf")
+        raise MessageError("non_finite", f"{'/'.join(used)} holds NaN or inf")
+    for name in used:
+        placed = {entry for n, entry in places if n == name}
+        for entry, value in enumerate(arrays[name]):
+            if entry not in placed and not math.isnan(value):
+                raise MessageError(
+                    "layout",
+                    f"{name}[{entry}] holds {value} where the layout has no such device "
+                    "(NaN expected)",
+                )
     return Sample(key, to_ns(msg.header.stamp), values)
 
 
-# the JointState arrays of a sensor and of a force (excitation, command) sample, as the contract has them
-_SENSOR_FIELDS = tuple(f.name for f in stream(topics.SENSORS).arrays)
-_FORCE_FIELDS = tuple(f.name for f in stream(topics.ACTUATOR).arrays)
+# the JointState array of a force (excitation, command) sample, as the contract has it
+(_FORCE_ARRAY,) = (f.name for f in stream(topics.ACTUATOR).arrays)
 
 
-def read_sensor(msg: JointState, dofs: int) -> Sample:
-    """Validated sensor sample; ``values = [z; z']``. ``msg``: a JointState or its CDR bytes."""
+def read_sensor(msg: JointState, dofs: int, channels: tuple | None = None) -> Sample:
+    """Validated sensor sample; ``values``: those of the :func:`joint_channels` of ``channels``
+    in order (None: today's, ``[z; z']``).
+
+    ``msg``: a JointState or its CDR bytes.
+    """
     if isinstance(msg, bytes):
-        return _codec(dofs, "sensor").decode(msg)
-    return _check_joint_state(msg, dofs, _SENSOR_FIELDS)
+        return _codec(dofs, "sensor", channels).decode(msg)
+    return _check_joint_state(msg, dofs, _places(dofs, "sensor", channels))
 
 
-def read_force(msg: JointState, dofs: int) -> Sample:
-    """Validated force sample from ``effort``. ``msg``: a JointState or its CDR bytes."""
+def read_force(msg: JointState, dofs: int, actuators: tuple | None = None) -> Sample:
+    """Validated force sample from ``effort``, one value per actuator (None: one on every mass).
+
+    ``msg``: a JointState or its CDR bytes.
+    """
     if isinstance(msg, bytes):
-        return _codec(dofs, "force").decode(msg)
-    return _check_joint_state(msg, dofs, _FORCE_FIELDS)
+        return _codec(dofs, "force", actuators).decode(msg)
+    return _check_joint_state(msg, dofs, _places(dofs, "force", actuators))
+
+
+def acceleration_message(
+    key: SampleKey, stamp_ns: int, accelerations: ArrayLike, dofs: int, channels
+) -> JointTrajectory:
+    """The accelerometers' readings of one sample (:data:`sma_msgs_py.contract.ACCELERATION_STREAM`).
+
+    A ``trajectory_msgs/JointTrajectory`` with the sample's header and the masses' names, and one
+    point whose ``accelerations`` hold z''_i, NaN on a mass without an accelerometer; its other
+    arrays are empty and ``time_from_start`` is zero. ``accelerations``: the values of the
+    :func:`acceleration_channels` of ``channels``, in order.
+    """
+    msg = JointTrajectory()
+    msg.header.stamp = to_time(stamp_ns)
+    msg.header.frame_id = key.encode()
+    msg.joint_names = dof_names(dofs)
+    entries = [math.nan] * dofs
+    dofs_of = [channels[i][0] for i in acceleration_channels(channels)]
+    for dof, value in zip(dofs_of, np.asarray(accelerations, dtype=float).ravel().tolist()):
+        entries[dof - 1] = value
+    msg.points = [JointTrajectoryPoint(accelerations=entries)]
+    return msg
+
+
+def read_accelerations(msg: JointTrajectory | bytes, dofs: int, channels) -> Sample:
+    """Validated accelerometer sample; ``values``: the :func:`acceleration_channels` of
+    ``channels`` in order. ``msg``: a JointTrajectory or its CDR bytes."""
+    if isinstance(msg, bytes):
+        try:
+            msg = deserialize_message(msg, JointTrajectory)
+        except Exception as exc:  # rclpy raises its RMWError for bytes that are no JointTrajectory
+            raise MessageError("cdr", f"not a serialized JointTrajectory: {exc}") from None
+    key = SampleKey.parse(msg.header.frame_id)
+    if list(msg.joint_names) != dof_names(dofs):
+        raise MessageError(
+            "names", f"joint names {list(msg.joint_names)} are not {dof_names(dofs)}"
+        )
+    if len(msg.points) != 1:
+        raise MessageError("length", f"{len(msg.points)} trajectory points, expected 1")
+    (point,) = msg.points
+    entries = np.asarray(point.accelerations, dtype=float)
+    if entries.size != dofs:
+        raise MessageError("length", f"accelerations has {entries.size} entries, expected {dofs}")
+    places = [channels[i][0] - 1 for i in acceleration_channels(channels)]
+    values = entries[places]
+    if not np.all(np.isfinite(values)):
+        raise MessageError("non_finite", "accelerations holds NaN or inf")
+    unplaced = np.delete(entries, places)
+    if not np.all(np.isnan(unplaced)):
+        raise MessageError(
+            "layout",
+            f"accelerations holds {unplaced[~np.isnan(unplaced)].tolist()} on masses without an "
+            "accelerometer (NaN expected)",
+        )
+    return Sample(key, to_ns(msg.header.stamp), values)
 
 
 def joint_count(msg: JointState) -> int:
@@ -194,8 +339,8 @@ def _pad(offset: int, alignment: int) -> int:
 
 
 @functools.cache
-def _codec(dofs: int, kind: str) -> "SampleCodec":
-    return SampleCodec(dofs, kind)
+def _codec(dofs: int, kind: str, devices: tuple | None) -> "SampleCodec":
+    return SampleCodec(dofs, kind, devices)
 
 
 class SampleCodec:
@@ -205,13 +350,21 @@ class SampleCodec:
     ----------
     dofs : int
     kind : str
-        ``sensor`` (``position`` and ``velocity``) or ``force`` (``effort``).
+        ``sensor`` (the arrays of the channels' kinds) or ``force`` (``effort``).
+    devices : tuple, optional
+        The sensor channels ``(dof, kind)`` or the actuated DOFs, in the order of the values;
+        None for today's layout.
     """
 
-    def __init__(self, dofs: int, kind: str):
+    def __init__(self, dofs: int, kind: str, devices: tuple | None = None):
         self.dofs = dofs
-        self.fields = {"sensor": _SENSOR_FIELDS, "force": _FORCE_FIELDS}[kind]
-        self._counts = [dofs if f in self.fields else 0 for f in ("position", "velocity", "effort")]
+        self.places = _places(dofs, kind, devices)
+        used = [name for name in _ARRAYS if any(name == n for n, _ in self.places)]
+        self._counts = [dofs if name in used else 0 for name in _ARRAYS]
+        # where each value sits among the arrays' entries, and the entries that must be NaN
+        offsets = {name: used.index(name) * dofs for name in used}
+        self._slots = [offsets[name] + entry for name, entry in self.places]
+        self._unplaced = sorted(set(range(len(used) * dofs)) - set(self._slots))
         # what follows frame_id, for either 8-byte phase of its start: one struct, read in one call
         self._tails = {phase: self._tail(phase) for phase in (0, 4)}
 
@@ -256,10 +409,13 @@ class SampleCodec:
         )
         pad = _pad(len(head), 4)
         layout, fixed, expected, doubles = self._tails[(len(head) + pad - 4) % 8]
-        items = [None] * (len(fixed) + len(doubles))
+        items: list = [None] * (len(fixed) + len(doubles))
         for index, value in zip(fixed, expected):
             items[index] = value
-        for index, value in zip(doubles, np.asarray(values, dtype=float).ravel().tolist()):
+        entries = [math.nan] * len(doubles)
+        for slot, value in zip(self._slots, np.asarray(values, dtype=float).ravel().tolist()):
+            entries[slot] = value
+        for index, value in zip(doubles, entries):
             items[index] = value
         return head + _ZEROS[:pad] + layout.pack(*items)
 
@@ -278,7 +434,7 @@ class SampleCodec:
             msg = deserialize_message(bytes(data), JointState)
         except Exception as exc:  # rclpy raises its RMWError for bytes that are no JointState
             raise MessageError("cdr", f"not a serialized JointState: {exc}") from None
-        return _check_joint_state(msg, self.dofs, self.fields)
+        return _check_joint_state(msg, self.dofs, self.places)
 
     def _decode_fast(self, data: bytes):
         """The sample if ``data`` is a little-endian JointState of this layout, valid; else None."""
@@ -293,8 +449,9 @@ class SampleCodec:
         items = layout.unpack_from(data, offset)
         if [items[i] for i in fixed] != list(expected):
             return None
-        values = np.array([items[i] for i in doubles])
-        if not np.isfinite(values).all():
+        entries = [items[i] for i in doubles]
+        values = np.array([entries[slot] for slot in self._slots])
+        if not np.isfinite(values).all() or not all(math.isnan(entries[i]) for i in self._unplaced):
             return None
         return Sample(key, sec * 1_000_000_000 + nanosec, values)
 
@@ -382,7 +539,9 @@ class TrialInfo:
     :data:`sma_msgs_py.contract.TRIAL_FIELDS`, in its order (their meanings are there).
 
     ``population`` and ``index`` key the trial's random streams (with
-    ``seed``); ``label`` names the population the identifier files it under.
+    ``seed``); ``label`` names the population the identifier files it under;
+    ``sensors`` and ``actuators`` the layout, as :mod:`sma_msgs_py.labels` writes it
+    (empty: today's).
     """
 
     rig: str
@@ -397,25 +556,46 @@ class TrialInfo:
     dofs: int
     start_ns: int
     note: str = ""
+    sensors: str = ""  # empty: today's layout
+    actuators: str = ""  # empty: an actuator on every mass
 
     STATES = TRIAL_STATES
 
+    @property
+    def channels(self) -> tuple:
+        """The ``(dof, kind)`` sensor channels the plant declared, in order (today's if none)."""
+        return labels.parse_channels(self.sensors, self.dofs)
+
+    @property
+    def actuator_dofs(self) -> tuple:
+        """The DOFs the plant declared to carry an actuator, in order (every mass if none)."""
+        return labels.parse_actuators(self.actuators, self.dofs)
+
 
 def trial_message(info: TrialInfo, stamp_ns: int) -> DiagnosticArray:
+    """The announcement of ``info``; an optional key left empty (today's layout) is not
+    written, so today's announcement is the one written before the layout's keys existed."""
     level = {"running": DiagnosticStatus.OK, "complete": DiagnosticStatus.OK}.get(
         info.state, DiagnosticStatus.WARN
     )
     status = DiagnosticStatus(
         level=level, name=TRIAL_STATUS, message=info.state, hardware_id=info.rig
     )
-    status.values = _key_values({f.name: getattr(info, f.name) for f in TRIAL_FIELDS})
+    status.values = _key_values(
+        {
+            f.name: getattr(info, f.name)
+            for f in TRIAL_FIELDS
+            if f.required or getattr(info, f.name) != ""
+        }
+    )
     msg = DiagnosticArray(status=[status])
     msg.header.stamp = to_time(stamp_ns)
     return msg
 
 
 def read_trial(msg: DiagnosticArray) -> TrialInfo:
-    """The announcement in ``msg``, every field of the contract present and of its type.
+    """The announcement in ``msg``, every required field of the contract present and of its
+    type, and its layout (if declared) one of ``dofs`` masses.
 
     Raises
     ------
@@ -432,6 +612,8 @@ def read_trial(msg: DiagnosticArray) -> TrialInfo:
     fields: dict[str, Any] = {}
     for contract_field in TRIAL_FIELDS:
         if contract_field.name not in values:
+            if not contract_field.required:
+                continue
             raise MessageError(
                 "layout", f"trial announcement field {contract_field.name!r} is missing"
             )
@@ -439,7 +621,15 @@ def read_trial(msg: DiagnosticArray) -> TrialInfo:
             fields[contract_field.name] = contract_field.parse(values[contract_field.name])
         except ValueError as exc:
             raise MessageError("layout", f"trial announcement field {exc}") from None
-    return TrialInfo(**fields)
+    info = TrialInfo(**fields)
+    for name, parsed in (("sensors", "channels"), ("actuators", "actuator_dofs")):
+        try:
+            getattr(info, parsed)
+        except ValueError as exc:
+            raise MessageError(
+                "layout", f"trial announcement field {name!r} is {getattr(info, name)!r}: {exc}"
+            ) from None
+    return info
 
 
 #: A damage report's ``T_true`` where the rig gave no ground truth.

@@ -19,6 +19,11 @@ Sample messages carry the key ``<rig>/<trial>/<index>`` in ``header.frame_id``
 (:class:`sma_msgs_py.convert.SampleKey`). :func:`key_of_cdr` reads it from a
 serialized message without decoding the rest, for a recorder that takes its
 messages raw.
+
+A trial announcement may declare the rig's layout (:func:`channels_text`,
+:func:`actuators_text`): its sensor channels ``<dof>:<kind>`` and the DOFs that carry an
+actuator; text that is empty or missing declares today's layout
+(:func:`every_mass_channels`, :func:`every_mass_actuators`).
 """
 
 from typing import Any, Literal
@@ -38,6 +43,13 @@ __all__ = [
     "stamped_header",
     "key_of_cdr",
     "trial_of",
+    "SENSOR_KINDS",
+    "every_mass_channels",
+    "every_mass_actuators",
+    "channels_text",
+    "actuators_text",
+    "parse_channels",
+    "parse_actuators",
 ]
 
 #: Random-stream keys of a trial: ``design`` is the healthy open-loop population the gains are
@@ -162,3 +174,78 @@ def trial_of(msg: Any) -> int | None:
         return parse_sample_key(msg.header.frame_id)[1]
     except ValueError:
         return None
+
+
+#: Sensor kinds; the index of each is the order of the derivative it reads.
+SENSOR_KINDS = ("displacement", "velocity", "acceleration")
+
+
+def every_mass_channels(dofs: int) -> tuple:
+    """Today's sensor channels: a displacement on every mass, then a velocity on every mass."""
+    masses = range(1, dofs + 1)
+    return tuple((d, "displacement") for d in masses) + tuple((d, "velocity") for d in masses)
+
+
+def every_mass_actuators(dofs: int) -> tuple:
+    """Today's actuators: one on every mass."""
+    return tuple(range(1, dofs + 1))
+
+
+def channels_text(channels) -> str:
+    """``1:displacement,3:acceleration``: the announcement's text of ``(dof, kind)`` channels."""
+    return ",".join(f"{dof}:{kind}" for dof, kind in channels)
+
+
+def actuators_text(actuators) -> str:
+    """``1,3``: the announcement's text of the DOFs that carry an actuator."""
+    return ",".join(str(dof) for dof in actuators)
+
+
+def _announced_dof(text: str, dofs: int, what: str) -> int:
+    try:
+        dof = int(text)
+    except ValueError:
+        raise ValueError(f"{what} names DOF {text!r}, not an integer") from None
+    if not 1 <= dof <= dofs:
+        raise ValueError(f"{what} names DOF {dof}, out of range 1..{dofs}")
+    return dof
+
+
+def parse_channels(text: str, dofs: int) -> tuple:
+    """The ``(dof, kind)`` channels of :func:`channels_text`'s text; empty text: today's.
+
+    Raises
+    ------
+    ValueError
+        For an item that is no ``<dof>:<kind>``, an unknown kind, a DOF out of 1..``dofs``
+        or a channel given twice; the message says which.
+    """
+    if not text:
+        return every_mass_channels(dofs)
+    channels = []
+    for item in text.split(","):
+        dof, sep, kind = item.partition(":")
+        if not sep or kind not in SENSOR_KINDS:
+            raise ValueError(
+                f"channel {item!r} is not <dof>:<kind> with kind one of {', '.join(SENSOR_KINDS)}"
+            )
+        channels.append((_announced_dof(dof, dofs, f"channel {item!r}"), kind))
+    if len(set(channels)) != len(channels):
+        raise ValueError(f"a channel appears twice in {text!r}")
+    return tuple(channels)
+
+
+def parse_actuators(text: str, dofs: int) -> tuple:
+    """The actuated DOFs of :func:`actuators_text`'s text; empty text: today's.
+
+    Raises
+    ------
+    ValueError
+        For a DOF that is no integer or out of 1..``dofs``, or one given twice.
+    """
+    if not text:
+        return every_mass_actuators(dofs)
+    actuators = tuple(_announced_dof(item, dofs, "an actuator") for item in text.split(","))
+    if len(set(actuators)) != len(actuators):
+        raise ValueError(f"an actuator appears twice in {text!r}")
+    return actuators

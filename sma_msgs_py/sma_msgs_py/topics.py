@@ -23,6 +23,8 @@ __all__ = [
     "relative",
     "rig_arguments",
     "SENSORS",
+    "ACCELERATIONS",
+    "ACCELERATIONS_TYPE",
     "EXCITATION",
     "ACTUATOR",
     "TRIAL",
@@ -63,6 +65,11 @@ _RIG_ID = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
 
 #: ``sensor_msgs/JointState``: noisy displacement (position) and velocity of every mass.
 SENSORS = "/rig/sensors"
+#: ``trajectory_msgs/JointTrajectory``: the accelerometers' readings of a sample, in the
+#: ``accelerations`` of its one point (only on a layout with accelerometers).
+ACCELERATIONS = "/rig/accelerations"
+#: The type of :data:`ACCELERATIONS`.
+ACCELERATIONS_TYPE = "trajectory_msgs/msg/JointTrajectory"
 #: ``sensor_msgs/JointState``: the excitation ``u_c`` in ``effort``.
 EXCITATION = "/rig/excitation"
 #: ``sensor_msgs/JointState``: the actuator command ``u = u_c - F y`` in ``effort``.

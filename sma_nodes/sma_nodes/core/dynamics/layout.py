@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sma_msgs_py.labels import SENSOR_KINDS, every_mass_actuators, every_mass_channels
+
 from ..support.errors import ConfigError
 from .structure import Structure
 
@@ -33,7 +35,7 @@ __all__ = [
 ]
 
 #: Sensor kinds; the index of each is the order of the derivative it reads.
-KINDS = ("displacement", "velocity", "acceleration")
+KINDS = SENSOR_KINDS
 
 #: What a layout lets the identification find, from most to least.
 IDENTIFIABILITY = ("full", "modal", "nothing")
@@ -101,9 +103,7 @@ class Layout:
     @classmethod
     def every_mass(cls, dofs: int) -> "Layout":
         """Today's layout: displacement then velocity on every mass, an actuator on every mass."""
-        masses = range(1, dofs + 1)
-        channels = [(d, "displacement") for d in masses] + [(d, "velocity") for d in masses]
-        return cls(dofs, tuple(channels), tuple(masses))
+        return cls(dofs, every_mass_channels(dofs), every_mass_actuators(dofs))
 
     @classmethod
     def from_config(
