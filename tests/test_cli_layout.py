@@ -105,11 +105,10 @@ def test_a_campaign_on_another_layout_states_it_first_and_identifies_its_truth(t
             "every mass; on this layout give control.cases: [open_loop]",
         ),
         (
-            "control: {cases: [open_loop]}\n",
+            "control: {cases: [open_loop, position]}\n",
             ("--graph",),
-            "sma-rig: error: sensors.channels: the node graph runs today's layout only "
-            "(displacement and velocity sensors and an actuator on every mass); run this layout "
-            "offline",
+            "sma-rig: error: control.cases: position feeds back displacement and velocity on "
+            "every mass; on this layout give control.cases: [open_loop]",
         ),
         (
             "control: {cases: [open_loop]}\nactuators: {dofs: [2]}\n"
@@ -142,6 +141,7 @@ def test_bags_are_not_identified_with_another_layout(tmp_path, repo_root):
     )
     assert run.returncode == 2
     assert run.stderr.splitlines() == [
-        f"sma-rig: error: {config}: sensors.channels: the bags carry today's layout only "
-        "(displacement and velocity sensors and an actuator on every mass); identify them with it"
+        f"sma-rig: error: {config}: sensors.channels: a bag's trials are identified with the "
+        "layout their announcements declare; give a config without sensors.channels and "
+        "actuators.dofs"
     ]

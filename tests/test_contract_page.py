@@ -110,12 +110,7 @@ def test_the_page_lists_the_plant_s_endpoints_with_their_types_roles_and_qos():
 
 
 def test_every_rig_name_the_page_gives_is_one_the_code_knows():
-    known = set(topics.TOPIC_TYPES) | {
-        topics.RESULT_RECORDS,
-        topics.NEW_TRIAL,
-        topics.DESIGN_GAIN,
-        topics.ACCELERATIONS,
-    }
+    known = set(topics.TOPIC_TYPES) | {topics.RESULT_RECORDS, topics.NEW_TRIAL, topics.DESIGN_GAIN}
     named = set(re.findall(r"`(/rig/[a-z_/]+|/clock)`", PAGE.read_text()))
     assert named - known == set()
     plant = {e.name for e in contract.PLANT_ENDPOINTS}

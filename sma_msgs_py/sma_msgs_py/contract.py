@@ -244,12 +244,10 @@ def _topic(name: str, role: str, required: bool, meaning: str) -> Endpoint:
 PLANT_ENDPOINTS = (
     _topic(topics.TRIAL, "writes", True, "trial announcements: running, then complete or aborted"),
     _topic(topics.SENSORS, "writes", True, "one sensor sample per index, in index order"),
-    Endpoint(
+    _topic(
         topics.ACCELERATIONS,
-        topics.ACCELERATIONS_TYPE,
         "writes",
         False,
-        topics.STREAM_QOS,
         "a layout with accelerometers: their readings of each sample, just before its sensor sample",
     ),
     _topic(topics.ACTUATOR, "reads", True, "the controller's command for each sensor sample"),

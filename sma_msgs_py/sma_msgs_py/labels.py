@@ -201,18 +201,21 @@ def actuators_text(actuators) -> str:
     return ",".join(str(dof) for dof in actuators)
 
 
-def _announced_dof(text: str, dofs: int, what: str) -> int:
+def _announced_dof(text: str, dofs: int | None, what: str) -> int:
     try:
         dof = int(text)
     except ValueError:
         raise ValueError(f"{what} names DOF {text!r}, not an integer") from None
-    if not 1 <= dof <= dofs:
+    if dofs is not None and not 1 <= dof <= dofs:
         raise ValueError(f"{what} names DOF {dof}, out of range 1..{dofs}")
     return dof
 
 
-def parse_channels(text: str, dofs: int) -> tuple:
+def parse_channels(text: str, dofs: int | None) -> tuple:
     """The ``(dof, kind)`` channels of :func:`channels_text`'s text; empty text: today's.
+
+    ``dofs`` None (the text of a config key, checked later with the structure): no range check,
+    and empty text is the empty tuple.
 
     Raises
     ------
@@ -221,7 +224,7 @@ def parse_channels(text: str, dofs: int) -> tuple:
         or a channel given twice; the message says which.
     """
     if not text:
-        return every_mass_channels(dofs)
+        return () if dofs is None else every_mass_channels(dofs)
     channels = []
     for item in text.split(","):
         dof, sep, kind = item.partition(":")

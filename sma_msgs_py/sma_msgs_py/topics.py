@@ -68,7 +68,7 @@ SENSORS = "/rig/sensors"
 #: ``trajectory_msgs/JointTrajectory``: the accelerometers' readings of a sample, in the
 #: ``accelerations`` of its one point (only on a layout with accelerometers).
 ACCELERATIONS = "/rig/accelerations"
-#: The type of :data:`ACCELERATIONS`.
+#: The type of :data:`ACCELERATIONS`. A bag holds the topic only if its trials have accelerometers.
 ACCELERATIONS_TYPE = "trajectory_msgs/msg/JointTrajectory"
 #: ``sensor_msgs/JointState``: the excitation ``u_c`` in ``effort``.
 EXCITATION = "/rig/excitation"
@@ -168,6 +168,7 @@ TOPIC_TYPES = {
     IDENTIFIED: "std_msgs/msg/Float64MultiArray",
     DAMAGE_REPORT: "diagnostic_msgs/msg/DiagnosticArray",
     CLOCK: "rosgraph_msgs/msg/Clock",
+    ACCELERATIONS: ACCELERATIONS_TYPE,
 }
 
 #: The topics whose messages carry a sample key ``<rig>/<trial>/<index>`` in ``header.frame_id``.
@@ -191,6 +192,7 @@ RECORDED_QOS = {
     IDENTIFIED: REPORT_QOS,
     DAMAGE_REPORT: REPORT_QOS,
     CLOCK: CLOCK_QOS,
+    ACCELERATIONS: STREAM_QOS,
 }
 
 

@@ -59,7 +59,7 @@ def _campaign(args) -> int:
         raise SmaError("--view watches the node graph: give --graph too")
     if args.wait_s <= 0:
         raise SmaError(f"--wait-s must be positive, got {args.wait_s:g}")
-    check_campaign_layout(config, graph=args.graph)
+    check_campaign_layout(config)
     rigs = _rigs(args)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -118,8 +118,9 @@ def _identify(args) -> int:
     config = load_config(args.config) if args.config else CampaignConfig()
     if not config.layout.is_every_mass:
         raise SmaError(
-            f"{args.config}: sensors.channels: the bags carry today's layout only (displacement "
-            "and velocity sensors and an actuator on every mass); identify them with it"
+            f"{args.config}: sensors.channels: a bag's trials are identified with the layout "
+            "their announcements declare; give a config without sensors.channels and "
+            "actuators.dofs"
         )
     document = identify_bags(args.bags, config)
     out = Path(args.out)

@@ -46,7 +46,7 @@ from sma_msgs_py import labels, topics
 from sma_msgs_py.convert import MessageError, read_record
 
 from ..core.experiment.config import CampaignConfig
-from ..core.experiment.offline_campaign import design_case
+from ..core.experiment.offline_campaign import design_case, layout_record
 from ..core.experiment.results import build_document, case_entry
 from ..core.experiment.trial_setup import campaign_damage, noise_levels
 from ..core.support.errors import SmaError
@@ -102,7 +102,7 @@ def node_parameters(config: CampaignConfig, out: Path, campaign: str, rig=topics
     """
     data = config.to_dict()
     common = {
-        f"{section}.{key}": ros_value(value)
+        f"{section}.{key}": ros_value(value, f"{section}.{key}")
         for section, values in data.items()
         if section != "damage"
         for key, value in values.items()
@@ -593,6 +593,7 @@ class GraphCampaign:
             for case, gain in gains.items()
         }
         document = build_document(self.config, results("design"), designs, cases)
+        document["layout"] = layout_record(self.config)
         document["graph"] = {
             "domain_id": self.domain_id,
             "attached": self._rig_kind.attached,

@@ -3,7 +3,8 @@
 # The section keys are the campaign config's (paper.yaml): one schema for the
 # nodes and the offline campaign. force_limit 0.0 means no limit (ROS has no null);
 # sensors.channels and actuators.dofs 0.0 mean today's layout (displacement and
-# velocity sensors and an actuator on every mass), the only one the nodes run.
+# velocity sensors and an actuator on every mass); another is sensors.channels as text,
+# "1:acceleration,2:acceleration,3:acceleration", and actuators.dofs a list, [3].
 # A rig's nodes run in its namespace (default /rig): /**/NAME applies in every rig.
 /**:
   ros__parameters:

@@ -22,13 +22,18 @@ from sma_msgs_py import labels
 from sma_msgs_py.convert import (
     MessageError,
     TrialInfo,
+    acceleration_channels,
+    joint_channels,
     joint_count,
+    merge_channels,
+    read_accelerations,
     read_force,
     read_matrices,
     read_sensor,
     read_trial,
 )
 
+from ..core.dynamics.layout import Layout
 from ..core.dynamics.structure import Structure, checked_truth
 from ..core.experiment.results import TrialResult, evaluate_trial
 from ..core.identification.assembly import SampleOrderError, TrialAssembler
@@ -53,15 +58,24 @@ class ReadyTrial:
 
     info: TrialInfo
     excitation: np.ndarray
-    displacements: np.ndarray
+    displacements: np.ndarray  # the layout's identified channels (today's: the displacements)
     truth: Structure | None
     mode: str
     gain: np.ndarray
 
     def evaluate(self, config) -> TrialResult:
-        """Identify the trial at its own sample rate and compare it with its truth."""
+        """Identify the trial at its own sample rate, with the layout its plant declared, and
+        compare it with its truth."""
+        declared = bool(self.info.sensors or self.info.actuators)
+        layout = {
+            "sensors": {
+                "rate_hz": self.info.rate_hz,
+                "channels": [list(c) for c in self.info.channels] if declared else None,
+            },
+            "actuators": {"dofs": list(self.info.actuator_dofs) if declared else None},
+        }
         return evaluate_trial(
-            config.replace(sensors={"rate_hz": self.info.rate_hz}),
+            config.replace(**layout),
             self.info.index,
             self.excitation,
             self.displacements,
@@ -71,11 +85,20 @@ class ReadyTrial:
         )
 
 
+def _layout(info: TrialInfo) -> Layout:
+    return Layout(info.dofs, info.channels, info.actuator_dofs)
+
+
 class _Open:
     def __init__(self, info, gain):
-        self.assembler = TrialAssembler(
-            info.samples, {"measured": 2 * info.dofs, "excitation": info.dofs}
-        )
+        channels = info.channels
+        widths = {
+            "measured": len(joint_channels(channels)),
+            "excitation": len(info.actuator_dofs),
+        }
+        if acceleration_channels(channels):
+            widths["accelerations"] = len(acceleration_channels(channels))
+        self.assembler = TrialAssembler(info.samples, widths)
         self.gain = gain
         self.truth = None  # {"M", "D", "K"} as the plant sent them, checked when the trial is ready
         self.completed_at = None
@@ -92,9 +115,12 @@ class TrialBook:
         (``trial``: the trial id it belongs to, None if unknown).
     """
 
-    def __init__(self, rig_id: str, rejected):
+    def __init__(self, rig_id: str, rejected, layout: Layout | None = None):
         self.rig_id = rig_id
         self.rejected = rejected
+        # what a sample that comes before its announcement is read with: the layout of this rig's
+        # last announcement, or ``layout`` before any (None: today's)
+        self._expected = None if layout is None or layout.is_every_mass else layout
         self.lifecycle = TrialLifecycle(rig_id)
         self._open = {}
         self.gain = ("open_loop", None)
@@ -159,6 +185,8 @@ class TrialBook:
             self._discard(info, f"aborted by the plant: {info.note}")
             return []
         if change.started:
+            layout = _layout(info)
+            self._expected = None if layout.is_every_mass else layout
             trial = self._open[info.trial] = _Open(info, self.gain)
             for stream, item in change.early:
                 if stream == _TRUTH:
@@ -225,12 +253,27 @@ class TrialBook:
         self.gain = (mode, None if mode == "open_loop" else m["F"])
 
     def on_sample(self, stream: str, msg) -> list:
-        """A sensor (``measured``) or ``excitation`` sample: a JointState or its CDR bytes."""
+        """A sensor (``measured``), ``excitation`` or ``accelerations`` sample: a JointState (a
+        JointTrajectory for ``accelerations``) or its CDR bytes."""
         trial_id = labels.trial_of(msg)
         trial = self._open.get(trial_id)
-        dofs = self.lifecycle.open[trial_id].dofs if trial is not None else joint_count(msg)
+        if trial is not None:
+            info = self.lifecycle.open[trial_id]
+            dofs, channels, actuators = info.dofs, info.channels, info.actuator_dofs
+        elif self._expected is not None:
+            layout = self._expected
+            dofs, channels, actuators = layout.dofs, layout.channels, layout.actuators
+        else:
+            dofs, channels, actuators = joint_count(msg), None, None
         try:
-            sample = read_sensor(msg, dofs) if stream == "measured" else read_force(msg, dofs)
+            if stream == "accelerations":
+                if channels is None:
+                    raise MessageError("layout", "accelerations of a trial without accelerometers")
+                sample = read_accelerations(msg, dofs, channels)
+            elif stream == "measured":
+                sample = read_sensor(msg, dofs, channels)
+            else:
+                sample = read_force(msg, dofs, actuators)
         except MessageError as exc:
             self.rejected(exc.kind, str(exc), trial_id)
             return []
@@ -278,11 +321,20 @@ class TrialBook:
         self.lifecycle.close(trial_id)
         mode, gain = trial.gain
         measured = trial.assembler.array("measured")
+        layout = _layout(info)
+        if layout.has_acceleration:
+            accelerations = trial.assembler.array("accelerations")
+            measured = np.array(
+                [merge_channels(layout.channels, *row) for row in zip(measured, accelerations)]
+            )
         return [
             ReadyTrial(
                 info,
                 trial.assembler.array("excitation"),
-                measured[:, : info.dofs],
+                # today's: the displacements, the very view identified before layouts existed
+                measured[:, : info.dofs]
+                if layout.is_every_mass
+                else measured[:, list(layout.identified_channels)],
                 self._checked(trial, info),
                 mode,
                 gain,

@@ -70,8 +70,10 @@ def identify_bag(path, config: CampaignConfig, rejected=None):
     book = TrialBook(rig, count)
     # the bag holds its rig's names (/rig2/sensors), the feeds know the default rig's
     names = {
-        topics.in_rig(name, rig): name for name in (*_FEEDS, topics.SENSORS, topics.EXCITATION)
-    }
+        topics.in_rig(name, rig): name
+        for name in (*_FEEDS, topics.SENSORS, topics.EXCITATION, topics.ACCELERATIONS)
+        if topics.in_rig(name, rig) in bag.topics or name != topics.ACCELERATIONS
+    }  # accelerations only in a bag of a layout with accelerometers
     results = []
     for message in bag.messages(topics=list(names)):
         msg = bag.decode(message)
@@ -80,6 +82,8 @@ def identify_bag(path, config: CampaignConfig, rejected=None):
             ready = book.on_sample("measured", msg)
         elif topic == topics.EXCITATION:
             ready = book.on_sample("excitation", msg)
+        elif topic == topics.ACCELERATIONS:
+            ready = book.on_sample("accelerations", msg)
         else:
             ready = getattr(book, _FEEDS[topic])(msg) or []
         for trial in ready:

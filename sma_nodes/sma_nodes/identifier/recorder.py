@@ -25,6 +25,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 from rclpy.serialization import deserialize_message, serialize_message
 
 from sma_msgs_py import topics
+from sma_msgs_py.contract import ACCELERATION
 from sma_msgs_py.convert import MessageError, read_trial
 
 from ..bag import BagWriter, TopicInfo
@@ -76,9 +77,16 @@ class TrialRecorder:
         self._topics = [
             TopicInfo(self._names[name], topic_type, topics.RECORDED_QOS[name])
             for name, topic_type in topics.TOPIC_TYPES.items()
+            if name != topics.ACCELERATIONS
         ]
+        # only a bag whose trials have accelerometers holds their topic: today's bags are as before
+        self._accelerations = TopicInfo(
+            self._names[topics.ACCELERATIONS],
+            topics.ACCELERATIONS_TYPE,
+            topics.RECORDED_QOS[topics.ACCELERATIONS],
+        )
 
-    def _writer(self, label):
+    def _writer(self, label, accelerometers=False):
         if label not in self._writers:
             path = self.directory / bag_name(self.campaign, label)
             custom = {
@@ -89,7 +97,10 @@ class TrialRecorder:
                 **{f"numerics_{key}": value for key, value in numerics_environment().items()},
             }
             self._writers[label] = BagWriter(
-                path, topics=self._topics, custom_data=custom, append=True
+                path,
+                topics=self._topics + ([self._accelerations] if accelerometers else []),
+                custom_data=custom,
+                append=True,
             )
             self._logger.info(f"recording population {label!r} into {path}")
         return self._writers[label]
@@ -166,7 +177,8 @@ class TrialRecorder:
         self._start(info, latched, change.early)
 
     def _start(self, info, latched, early):
-        writer = self._writer(info.label)
+        accelerometers = any(kind == ACCELERATION for _, kind in info.channels)
+        writer = self._writer(info.label, accelerometers)
         writer.start_trial(
             info.trial,
             label=info.label,
@@ -179,10 +191,9 @@ class TrialRecorder:
         for topic, (data, taken, log_ns) in latched.items():
             writer.write(self._names[topic], data, log_ns, exact_length=taken)
         self._samples, self._finish_when_commands = info.samples, False
-        self._received = {
-            topic: np.zeros(info.samples, dtype=bool) for topic in topics.SAMPLE_TOPICS
-        }
-        self._distinct = dict.fromkeys(topics.SAMPLE_TOPICS, 0)
+        streams = topics.SAMPLE_TOPICS + ((topics.ACCELERATIONS,) if accelerometers else ())
+        self._received = {topic: np.zeros(info.samples, dtype=bool) for topic in streams}
+        self._distinct = dict.fromkeys(streams, 0)
         for _, message in early:
             self._write(*message)
 

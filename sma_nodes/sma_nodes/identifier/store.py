@@ -67,10 +67,20 @@ class ResultStore:
     def _trial_path(self, label: str, index: int) -> Path:
         return self.directory / label.replace("/", "_") / f"trial_{index:04d}.json"
 
+    @staticmethod
+    def _info(info: TrialInfo) -> dict:
+        """The announcement as stored: the layout's keys only if the plant declared one (so
+        today's record is the one stored before the keys existed)."""
+        record = dataclasses.asdict(info)
+        for key in ("sensors", "actuators"):
+            if not record[key]:
+                del record[key]
+        return record
+
     def save_trial(self, info: TrialInfo, result: TrialResult) -> None:
         self._save(
             self._trial_path(info.label, info.index),
-            {"info": dataclasses.asdict(info), "result": result.to_dict()},
+            {"info": self._info(info), "result": result.to_dict()},
         )
 
     def load_trials(self) -> dict:
@@ -103,7 +113,7 @@ class ResultStore:
             self.directory
             / info.label.replace("/", "_")
             / f"invalid_{info.index:04d}_{info.trial}.json",
-            {"info": dataclasses.asdict(info), "reason": reason},
+            {"info": self._info(info), "reason": reason},
         )
 
     def save_unannounced(self, rig: str, trial: int, reason: str) -> None:

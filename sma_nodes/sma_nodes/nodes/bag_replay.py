@@ -46,7 +46,12 @@ from .common import Diagnostics, run_node
 
 __all__ = ["BagReplay", "qos_from_bag", "main"]
 
-_DATA_TOPICS = (rig_topics.SENSORS, rig_topics.EXCITATION, rig_topics.TRIAL)
+_DATA_TOPICS = (
+    rig_topics.SENSORS,
+    rig_topics.ACCELERATIONS,
+    rig_topics.EXCITATION,
+    rig_topics.TRIAL,
+)
 _HISTORY = {
     "keep_last": HistoryPolicy.KEEP_LAST,
     "keep_all": HistoryPolicy.KEEP_ALL,

@@ -29,6 +29,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, String
 from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
 
 from sma_msgs_py import labels, topics
 from sma_msgs_py.convert import (
@@ -71,7 +72,11 @@ class Identifier(Node):
     def __init__(self, **kwargs):
         kwargs.setdefault("namespace", topics.DEFAULT_RIG)  # -r __ns:=/rig2 puts it into rig2
         super().__init__("identifier", **kwargs)
-        self.settings = ConfigParameters(self, ("identification", "control"))
+        # the layout is the announcement's; the config's reads a sample that comes before it
+        self.settings = ConfigParameters(
+            self,
+            ("identification", "control", "structure.dofs", "sensors.channels", "actuators.dofs"),
+        )
         own = {
             "reference_population": (
                 labels.population_label("open_loop", "healthy"),
@@ -137,6 +142,12 @@ class Identifier(Node):
         subscriptions = (
             (DiagnosticArray, topics.TRIAL, self._on_trial, topics.EVENT_QOS),
             (JointState, topics.SENSORS, lambda m: self._on_sample("measured", m), sample_qos),
+            (
+                JointTrajectory,
+                topics.ACCELERATIONS,
+                lambda m: self._on_sample("accelerations", m),
+                sample_qos,
+            ),
             (JointState, topics.EXCITATION, lambda m: self._on_sample("excitation", m), sample_qos),
             (Float64MultiArray, topics.TRUTH, self._on_truth, topics.EVENT_QOS),
             (Float64MultiArray, topics.ACTIVE_GAIN, self._on_active_gain, topics.LATCHED_QOS),
@@ -157,6 +168,7 @@ class Identifier(Node):
             (Clock, topics.CLOCK, None, topics.CLOCK_QOS),
             (Float64MultiArray, topics.DESIGNED_GAIN, None, topics.LATCHED_QOS),
         )
+
         # taken serialized: the trial book reads sample bytes (no message object per sample), and
         # a recorder records what DDS delivered, decoded once for the trial book
         subscribed = {
@@ -172,6 +184,8 @@ class Identifier(Node):
         }
         # the truth is optional: a rig without one has every input the heartbeat counts matched
         self._truth_input = subscribed.pop(topics.TRUTH)
+        # and so are accelerometers: a layout without them has no writer of their readings
+        subscribed.pop(topics.ACCELERATIONS)
         inputs = list(subscribed.values())
         self.create_service(
             Trigger,
@@ -181,7 +195,7 @@ class Identifier(Node):
         )
 
         self.rejected = Rejections(self.get_logger(), "messages")
-        self.book = TrialBook(self.rig_id, self.rejected)
+        self.book = TrialBook(self.rig_id, self.rejected, self.settings.config.layout)
         self._discarded_reported = 0
         self._unannounced_reported = 0
         self._lock = threading.Lock()  # guards populations (worker thread vs service)
@@ -229,7 +243,7 @@ class Identifier(Node):
             self._records_published += 1
 
     def _recording(self, msg_type, topic, callback):
-        keyed = topic in topics.SAMPLE_TOPICS
+        keyed = topic in topics.SAMPLE_TOPICS or topic == topics.ACCELERATIONS
 
         def receive(data):
             self.recorder.record(

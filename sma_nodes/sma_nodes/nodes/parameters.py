@@ -16,18 +16,29 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 
+from sma_msgs_py import labels
+
 from ..core.experiment.config import CampaignConfig, ConfigKey, config_from_dict, config_keys
 from ..core.support.errors import ConfigError
 
-__all__ = ["ConfigParameters", "ros_value", "config_value"]
+__all__ = ["CHANNELS", "ConfigParameters", "ros_value", "config_value"]
 
 _INT_LIMIT = 2**62
 #: ROS has no null: an optional key with no value (``control.force_limit``: no limit) is this.
 _ROS_NONE = 0.0
 
 
-def ros_value(value):
-    """A config value as a ROS parameter value: null is 0.0, tuples are lists."""
+#: The config key whose value is a list of pairs, which ROS cannot hold: its parameter is the text
+#: a trial announcement gives the channels (``1:acceleration,3:displacement``); null is 0.0 as
+#: for every optional key (or empty text).
+CHANNELS = "sensors.channels"
+
+
+def ros_value(value, name: str = ""):
+    """A config value as a ROS parameter value: null is 0.0, tuples are lists, and a value of
+    ``name`` :data:`CHANNELS` is text (:func:`sma_msgs_py.labels.channels_text`)."""
+    if name == CHANNELS and value is not None:
+        return labels.channels_text(value)
     if value is None:
         return _ROS_NONE
     return list(value) if isinstance(value, tuple) else value
@@ -35,6 +46,11 @@ def ros_value(value):
 
 def config_value(key: ConfigKey, value):
     """A ROS parameter value of ``key`` back as the config value (:func:`ros_value` undone)."""
+    if key.name == CHANNELS.split(".")[1] and isinstance(value, str):
+        try:
+            return [list(c) for c in labels.parse_channels(value, None)] or None
+        except ValueError as exc:
+            raise ConfigError(f"{CHANNELS}: {exc}") from None
     if key.default is None and value == _ROS_NONE:
         return None
     if isinstance(value, (list, tuple)) or type(value).__name__ == "array":
@@ -74,7 +90,8 @@ class ConfigParameters:
     ----------
     node : rclpy.node.Node
     sections : sequence of str
-        Config sections to declare, e.g. ``("structure", "sensors")``.
+        Config sections to declare, e.g. ``("structure", "sensors")``, or single keys
+        (``"sensors.channels"``).
     defaults : dict, optional
         Defaults that differ from the schema's, by parameter name.
     """
@@ -84,11 +101,14 @@ class ConfigParameters:
         self._keys = {}  # parameter name -> ConfigKey
         defaults = defaults or {}
         template = CampaignConfig()
-        for section in sections:
+        for item in sections:
+            section, _, only = item.partition(".")
             values = getattr(template, section)
             for key in config_keys(values):
                 name = f"{section}.{key.name}"
-                default = ros_value(defaults.get(name, getattr(values, key.name)))
+                if only and key.name != only:
+                    continue
+                default = ros_value(defaults.get(name, getattr(values, key.name)), name)
                 node.declare_parameter(name, default, _descriptor(key, default))
                 self._keys[name] = key
         self.names = list(self._keys)

@@ -28,6 +28,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
+from trajectory_msgs.msg import JointTrajectory
 
 from sma_msgs_py import labels, topics
 from sma_msgs_py.convert import (
@@ -35,6 +36,9 @@ from sma_msgs_py.convert import (
     SampleCodec,
     SampleKey,
     TrialInfo,
+    acceleration_channels,
+    acceleration_message,
+    joint_channels,
     matrices_message,
     to_time,
     trial_message,
@@ -51,7 +55,9 @@ MODES = ("lockstep", "realtime")
 
 
 class PlantSimulator(Node):
-    """The emulated N-DOF chain with noisy displacement and velocity sensors."""
+    """The emulated N-DOF chain with the noisy sensors and the actuators of its layout
+    (``sensors.channels``, ``actuators.dofs``; default a displacement and a velocity sensor and an
+    actuator on every mass), which every trial announcement declares."""
 
     #: rclpy's events executor roughly halves the per-message cost of the lockstep loop
     executor_class = EventsExecutor
@@ -61,7 +67,7 @@ class PlantSimulator(Node):
         super().__init__("plant_simulator", **kwargs)
         self.settings = ConfigParameters(
             self,
-            ("structure", "sensors", "trial", "damage"),
+            ("structure", "sensors", "actuators", "trial", "damage"),
             defaults={"damage.fraction": 0.0},
         )
         own = {
@@ -112,6 +118,15 @@ class PlantSimulator(Node):
 
         self._sensor_pub = self.create_publisher(
             JointState, topics.relative(topics.SENSORS), topics.STREAM_QOS
+        )
+        # a layout with accelerometers (sensors.channels is read-only): their readings of each
+        # sample, just before its JointState; today's graph has no such topic
+        self._acceleration_pub = (
+            self.create_publisher(
+                JointTrajectory, topics.relative(topics.ACCELERATIONS), topics.STREAM_QOS
+            )
+            if self.settings.config.layout.has_acceleration
+            else None
         )
         self._clock_pub = self.create_publisher(
             Clock, topics.relative(topics.CLOCK), topics.CLOCK_QOS
@@ -213,6 +228,8 @@ class PlantSimulator(Node):
             return response
         self.trial_id += 1
         self.dt_ns = round(1e9 / config.sensors.rate_hz)
+        layout = config.layout
+        declared = not layout.is_every_mass  # today's layout is announced without its keys
         self.info = TrialInfo(
             rig=self.rig_id,
             trial=self.trial_id,
@@ -225,12 +242,17 @@ class PlantSimulator(Node):
             state="running",
             dofs=config.structure.dofs,
             start_ns=self.now_ns,
+            sensors=labels.channels_text(layout.channels) if declared else "",
+            actuators=labels.actuators_text(layout.actuators) if declared else "",
         )
         self._held = np.zeros(self.plant.inputs)
+        self._channels = layout.channels
         self._sensor_codec, self._force_codec = (
-            SampleCodec(self.info.dofs, "sensor"),
-            SampleCodec(self.info.dofs, "force"),
+            SampleCodec(self.info.dofs, "sensor", layout.channels if declared else None),
+            SampleCodec(self.info.dofs, "force", layout.actuators if declared else None),
         )
+        self._joint = list(joint_channels(layout.channels))
+        self._accelerometers = list(acceleration_channels(layout.channels))
         self._clock_every = self.get_parameter("clock_every").value
         self._trial_pub.publish(trial_message(self.info, self.now_ns))
         self._truth_pub.publish(
@@ -253,7 +275,15 @@ class PlantSimulator(Node):
         if self.plant.sample % self._clock_every == 0:
             self._clock_pub.publish(Clock(clock=to_time(self.now_ns)))
         key = SampleKey(self.rig_id, self.trial_id, self.plant.sample)
-        self._sensor_pub.publish(self._sensor_codec.encode(key, self.now_ns, self.plant.measure()))
+        measured = self.plant.measure()
+        if self._accelerometers:
+            self._acceleration_pub.publish(
+                acceleration_message(
+                    key, self.now_ns, measured[self._accelerometers], self.info.dofs, self._channels
+                )
+            )
+            measured = measured[self._joint]
+        self._sensor_pub.publish(self._sensor_codec.encode(key, self.now_ns, measured))
         self._last_sample_wall = time.monotonic()
 
     def _advance(self, force):

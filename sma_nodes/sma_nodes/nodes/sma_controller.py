@@ -21,12 +21,15 @@ from sma_msgs_py import labels, topics
 from sma_msgs_py.convert import (
     MessageError,
     SampleCodec,
+    acceleration_channels,
     matrices_message,
+    merge_channels,
     read_matrices,
     read_trial,
 )
 
 from ..core.dynamics.controller import FEEDBACK_MODES, feedback_outputs
+from ..core.dynamics.layout import Layout
 from ..core.experiment.trial_setup import make_controller
 from ..core.support.errors import SmaError
 from .common import Diagnostics, Rejections, rig_of, run_node
@@ -47,7 +50,11 @@ class SmaController(Node):
     def __init__(self, **kwargs):
         kwargs.setdefault("namespace", topics.DEFAULT_RIG)  # -r __ns:=/rig2 puts it into rig2
         super().__init__("sma_controller", **kwargs)
-        self.settings = ConfigParameters(self, ("structure", "trial", "control"))
+        # the layout a sample that comes before its announcement is read with (the announcement's
+        # then rules): the rig's, as the campaign's config gives it
+        self.settings = ConfigParameters(
+            self, ("structure", "trial", "control", "sensors.channels", "actuators.dofs")
+        )
         own = {
             "mode": ("open_loop", f"feedback mode: {', '.join(FEEDBACK_MODES)}"),
             "gain": (
@@ -63,10 +70,7 @@ class SmaController(Node):
             self.declare_parameter(name, default, ParameterDescriptor(description=doc))
         self.rig_id = rig_of(self)
         self.dofs = self.settings.config.structure.dofs
-        self._sensor_codec, self._force_codec = (
-            SampleCodec(self.dofs, "sensor"),
-            SampleCodec(self.dofs, "force"),
-        )
+        self._use_layout(self.settings.config.layout)
         self._designed = None
         self.gain = self._checked_gain(
             self.get_parameter("mode").value, self.get_parameter("gain").value
@@ -177,6 +181,18 @@ class SmaController(Node):
         self._active_gain_pub.publish(matrices_message(labels.gain_label(mode), {"F": F}))
 
     # --- loop ------------------------------------------------------------------
+    def _use_layout(self, layout):
+        """Read and write the samples of ``layout`` from now on."""
+        declared = not layout.is_every_mass
+        self.layout = layout
+        self._sensor_codec, self._force_codec = (
+            SampleCodec(self.dofs, "sensor", layout.channels if declared else None),
+            SampleCodec(self.dofs, "force", layout.actuators if declared else None),
+        )
+        # open loop on a layout with accelerometers: the command reads no sensor, and this node
+        # does not subscribe to their readings; the sensor vector gets zeros there
+        self._accelerometers = np.zeros(len(acceleration_channels(layout.channels)))
+
     def _on_trial(self, msg):
         try:
             info = read_trial(msg)
@@ -194,12 +210,28 @@ class SmaController(Node):
                 f"trial {info.trial} has {info.dofs} DOF, this controller {self.dofs}",
                 info.trial,
             )
-        config = self.settings.config.replace(trial={"seed": info.seed})
+        layout = Layout(info.dofs, info.channels, info.actuator_dofs)
         mode = self.get_parameter("mode").value
-        self.stepper = make_controller(config, mode, self.gain, info.population, info.index)
         self.trial = info
         self._started.add(info.trial)
         self._answered = None
+        self._use_layout(layout)
+        if mode != "open_loop" and not layout.is_every_mass:
+            self.stepper = None
+            self.rejected(
+                "layout",
+                f"trial {info.trial} has the layout {layout.describe()}: {mode} feeds back a "
+                "displacement and a velocity on every mass; run this layout open_loop",
+                info.trial,
+            )
+        else:
+            declared = not layout.is_every_mass
+            config = self.settings.config.replace(
+                trial={"seed": info.seed},
+                sensors={"channels": [list(c) for c in layout.channels] if declared else None},
+                actuators={"dofs": list(layout.actuators) if declared else None},
+            )
+            self.stepper = make_controller(config, mode, self.gain, info.population, info.index)
         waiting, self._early = self._early, []
         for sample in waiting:
             if sample.key.trial == info.trial:
@@ -240,6 +272,12 @@ class SmaController(Node):
         self._respond(sample)
 
     def _respond(self, sample):
+        if self.stepper is None:
+            return self.rejected(
+                "layout",
+                f"sample {sample.key.encode()} of trial {sample.key.trial}, refused for its layout",
+                sample.key.trial,
+            )
         # each sample is answered once, in order: a second answer would draw the excitation stream twice
         if self._answered is not None:
             index, stamp = self._answered
@@ -257,7 +295,10 @@ class SmaController(Node):
                     sample.key.trial,
                 )
         self._answered = (sample.key.index, sample.stamp_ns)
-        u_c, u = self.stepper.command(sample.values)
+        measured = sample.values
+        if self._accelerometers.size:
+            measured = merge_channels(self.layout.channels, measured, self._accelerometers)
+        u_c, u = self.stepper.command(measured)
         # the command first: the plant waits for it, only the identifier for the excitation
         self._command_pub.publish(self._force_codec.encode(sample.key, sample.stamp_ns, u))
         self._excitation_pub.publish(self._force_codec.encode(sample.key, sample.stamp_ns, u_c))

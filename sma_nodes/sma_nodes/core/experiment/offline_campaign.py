@@ -106,16 +106,16 @@ def design_case(config: CampaignConfig, design_trials: list, mode: str) -> GainD
     return design
 
 
-def check_campaign_layout(config: CampaignConfig, graph: bool = False) -> None:
+def check_campaign_layout(config: CampaignConfig) -> None:
     """Refuse, before any work, a campaign the config's layout cannot run.
 
     Raises
     ------
     ConfigError
         One line: if the layout does not identify M, D and K in full (the campaign compares
-        them); if a closed loop is asked of a layout other than today's (``full_state`` and
-        ``position`` feed back displacement and velocity on every mass); or, with ``graph``,
-        if the layout is not today's (the nodes run today's layout only).
+        them); or if a closed loop is asked of a layout other than today's (``full_state`` and
+        ``position`` feed back displacement and velocity on every mass). The same holds offline
+        and through the node graph.
     """
     layout, verdict = config.layout, config.identifiability
     if verdict.level != "full":
@@ -125,11 +125,6 @@ def check_campaign_layout(config: CampaignConfig, graph: bool = False) -> None:
         )
     if layout.is_every_mass:
         return
-    if graph:
-        raise ConfigError(
-            "sensors.channels: the node graph runs today's layout only (displacement and "
-            "velocity sensors and an actuator on every mass); run this layout offline"
-        )
     closed = [case for case in config.control.cases if case != "open_loop"]
     if closed:
         raise ConfigError(
