@@ -12,7 +12,7 @@ import pytest
 
 from sma_msgs_py import topics
 from sma_nodes.bag.reader import message_class
-from sma_nodes.nodes.live_view_layout import SHIPPED, layout, layout_text
+from sma_nodes.nodes.live_view_layout import SHIPPED, SHIPPED_ACCELEROMETERS, layout, layout_text
 
 _PATH = re.compile(r"(/[\w/]+?)((?:\.\w+(?:\[\d+\])?)*)\Z")
 _RIG_SETS = [[topics.DEFAULT_RIG], ["rig1"], ["rig1", "rig2", "rig3"]]
@@ -105,3 +105,30 @@ def test_each_table_shows_a_script_of_the_layout_fed_by_every_rig(rigs):
         assert inputs == [topics.in_rig(topic, rig) for rig in rigs], name
         for path in inputs:
             _rig_field(path)
+
+
+def test_the_shipped_accelerometer_layout_is_the_one_the_product_builds(repo_root):
+    assert (repo_root / SHIPPED_ACCELEROMETERS).read_text() == layout_text(
+        [topics.DEFAULT_RIG], accelerations=True
+    ), (
+        "regenerate it: python -c 'from sma_nodes.nodes.live_view_layout import layout_text; "
+        f'print(layout_text(["rig"], accelerations=True), end="")\' > {SHIPPED_ACCELEROMETERS}'
+    )
+
+
+@pytest.mark.parametrize("rigs", _RIG_SETS, ids=lambda rigs: f"{len(rigs)} rigs")
+def test_a_rig_with_accelerometers_has_a_plot_of_every_mass_s_acceleration(rigs):
+    built = layout(rigs, dofs=3, accelerations=True)
+    assert sorted(_placed(built["layout"])) == sorted(built["configById"])
+    plots = {k: v for k, v in built["configById"].items() if k.startswith("Plot!")}
+    assert len(plots) == 3 * len(rigs)
+    shown = set()
+    for config in plots.values():
+        for path in config["paths"]:
+            _rig_field(path["value"])  # /rig/accelerations.points[0].accelerations[i] is a field
+            shown.add(path["value"])
+    assert {
+        f"{topics.in_rig(topics.ACCELERATIONS, rig)}.points[0].accelerations[{i}]"
+        for rig in rigs
+        for i in range(3)
+    } <= shown

@@ -104,7 +104,7 @@ def _start_view(port: int, domain_id: int, rigs, config, out: Path):
     layout = SHIPPED
     if rigs is not None:
         layout = out / "live_view_layout.json"
-        layout.write_text(layout_text(rigs, config.structure.dofs))
+        layout.write_text(layout_text(rigs, config.structure.dofs, config.layout.has_acceleration))
     print(
         f"live view: open ws://localhost:{port} in Foxglove (Open connection > Foxglove WebSocket) "
         f"and import the layout {layout}; its log is {out / 'live_view.log'}",

@@ -6,7 +6,10 @@ is ``layout([DEFAULT_RIG])`` (tests/test_layout.py keeps the two equal), and
 
 - Per rig, two plots: the masses' displacements and the actuator commands,
   each series in a colour of its own (:data:`SERIES_COLOURS`), the legend
-  beside the plot, never over the traces.
+  beside the plot, never over the traces; a rig with accelerometers has a third, the
+  accelerations z'' of ``/rig/accelerations`` (``docs/foxglove/sma_rig_accelerometers.json`` is
+  ``layout([DEFAULT_RIG], accelerations=True)``). A mass without such a sensor has no point in
+  its series (the message holds NaN there).
 - Three tables, each fed by a user script of the layout (the app compiles and
   runs it in the browser; it reads only rig topics, as a bag records them too):
   the trial each rig runs (label, population, trial index, state), the
@@ -18,10 +21,19 @@ import json
 
 from sma_msgs_py import topics
 
-__all__ = ["layout", "layout_text", "SERIES_COLOURS", "SCRIPT_TOPICS", "SHIPPED"]
+__all__ = [
+    "layout",
+    "layout_text",
+    "SERIES_COLOURS",
+    "SCRIPT_TOPICS",
+    "SHIPPED",
+    "SHIPPED_ACCELEROMETERS",
+]
 
 #: Where the one-rig layout is shipped, relative to the repository.
 SHIPPED = "docs/foxglove/sma_rig.json"
+#: Where the one-rig layout of a rig with accelerometers is shipped.
+SHIPPED_ACCELEROMETERS = "docs/foxglove/sma_rig_accelerometers.json"
 #: The colour of mass i's series (i from 0) in both plots of a rig.
 SERIES_COLOURS = ("#1f77b4", "#d62728", "#2ca02c", "#9467bd", "#8c564b", "#e377c2")
 #: The topic each user script publishes (the viewer's own, never ROS's); a table panel shows it
@@ -187,7 +199,7 @@ def _split(direction: str, panels: list, shares: list | None = None):
     }
 
 
-def layout(rigs: list, dofs: int = 3) -> dict:
+def layout(rigs: list, dofs: int = 3, accelerations: bool = False) -> dict:
     """The layout for the rigs ``rigs`` of ``dofs`` masses each.
 
     Parameters
@@ -196,6 +208,8 @@ def layout(rigs: list, dofs: int = 3) -> dict:
         Rig ids as the campaign runs them (``["rig"]``, ``["rig1", "rig2"]``).
     dofs : int
         Masses per rig: one series per mass in each plot.
+    accelerations : bool
+        Whether the rigs have accelerometers: a plot of their readings per rig.
 
     Returns
     -------
@@ -213,6 +227,14 @@ def layout(rigs: list, dofs: int = 3) -> dict:
         panels[shown[1]] = _plot(
             f"/{rig} actuator command u (N)", _series(commands, "effort", "u", dofs)
         )
+        if accelerations:
+            shown = (shown[0], f"Plot!{rig}_acceleration", shown[1])
+            panels[shown[1]] = _plot(
+                f"/{rig} acceleration z'' (m/s^2)",
+                _series(
+                    topics.in_rig(topics.ACCELERATIONS, rig), "points[0].accelerations", "z''", dofs
+                ),
+            )
         plot_rows.append(_split("row", list(shown)))
     tables = {
         "trials": ("Table!trials", "trial now (each rig)", "rigs", topics.TRIAL, _TRIALS_SCRIPT),
@@ -254,6 +276,6 @@ def layout(rigs: list, dofs: int = 3) -> dict:
     }
 
 
-def layout_text(rigs: list, dofs: int = 3) -> str:
+def layout_text(rigs: list, dofs: int = 3, accelerations: bool = False) -> str:
     """:func:`layout` as the JSON file the app imports."""
-    return json.dumps(layout(rigs, dofs), indent=2) + "\n"
+    return json.dumps(layout(rigs, dofs, accelerations), indent=2) + "\n"
