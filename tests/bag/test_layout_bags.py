@@ -6,6 +6,7 @@ import dataclasses
 import logging
 
 import numpy as np
+import pytest
 from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
@@ -29,7 +30,10 @@ from sma_nodes.core.experiment.results import evaluate_trial
 from sma_nodes.core.experiment.trial_setup import make_controller, make_plant, noise_levels
 from sma_nodes.identifier.offline import identify_bag
 from sma_nodes.identifier.recorder import TrialRecorder, bag_name
+from sma_nodes.nodes.bag_replay import BagReplay
+from sma_nodes.nodes.identifier_node import Identifier
 
+from ..graph.harness import InProcessGraph, wait_until
 from . import read_with_mcap_ros2
 
 SAMPLES = 1500
@@ -51,7 +55,10 @@ def _exact(msg, type_name):
     return data[: length_function(type_name, full_text(type_name))(data)]
 
 
-def test_a_layout_s_bag_holds_its_accelerations_and_re_identifies_as_offline(tmp_path):
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory):
+    """``(bag directory, simulated record, truth)`` of one trial of :data:`CONFIG`'s layout."""
+    tmp_path = tmp_path_factory.mktemp("layout_bag")
     layout = CONFIG.layout
     truth, plant = make_plant(CONFIG, "healthy", 0, *noise_levels(CONFIG, "open_loop", None))
     controller = make_controller(CONFIG, "open_loop", None, "healthy", 0)
@@ -88,8 +95,25 @@ def test_a_layout_s_bag_holds_its_accelerations_and_re_identifies_as_offline(tmp
     recorder.record(topics.TRIAL, trial_message(dataclasses.replace(info, state="complete"), 0), 0)
     recorder.finish_trial(41)
     recorder.close()
+    return tmp_path / bag_name("unit", info.label), record, truth
 
-    directory = tmp_path / bag_name("unit", info.label)
+
+def _offline(record, truth):
+    return evaluate_trial(
+        CONFIG,
+        0,
+        record.excitation,
+        record.measured[:, list(CONFIG.layout.identified_channels)],
+        truth,
+        "open_loop",
+        None,
+    )
+
+
+def test_a_layout_s_bag_holds_its_accelerations_and_re_identifies_as_offline(recorded):
+    directory, record, truth = recorded
+    layout = CONFIG.layout
+    accel = list(acceleration_channels(layout.channels))
     bag = open_bag(directory)
     assert [(t.trial_id, t.status) for t in bag.trials] == [("41", "ok")]
     assert bag.topics[topics.ACCELERATIONS].type == TRAJECTORY
@@ -116,15 +140,35 @@ def test_a_layout_s_bag_holds_its_accelerations_and_re_identifies_as_offline(tmp
     label, results = identify_bag(directory, CONFIG.replace(sensors={"channels": None}))
     ((stored_info, result),) = results
     assert stored_info.channels == layout.channels
-    offline = evaluate_trial(
-        CONFIG,
-        0,
-        record.excitation,
-        record.measured[:, list(layout.identified_channels)],
-        truth,
-        "open_loop",
-        None,
-    )
+    offline = _offline(record, truth)
     assert result.quality == offline.quality != "failed"
+    for name in ("M", "D", "K"):
+        np.testing.assert_array_equal(getattr(result, name), getattr(offline, name))
+
+
+@pytest.mark.slow  # a node graph
+def test_bag_replay_carries_the_accelerations_to_an_identifier_that_re_identifies_exactly(recorded):
+    directory, record, truth = recorded
+    inputs = [topics.TRIAL, topics.SENSORS, topics.ACCELERATIONS, topics.EXCITATION]
+    graph = InProcessGraph()
+    layout = {"sensors.channels": "1:displacement,2:acceleration,3:acceleration"}
+    identifier = graph.add(Identifier, {"gap_grace_s": 60.0, **layout, "actuators.dofs": [3]})
+    replay = graph.add(
+        BagReplay,
+        {"bag": str(directory), "rate": 0.0, "wait_for_subscribers": 1, "topics": inputs},
+    )
+    graph.start()
+    try:
+        wait_until(
+            lambda: len(identifier.populations.get("open_loop/healthy", [])) == 1,
+            300,
+            "the replayed trial identified",
+        )
+    finally:
+        graph.close()
+    assert replay.published == sum(open_bag(directory).topics[t].message_count for t in inputs)
+    ((info, result),) = identifier.populations["open_loop/healthy"]
+    assert info.actuators == "3"
+    offline = _offline(record, None)  # the bag holds no truth
     for name in ("M", "D", "K"):
         np.testing.assert_array_equal(getattr(result, name), getattr(offline, name))
