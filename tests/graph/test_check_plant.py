@@ -50,9 +50,20 @@ def assert_passes(code, clauses, output):
     assert f"{SAMPLES} samples" in clauses["sample keys"][1], output
 
 
-def test_the_project_s_plant_keeps_the_contract(tmp_path):
+@pytest.mark.parametrize(
+    "layout",
+    [
+        {},
+        {
+            "sensors.channels": "1:acceleration,2:acceleration,3:acceleration",
+            "actuators.dofs": [3],
+        },
+    ],
+    ids=["today's layout", "accelerometers, one actuator"],
+)
+def test_the_project_s_plant_keeps_the_contract(tmp_path, layout):
     env = domain_env()
-    overrides = write_params_file(tmp_path / "overrides.yaml", {"trial.samples": SAMPLES})
+    overrides = write_params_file(tmp_path / "overrides.yaml", {"trial.samples": SAMPLES, **layout})
     with open(tmp_path / "plant.log", "w") as log:
         plant = start_node("plant_simulator", (PARAMS, overrides), env=env, log=log)
         try:

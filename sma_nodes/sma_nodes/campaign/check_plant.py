@@ -20,7 +20,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
-from sma_msgs_py import contract, topics
+from sma_msgs_py import contract, labels, topics
 from sma_msgs_py.convert import MessageError, SampleKey, force_message, read_sensor
 
 from ..core.support.errors import SmaError
@@ -314,12 +314,23 @@ class _Check:
         problems = []
         for f in contract.TRIAL_FIELDS:
             if f.name not in values:
-                problems.append(f"{state}: field {f.name!r} is missing")
+                if f.required:  # a missing layout key declares today's layout
+                    problems.append(f"{state}: field {f.name!r} is missing")
                 continue
             try:
                 f.parse(values[f.name])
             except ValueError as exc:
                 problems.append(f"{state}: field {exc}")
+        dofs = values.get("dofs", "")
+        if dofs.isdigit():  # else its own problem above
+            for key, parse in (
+                ("sensors", labels.parse_channels),
+                ("actuators", labels.parse_actuators),
+            ):
+                try:
+                    parse(values.get(key, ""), int(dofs))
+                except ValueError as exc:
+                    problems.append(f"{state}: field {key!r}: {exc}")
         if values.get("rig") not in (None, self.node.rig):
             problems.append(f"{state}: rig {values['rig']!r}, the plant runs in /{self.node.rig}")
         known = {f.name for f in contract.TRIAL_FIELDS}
@@ -351,6 +362,15 @@ class _Check:
         """Answer every sample; then the keys, rate, lockstep and completion clauses."""
         node, info = self.node, self.running
         samples, dofs = info["samples"], info["dofs"]
+        # the layout the plant declared (today's without one); a bad one was reported above
+        try:
+            channels = labels.parse_channels(info.get("sensors", ""), dofs)
+            actuators = labels.parse_actuators(info.get("actuators", ""), dofs)
+        except ValueError:
+            channels, actuators = (
+                labels.every_mass_channels(dofs),
+                labels.every_mass_actuators(dofs),
+            )
         key_problems, stamps, lockstep = [], [], None
 
         def received(count):
@@ -380,7 +400,7 @@ class _Check:
             _, msg = node.samples[answered]
             answered += 1
             try:
-                sample = read_sensor(msg, dofs)
+                sample = read_sensor(msg, dofs, channels)
             except MessageError as exc:
                 key_problems.append(f"sample {answered - 1}: {exc}")
                 continue
@@ -391,7 +411,11 @@ class _Check:
                     f"expected {expected.encode()}"
                 )
             stamps.append(sample.stamp_ns)
-            node.command_pub.publish(force_message(sample.key, sample.stamp_ns, np.zeros(dofs)))
+            node.command_pub.publish(
+                force_message(
+                    sample.key, sample.stamp_ns, np.zeros(len(actuators)), dofs, actuators
+                )
+            )
         completed = node.wait(lambda: self._announced("complete") is not None, self.timeout_s)
         self._alone()  # the trial's answers were this check's alone
         self.results["sample keys"] = (
