@@ -39,6 +39,7 @@ def test_sample_streams_are_taken_best_effort_and_state_as_recorded():
     from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
     assert topics.viewer_qos("/rig2/sensors").reliability == ReliabilityPolicy.BEST_EFFORT
+    assert topics.viewer_qos("/rig2/accelerations").reliability == ReliabilityPolicy.BEST_EFFORT
     kept = topics.viewer_qos("/rig2/damage_report")
     assert kept.durability == DurabilityPolicy.TRANSIENT_LOCAL and kept.depth >= 1
     assert set(topics.VIEWER_KEPT) <= set(topics.TOPIC_TYPES)

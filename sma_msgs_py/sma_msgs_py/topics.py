@@ -280,12 +280,12 @@ def viewer_topic(name: str, type_name: str) -> bool:
 def viewer_qos(name: str) -> QoSProfile:
     """The QoS live_view subscribes to viewer topic ``name`` with.
 
-    Sample streams best-effort with a history of their own, so that a viewer that
-    cannot keep up never holds back a reliable writer; the rest as recorded (the
-    transient-local topics then hand over their history on subscription).
+    Sample streams (and the accelerometers' readings) best-effort with a history of their own,
+    so that a viewer that cannot keep up never holds back a reliable writer; the rest as
+    recorded (the transient-local topics then hand over their history on subscription).
     """
     default = default_name(name)
-    if default in SAMPLE_TOPICS:
+    if default in SAMPLE_TOPICS or default == ACCELERATIONS:
         return BEST_EFFORT_STREAM_QOS
     if default in RECORDED_QOS:
         return RECORDED_QOS[default]
