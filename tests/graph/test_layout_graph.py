@@ -30,19 +30,22 @@ CONFIG = CampaignConfig().replace(
 LAYOUT = {"sensors.channels": "1:acceleration,2:acceleration,3:acceleration", "actuators.dofs": [3]}
 
 
-def _rig(samples=SAMPLES, **plant):
+def _rig(samples=SAMPLES, layout=LAYOUT, **plant):
     common = {"trial.samples": samples, "trial.seed": SEED}
     graph = InProcessGraph()
-    graph.plant = graph.add(PlantSimulator, {**common, **LAYOUT, **plant})
-    graph.controller = graph.add(SmaController, {**common, **LAYOUT})
-    graph.identifier = graph.add(Identifier, LAYOUT)
+    graph.plant = graph.add(PlantSimulator, {**common, **layout, **plant})
+    graph.controller = graph.add(SmaController, {**common, **layout})
+    graph.identifier = graph.add(Identifier, layout)
     graph.probe = graph.add(
         Probe,
         subscriptions=SAMPLE_STREAMS + [(JointTrajectory, topics.ACCELERATIONS, topics.STREAM_QOS)],
     )
     graph.start()
+    # a layout without accelerometers has no writer of their readings
+    accelerometers = "acceleration" in layout["sensors.channels"]
+    wanted = [topics.SENSORS, topics.ACTUATOR] + [topics.ACCELERATIONS] * accelerometers
     wait_until(
-        lambda: graph.probe.matched([topics.SENSORS, topics.ACCELERATIONS, topics.ACTUATOR]),
+        lambda: graph.probe.matched(wanted),
         20,
         "the probe to match the rig",
     )
@@ -111,5 +114,34 @@ def test_realtime_accelerometers_one_actuator_run_and_are_identified():
             f"realtime: {rig.plant.missed_deadlines} missed deadline(s); identified "
             f"{result.quality}"
         )
+    finally:
+        rig.close()
+
+
+@pytest.mark.parametrize(
+    "layout",
+    [
+        LAYOUT,
+        {"sensors.channels": "1:displacement,2:displacement,3:acceleration"},
+        {"sensors.channels": "1:velocity,2:velocity,3:velocity", "actuators.dofs": [1, 2]},
+    ],
+    ids=["accelerometers, one actuator", "mixed", "velocities, two actuators"],
+)
+def test_noise_free_the_graph_identifies_a_layout_to_its_truth(layout):
+    noise_free = {"sensors.measurement_noise": 0.0, "sensors.process_noise": 0.0}
+    rig = _rig(2000, layout, **noise_free)
+    try:
+        run_trials(rig.probe, rig.plant, "open_loop/healthy", "healthy", [0])
+        _wait_identified(rig, "open_loop/healthy", 1)
+        ((info, result),) = rig.identifier.populations["open_loop/healthy"]
+        assert info.sensors == layout["sensors.channels"]
+        K_true = result.K_true  # open loop: the true K; the plant's M = I, D = 0.05 K
+        errors = {
+            "M": np.linalg.norm(result.M - np.eye(3)) / np.sqrt(3),
+            "D": np.linalg.norm(result.D - 0.05 * K_true) / np.linalg.norm(0.05 * K_true),
+            "K": np.linalg.norm(result.K - K_true) / np.linalg.norm(K_true),
+        }
+        print(layout["sensors.channels"], {k: f"{v:.1e}" for k, v in errors.items()})
+        assert max(errors.values()) < 1e-9, errors
     finally:
         rig.close()
