@@ -115,9 +115,8 @@ class Sample:
 
     key: SampleKey
     stamp_ns: int
-    values: (
-        np.ndarray
-    )  # sensors: the channels in order ([z; z'] by default), forces: one per actuator
+    #: sensors: the message's channels in order ([z; z'] by default); forces: one per actuator
+    values: np.ndarray
 
 
 #: The ``JointState`` arrays, in the order of the message.
@@ -192,6 +191,8 @@ def sensor_message(
     :func:`joint_channels`, in order (an accelerometer's travel in :func:`acceleration_message`).
     """
     values = np.asarray(measured, dtype=float)
+    if dofs is None and channels is not None:
+        raise ValueError("a layout's sensor message needs its dofs")
     dofs = values.size // 2 if dofs is None else dofs
     return _placed_message(key, stamp_ns, dofs, _places(dofs, "sensor", channels), values)
 
@@ -209,6 +210,8 @@ def force_message(
     the number of forces).
     """
     values = np.asarray(forces, dtype=float)
+    if dofs is None and actuators is not None:
+        raise ValueError("a layout's force message needs its dofs")
     dofs = values.size if dofs is None else dofs
     return _placed_message(key, stamp_ns, dofs, _places(dofs, "force", actuators), values)
 
