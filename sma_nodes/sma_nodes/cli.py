@@ -5,7 +5,8 @@ offline and writes ``DIR/results.json``; ``sma-rig sweep --config FILE --out DIR
 repeats campaigns over a grid of campaign keys (detection power);
 ``sma-rig pod --config FILE --out DIR`` measures each loop's POD curve and a90/95;
 ``sma-rig layout --config FILE`` says what the config's sensor and actuator layout lets the
-identification find; ``sma-rig bag repair DIR`` mends a bag whose recording was killed;
+identification find and the SMA loop assign; ``sma-rig bag repair DIR`` mends a bag whose
+recording was killed;
 ``sma-rig view`` serves every rig on the domain to the Foxglove app (the ``live_view`` node);
 ``sma-rig check-plant`` checks a running plant against the plant contract.
 """
@@ -18,6 +19,7 @@ from pathlib import Path
 from .campaign.run import guarded, run_and_report, write_json
 from .core.experiment.config import CampaignConfig, load_config
 from .core.experiment.offline_campaign import check_campaign_layout, default_jobs
+from .core.support.environment import limit_blas_threads
 from .core.support.errors import SmaError
 from .report.table import results_table
 
@@ -61,8 +63,7 @@ def _campaign(args) -> int:
         raise SmaError(f"--wait-s must be positive, got {args.wait_s:g}")
     check_campaign_layout(config)
     rigs = _rigs(args)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = _output_directory(args.out)
     how = (
         ("through running nodes (attached)" if args.attach else "through the node graph")
         if args.graph
@@ -89,11 +90,26 @@ def _campaign(args) -> int:
 
 
 def _layout(args) -> int:
+    from .core.control.layout_design import assignable_statement
+    from .core.experiment.trial_setup import nominal_structure
+
     config = load_config(args.config)
     verdict = config.identifiability
     print(f"layout: {config.layout.describe()}")
     print(verdict.statement())
+    for line in assignable_statement(config.layout, nominal_structure(config)):
+        print(line)
     return 0 if verdict.level == "full" else 2
+
+
+def _output_directory(name: str) -> Path:
+    """``--out``, created if missing; one it cannot be (a file on the way, no permission) is a user error."""
+    out = Path(name)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise SmaError(f"--out {name}: cannot create the directory: {exc.strerror}") from None
+    return out
 
 
 def _rigs(args):
@@ -123,8 +139,7 @@ def _identify(args) -> int:
             "actuators.dofs"
         )
     document = identify_bags(args.bags, config)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = _output_directory(args.out)
     write_json(out / "results.json", document)
     if any("T" in case for case in document["cases"].values()):
         print(results_table({"cases": {k: v for k, v in document["cases"].items() if "T" in v}}))
@@ -140,64 +155,81 @@ def _identify(args) -> int:
     return 0
 
 
+def _run_study(args, study, summary: str, run, results: str, report) -> int:
+    """Run a study of many campaigns (``sma-rig sweep``, ``pod``) and print what it found.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        With ``out``, ``jobs`` and ``scheduler``.
+    study
+        What ``run`` runs, loaded and checked.
+    summary : str
+        What is run, announced with the engine it runs on.
+    run : callable
+        ``run(study, out, jobs=, scheduler=, progress=)``: the study's document, with its
+        ``run`` counts.
+    results : str
+        The name of the document's file in ``out``.
+    report : callable
+        ``report(document, out)`` writes the report, prints its tables and returns its path.
+    """
+    from .campaign.sweep import SweepProgress
+
+    if args.jobs < 1:
+        raise SmaError(f"--jobs: must be >= 1, got {args.jobs}")
+    out = _output_directory(args.out)
+    engine = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{args.jobs} worker(s)"
+    print(f"{summary} on {engine}", file=sys.stderr)
+    start = time.monotonic()
+    document = run(
+        study, out, jobs=args.jobs, scheduler=args.scheduler, progress=SweepProgress(sys.stderr)
+    )
+    counts = document.pop("run")
+    report_path = report(document, out)
+    print(
+        f"\n{counts['computed']} campaign(s) run, {counts['loaded']} resumed from "
+        f"{out / 'campaigns'}; wall time {time.monotonic() - start:.1f} s; results in "
+        f"{out / results}; report in {report_path}"
+    )
+    return 0
+
+
 def _sweep(args) -> int:
-    from .campaign.sweep import SweepProgress, run_sweep
+    from .campaign.sweep import run_sweep
     from .core.studies.sweep import load_sweep
     from .report.sweep import sweep_table, verdict_markdown, write_sweep_report
 
     sweep = load_sweep(args.config, force=args.force)
-    if args.jobs < 1:
-        raise SmaError(f"--jobs: must be >= 1, got {args.jobs}")
-    out = Path(args.out)
-    engine = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{args.jobs} worker(s)"
-    print(
+
+    def report(document, out):
+        path = write_sweep_report(document, out / "report")["report"]
+        print(sweep_table(document))
+        print("\n" + verdict_markdown(document))
+        return path
+
+    summary = (
         f"sweep: {len(sweep.points)} points x {sweep.settings.repeats} repeats = "
-        f"{sweep.campaigns} campaigns on {engine}",
-        file=sys.stderr,
+        f"{sweep.campaigns} campaigns"
     )
-    start = time.monotonic()
-    document = run_sweep(
-        sweep, out, jobs=args.jobs, scheduler=args.scheduler, progress=SweepProgress(sys.stderr)
-    )
-    run = document.pop("run")
-    report = write_sweep_report(document, out / "report")["report"]
-    print(sweep_table(document))
-    print("\n" + verdict_markdown(document))
-    print(
-        f"\n{run['computed']} campaign(s) run, {run['loaded']} resumed from {out / 'campaigns'}; "
-        f"wall time {time.monotonic() - start:.1f} s; results in {out / 'sweep.json'}; "
-        f"report in {report}"
-    )
-    return 0
+    return _run_study(args, sweep, summary, run_sweep, "sweep.json", report)
 
 
 def _pod(args) -> int:
     from .campaign.pod import run_pod
-    from .campaign.sweep import SweepProgress
     from .core.studies.pod import load_pod
     from .report.pod import a90_table, headline, write_pod_report
 
     pod = load_pod(args.config)  # every key checked before any work
-    if args.jobs < 1:
-        raise SmaError(f"--jobs: must be >= 1, got {args.jobs}")
-    out = Path(args.out)
-    engine = f"Dask scheduler {args.scheduler}" if args.scheduler else f"{args.jobs} worker(s)"
-    print(f"pod: {', '.join(pod.cases)} on {engine}", file=sys.stderr)
-    start = time.monotonic()
-    document = run_pod(
-        pod, out, jobs=args.jobs, scheduler=args.scheduler, progress=SweepProgress(sys.stderr)
-    )
-    run = document.pop("run")
-    rows = document.pop("rows")
-    report = write_pod_report(document, rows, out / "report")["report"]
-    print(a90_table(document))
-    print("\n" + headline(document))
-    print(
-        f"\n{run['computed']} campaign(s) run, {run['loaded']} resumed from {out / 'campaigns'}; "
-        f"wall time {time.monotonic() - start:.1f} s; results in {out / 'pod.json'}; "
-        f"report in {report}"
-    )
-    return 0
+
+    def report(document, out):
+        rows = document.pop("rows")
+        path = write_pod_report(document, rows, out / "report")["report"]
+        print(a90_table(document))
+        print("\n" + headline(document))
+        return path
+
+    return _run_study(args, pod, f"pod: {', '.join(pod.cases)}", run_pod, "pod.json", report)
 
 
 def _view(args) -> int:
@@ -277,12 +309,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         help="ROS_DOMAIN_ID of the graph (default: $ROS_DOMAIN_ID or one from the pid)",
     )
-    campaign.add_argument(
-        "--jobs",
-        type=int,
-        default=default_jobs(),
-        help="offline worker processes (default: %(default)s)",
-    )
+    _add_jobs(campaign, "offline worker processes")
     campaign.add_argument(
         "--view",
         nargs="?",
@@ -297,10 +324,13 @@ def build_parser() -> argparse.ArgumentParser:
     campaign.set_defaults(run=_campaign)
     layout = commands.add_parser(
         "layout",
-        help="say what the config's sensor and actuator layout lets the identification find",
-        description="Print the layout of FILE (sensors.channels, actuators.dofs) and what it "
-        "identifies: M, D and K in full, only modal data, or nothing, with the reason. Exit 0 "
-        "when M, D and K can be identified, 2 otherwise.",
+        help="say what the config's sensor and actuator layout lets the identification find "
+        "and the SMA loop assign",
+        description="Print the layout of FILE (sensors.channels, actuators.dofs), what it "
+        "identifies: M, D and K in full, only modal data, or nothing, with the reason, and, for "
+        "K-bar, D-bar and M-bar, how many symmetric entries the loop can assign and the bound "
+        "they must keep for a positive-definite loop. Exit 0 when M, D and K can be identified, "
+        "2 otherwise.",
     )
     layout.add_argument("--config", required=True, help="campaign YAML")
     layout.set_defaults(run=_layout)
@@ -368,17 +398,19 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _add_jobs(command, what: str):
+    """The ``--jobs`` option of ``command``: how many ``what`` (default: :func:`default_jobs`)."""
+    command.add_argument(
+        "--jobs", type=int, default=default_jobs(), help=f"{what} (default: %(default)s)"
+    )
+
+
 def _campaign_runner(commands, name: str, summary: str, config: str, out: str):
     """A command that runs many whole campaigns: --config, --out, --jobs, --scheduler."""
     command = commands.add_parser(name, help=summary)
     command.add_argument("--config", required=True, help=config)
     command.add_argument("--out", required=True, help=out)
-    command.add_argument(
-        "--jobs",
-        type=int,
-        default=default_jobs(),
-        help="local worker processes (default: %(default)s)",
-    )
+    _add_jobs(command, "local worker processes")
     command.add_argument(
         "--scheduler", help="run the campaigns on the Dask distributed scheduler at this address"
     )
@@ -387,6 +419,7 @@ def _campaign_runner(commands, name: str, summary: str, config: str, out: str):
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    limit_blas_threads()
     return guarded(lambda: args.run(args))
 
 

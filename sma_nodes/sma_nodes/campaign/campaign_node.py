@@ -12,12 +12,12 @@ import sys
 from pathlib import Path
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 
-from ..core.support.errors import SmaError
-from ..nodes.common import create_node, init_rclpy
-from ..nodes.parameters import ConfigParameters
+from ..core.support.environment import limit_blas_threads
+from ..core.support.errors import SmaError, report_user_error
+from ..nodes.common import start_node
+from ..nodes.parameters import ConfigParameters, declare_own
 
 __all__ = ["CampaignParameters", "main"]
 
@@ -30,34 +30,30 @@ class CampaignParameters(Node):
         self.settings = ConfigParameters(
             self, ("structure", "sensors", "trial", "damage", "control", "identification")
         )
-        for name, default, doc in (
-            ("out", "out/campaign", "campaign directory: bags, trials, results.json, report"),
-            (
-                "start_nodes",
+        own = {
+            "out": ("out/campaign", "campaign directory: bags, trials, results.json, report"),
+            "start_nodes": (
                 True,
                 "start plant_simulator, sma_controller and identifier as processes; false: attach to running ones",
             ),
-            ("wait_s", 30.0, "attached: how long to wait for a missing or lost node"),
-            ("rigs", 0, "rigs to start, the trials farmed out to them (0: one, /rig)"),
-            (
-                "rig_ids",
+            "wait_s": (30.0, "attached: how long to wait for a missing or lost node"),
+            "rigs": (0, "rigs to start, the trials farmed out to them (0: one, /rig)"),
+            "rig_ids": (
                 "",
                 "comma-separated rig ids (namespaces); attached: the rigs to drive "
                 "(empty: every rig found)",
             ),
-        ):
-            self.declare_parameter(
-                name, default, ParameterDescriptor(description=doc, read_only=True)
-            )
+        }
+        declare_own(self, own, read_only=True)
 
 
 def main(args=None) -> int:
     from .driver import rig_ids
     from .run import guarded, run_and_report
 
+    threads = limit_blas_threads()
     try:
-        init_rclpy(args)
-        node = create_node(CampaignParameters)
+        node = start_node(CampaignParameters, args, threads)
         config = node.settings.config
         out = Path(node.get_parameter("out").value)
         start_nodes = node.get_parameter("start_nodes").value
@@ -66,8 +62,7 @@ def main(args=None) -> int:
         node.destroy_node()
         rigs = rig_ids(count or None, names or None) if count or names else None
     except SmaError as exc:
-        print(f"campaign: error: {exc}", file=sys.stderr)
-        return 2
+        return report_user_error("campaign", exc)
     finally:
         rclpy.try_shutdown()
     # a ROS node exits 0 on Ctrl-C, as every other rig node does; sma-rig keeps the shell's 130

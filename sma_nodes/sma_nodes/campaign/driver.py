@@ -45,13 +45,13 @@ from std_msgs.msg import String
 from sma_msgs_py import labels, topics
 from sma_msgs_py.convert import MessageError, read_record
 
-from ..core.experiment.config import CampaignConfig
+from ..core.experiment.config import CampaignConfig, dotted_keys
 from ..core.experiment.offline_campaign import design_case, layout_record
 from ..core.experiment.results import build_document, case_entry
 from ..core.experiment.trial_setup import campaign_damage, noise_levels
 from ..core.support.errors import SmaError
 from ..identifier.store import ResultStore
-from ..nodes.common import StopSignals
+from ..nodes.common import StopSignals, checked_rig_id
 from ..nodes.parameters import ros_value
 from ..nodes.rig_client import InProcessGraph, RigClient, wait_until
 from .rigs import NODES, AttachedRig, LaunchedRig, NodeDied, RigLost, find_rigs, rig_directory
@@ -78,10 +78,7 @@ def rig_ids(rigs=None, names=None) -> list:
         if not names:
             raise SmaError("no rig id given")
         for name in names:
-            try:
-                topics.check_rig_id(name)
-            except ValueError as exc:
-                raise SmaError(str(exc)) from None
+            checked_rig_id(name)
         twice = sorted({name for name in names if names.count(name) > 1})
         if twice:
             raise SmaError(f"rig id {', '.join(twice)} given twice: every rig needs its own")
@@ -101,12 +98,8 @@ def node_parameters(config: CampaignConfig, out: Path, campaign: str, rig=topics
     the driver's copy of every rig's is ``DIR/trials``.
     """
     data = config.to_dict()
-    common = {
-        f"{section}.{key}": ros_value(value, f"{section}.{key}")
-        for section, values in data.items()
-        if section != "damage"
-        for key, value in values.items()
-    }
+    del data["damage"]  # the plant's own, per node below
+    common = {name: ros_value(value, name) for name, value in dotted_keys(data).items()}
     home = rig_directory(out, rig)
     per_node = {
         "plant_simulator": {"damage.spring": config.damage.spring, "damage.fraction": 0.0},

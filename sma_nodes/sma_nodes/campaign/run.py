@@ -12,7 +12,7 @@ from pathlib import Path
 
 from ..core.experiment.offline_campaign import run_campaign
 from ..core.support.atomic import write_json
-from ..core.support.errors import SmaError
+from ..core.support.errors import SmaError, report_user_error
 from ..report.table import results_table
 
 __all__ = ["run_and_report", "guarded", "write_json"]
@@ -91,8 +91,8 @@ def run_and_report(
 
 
 def _start_view(port: int, domain_id: int, rigs, config, out: Path):
-    """``live_view`` on ``port``, its time the first rig's clock; writes the layout of ``rigs``
-    (None: attached rigs, found later; then the shipped one-rig layout) and says once where."""
+    """``live_view`` on ``port`` (0: a free one), its time the first rig's clock; writes the layout
+    of ``rigs`` (None: attached rigs, found later; then the shipped one-rig layout) and says once where."""
     from sma_msgs_py import topics
 
     from ..nodes.live_view_layout import SHIPPED, layout_text
@@ -100,13 +100,13 @@ def _start_view(port: int, domain_id: int, rigs, config, out: Path):
 
     clock = topics.in_rig(topics.CLOCK, rigs[0] if rigs else topics.DEFAULT_RIG)
     env = {**os.environ, "ROS_DOMAIN_ID": str(domain_id)}
-    process, _ = start_live_view(port, env, open(out / "live_view.log", "w"), clock=clock)
+    process, served = start_live_view(port, env, open(out / "live_view.log", "w"), clock=clock)
     layout = SHIPPED
     if rigs is not None:
         layout = out / "live_view_layout.json"
         layout.write_text(layout_text(rigs, config.structure.dofs, config.layout.has_acceleration))
     print(
-        f"live view: open ws://localhost:{port} in Foxglove (Open connection > Foxglove WebSocket) "
+        f"live view: open ws://localhost:{served} in Foxglove (Open connection > Foxglove WebSocket) "
         f"and import the layout {layout}; its log is {out / 'live_view.log'}",
         file=sys.stderr,
     )
@@ -126,8 +126,7 @@ def guarded(run, prog: str = "sma-rig", interrupted: int = 130) -> int:
     try:
         return run()
     except SmaError as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        return 2
+        return report_user_error(prog, exc)
     except KeyboardInterrupt:
         print(f"{prog}: interrupted; run the same command again to resume", file=sys.stderr)
         return interrupted

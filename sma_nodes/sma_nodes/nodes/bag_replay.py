@@ -9,8 +9,8 @@ unacknowledged messages are bounded by what its writer can resend, and the
 replay waits for its readers' acknowledgements at the end, so no reliable
 reader misses a message (see :mod:`sma_nodes.bag.playback` for the window and
 its limit). ``wait_for_subscribers`` holds the replay until the rig's data
-topics (sensors, excitation, trial announcements) have that many subscribers
-each. Services ``~/pause``, ``~/resume``, ``~/toggle_paused`` and
+topics (sensors, excitation, trial announcements, of whichever rig the bag
+recorded) have that many subscribers each. Services ``~/pause``, ``~/resume``, ``~/toggle_paused`` and
 ``~/play_next`` (``std_srvs/Trigger``) control playback; progress goes to
 stderr once a second. The node exits when the replay is done.
 """
@@ -21,9 +21,8 @@ import threading
 import time
 
 import rclpy
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.duration import Duration
-from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
@@ -43,6 +42,7 @@ from ..bag.playback import (
 from ..bag.reader import message_class
 from ..core.support.errors import SmaError
 from .common import Diagnostics, run_node
+from .parameters import declare_own
 
 __all__ = ["BagReplay", "qos_from_bag", "main"]
 
@@ -114,14 +114,12 @@ class BagReplay(Node):
 
     def __init__(self, **kwargs):
         super().__init__("bag_replay", **kwargs)
-        for name, (default, doc, changeable) in _PARAMETERS.items():
-            descriptor = ParameterDescriptor(
-                description=doc, read_only=not changeable, dynamic_typing=name in _NUMBERS
-            )
-            try:
-                self.declare_parameter(name, default, descriptor)
-            except ParameterException as exc:
-                raise SmaError(f"parameter {name}: {exc}") from None
+        declare_own(
+            self,
+            {name: (default, doc) for name, (default, doc, _) in _PARAMETERS.items()},
+            read_only={name for name, (_, _, changeable) in _PARAMETERS.items() if not changeable},
+            dynamic_typing=_NUMBERS,
+        )
         value = {name: self._value(name) for name in _PARAMETERS}
         if not value["bag"]:
             raise SmaError("bag_replay needs the parameter bag:=DIR")
@@ -276,7 +274,7 @@ class BagReplay(Node):
             if all(
                 p.get_subscription_count() >= wanted
                 for t, p in self.publishers_.items()
-                if t in _DATA_TOPICS
+                if rig_topics.default_name(t) in _DATA_TOPICS  # any rig's: /rig1/sensors too
             ):
                 return
             time.sleep(0.01)

@@ -3,7 +3,6 @@
 import os
 import signal
 import socket
-import sys
 import threading
 
 import rclpy
@@ -15,19 +14,37 @@ from rclpy.signals import SignalHandlerOptions
 
 from sma_msgs_py import topics
 
-from ..core.support.errors import SmaError
+from ..core.support.environment import limit_blas_threads
+from ..core.support.errors import SmaError, report_user_error
 
 __all__ = [
+    "checked_rig_id",
     "rig_of",
+    "rig_publisher",
     "Rejections",
     "Diagnostics",
     "steady_timer",
     "StopSignals",
     "init_rclpy",
     "create_node",
+    "start_node",
     "security_requested",
     "run_node",
 ]
+
+
+def checked_rig_id(rig: str) -> str:
+    """``rig`` if it can name a rig (:func:`sma_msgs_py.topics.check_rig_id`).
+
+    Raises
+    ------
+    SmaError
+        If it cannot, with the reason.
+    """
+    try:
+        return topics.check_rig_id(rig)
+    except ValueError as exc:
+        raise SmaError(str(exc)) from None
 
 
 def rig_of(node) -> str:
@@ -54,6 +71,11 @@ def rig_of(node) -> str:
             f"start it with --ros-args {' '.join(topics.rig_arguments(rig))}"
         )
     return rig
+
+
+def rig_publisher(node, msg_type, topic: str, qos):
+    """A publisher of ``node`` on its rig's ``topic``, named relative to the node's namespace."""
+    return node.create_publisher(msg_type, topics.relative(topic), qos)
 
 
 class Rejections:
@@ -180,22 +202,38 @@ def init_rclpy(args=None, context=None, domain_id=None) -> None:
     Raises
     ------
     SmaError
-        Security was requested and rcl could not initialise it.
+        Security was requested and rcl could not initialise it, or rcl refused the
+        command line's ROS arguments.
     """
     if security_requested():
         os.environ["ROS_SECURITY_STRATEGY"] = "Enforce"
-    _unless_security_failed(
-        rclpy.init,
-        args=args,
-        context=context,
-        domain_id=domain_id,
-        signal_handler_options=SignalHandlerOptions.NO,
-    )
+    try:
+        _unless_security_failed(
+            rclpy.init,
+            args=args,
+            context=context,
+            domain_id=domain_id,
+            signal_handler_options=SignalHandlerOptions.NO,
+        )
+    except RCLError as exc:  # rcl refuses the command line: a -p it cannot parse, say
+        raise SmaError(f"rcl refused to start: {exc}") from None
 
 
 def create_node(node_class, **kwargs):
     """``node_class(**kwargs)``; a node that security keeps from starting raises :class:`SmaError`."""
     return _unless_security_failed(node_class, **kwargs)
+
+
+def start_node(node_class, args, threads: str):
+    """rclpy started with the command line ``args``, then ``node_class`` created; it logs ``threads``.
+
+    ``threads`` is what :func:`~sma_nodes.core.support.environment.limit_blas_threads`
+    returned. Raises what :func:`init_rclpy` and :func:`create_node` raise.
+    """
+    init_rclpy(args)
+    node = create_node(node_class)
+    node.get_logger().info(threads)
+    return node
 
 
 def _unless_security_failed(function, **kwargs):
@@ -213,13 +251,15 @@ def run_node(node_class, args=None) -> int:
 
     A user mistake exits 2 with one line. The executor is the node class's
     ``executor_class`` (default: single-threaded). See :class:`StopSignals`
-    for why rclpy's signal handler is off.
+    for why rclpy's signal handler is off. BLAS runs on one thread unless the
+    caller chose otherwise (:func:`~sma_nodes.core.support.environment.limit_blas_threads`);
+    the node logs which.
     """
+    threads = limit_blas_threads()
     with StopSignals() as signals:
         node = None
         try:
-            init_rclpy(args)
-            node = create_node(node_class)
+            node = start_node(node_class, args, threads)
             executor = getattr(node_class, "executor_class", SingleThreadedExecutor)()
             executor.add_node(node)
             done = getattr(node, "done", None)
@@ -232,8 +272,7 @@ def run_node(node_class, args=None) -> int:
         except ExternalShutdownException:
             pass
         except SmaError as exc:
-            print(f"{node_class.__name__}: error: {exc}", file=sys.stderr)
-            return 2
+            return report_user_error(node_class.__name__, exc)
         finally:
             if node is not None:
                 node.destroy_node()

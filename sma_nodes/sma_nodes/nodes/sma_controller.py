@@ -11,7 +11,7 @@ import sys
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -32,8 +32,8 @@ from ..core.dynamics.controller import FEEDBACK_MODES, feedback_outputs
 from ..core.dynamics.layout import Layout
 from ..core.experiment.trial_setup import make_controller
 from ..core.support.errors import SmaError
-from .common import Diagnostics, Rejections, rig_of, run_node
-from .parameters import ConfigParameters
+from .common import Diagnostics, Rejections, rig_of, rig_publisher, run_node
+from .parameters import ConfigParameters, declare_own
 
 __all__ = ["SmaController", "main"]
 
@@ -66,8 +66,7 @@ class SmaController(Node):
                 "parameter (the gain parameter) or topic (the identifier's designed gain)",
             ),
         }
-        for name, (default, doc) in own.items():
-            self.declare_parameter(name, default, ParameterDescriptor(description=doc))
+        declare_own(self, own)
         self.rig_id = rig_of(self)
         self.dofs = self.settings.config.structure.dofs
         self._use_layout(self.settings.config.layout)
@@ -77,14 +76,10 @@ class SmaController(Node):
         )
         self.add_on_set_parameters_callback(self._validate_own)
 
-        self._excitation_pub = self.create_publisher(
-            JointState, topics.relative(topics.EXCITATION), topics.STREAM_QOS
-        )
-        self._command_pub = self.create_publisher(
-            JointState, topics.relative(topics.ACTUATOR), topics.STREAM_QOS
-        )
-        self._active_gain_pub = self.create_publisher(
-            Float64MultiArray, topics.relative(topics.ACTIVE_GAIN), topics.LATCHED_QOS
+        self._excitation_pub = rig_publisher(self, JointState, topics.EXCITATION, topics.STREAM_QOS)
+        self._command_pub = rig_publisher(self, JointState, topics.ACTUATOR, topics.STREAM_QOS)
+        self._active_gain_pub = rig_publisher(
+            self, Float64MultiArray, topics.ACTIVE_GAIN, topics.LATCHED_QOS
         )
         inputs = [
             self.create_subscription(

@@ -21,6 +21,7 @@ import numpy as np
 from ..control.design import GainDesign, check_loop, design_gain
 from ..dynamics.simulate import DEFAULT_SIMULATION, simulate_trial
 from ..dynamics.statespace import sampled_structure
+from ..support.environment import limit_blas_threads, worker_context
 from ..support.errors import ConfigError, SmaError
 from .config import CampaignConfig
 from .results import (
@@ -31,7 +32,13 @@ from .results import (
     design_record,
     evaluate_trial,
 )
-from .trial_setup import campaign_damage, make_controller, make_plant, noise_levels, trial_structure
+from .trial_setup import (
+    campaign_damage,
+    make_controller,
+    make_plant,
+    noise_levels,
+    nominal_structure,
+)
 
 __all__ = [
     "run_population_trial",
@@ -39,6 +46,7 @@ __all__ = [
     "check_campaign_layout",
     "layout_record",
     "run_campaign",
+    "worker_pool",
     "default_jobs",
 ]
 
@@ -69,8 +77,7 @@ def run_population_trial(
 
 
 def _nominal_model(config: CampaignConfig):
-    springs = np.broadcast_to(config.structure.stiffness, (config.structure.dofs,))
-    return sampled_structure(trial_structure(config, springs), config.dt)
+    return sampled_structure(nominal_structure(config), config.dt)
 
 
 def design_case(config: CampaignConfig, design_trials: list, mode: str) -> GainDesign:
@@ -206,7 +213,7 @@ def run_campaign(
     cases = list(config.control.cases)
     n = config.trial.trials
     tracker = _Progress(progress, n * (1 + 2 * len(cases)), config.trial.samples)
-    pool = ProcessPoolExecutor(max_workers=jobs) if jobs > 1 else None
+    pool = worker_pool(jobs)
     try:
         open_noise = noise_levels(config, "open_loop", None)
         design_trials = _run_population(
@@ -240,6 +247,15 @@ def run_campaign(
     finally:
         if pool:
             pool.shutdown(cancel_futures=True)
+
+
+def worker_pool(jobs: int) -> ProcessPoolExecutor | None:
+    """The campaign's ``jobs`` worker processes, started by the fork server
+    (:func:`~sma_nodes.core.support.environment.worker_context`), each on one BLAS thread
+    (:func:`~sma_nodes.core.support.environment.limit_blas_threads`); None for one job (run in this process)."""
+    if jobs <= 1:
+        return None
+    return ProcessPoolExecutor(jobs, mp_context=worker_context(), initializer=limit_blas_threads)
 
 
 def default_jobs() -> int:

@@ -31,6 +31,7 @@ import itertools
 import json
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from statsmodels.stats.proportion import proportion_confint
@@ -42,6 +43,7 @@ from ..experiment.config import (
     choice,
     config_from_dict,
     config_key,
+    nested_keys,
     read_yaml,
 )
 from ..experiment.offline_campaign import check_campaign_layout
@@ -52,6 +54,7 @@ __all__ = [
     "MAX_CAMPAIGNS",
     "SEEDINGS",
     "campaign_seed",
+    "significance_key",
     "SweepSettings",
     "Sweep",
     "sweep_from_dict",
@@ -67,6 +70,27 @@ MAX_CAMPAIGNS = 10_000
 _CONFIDENCE = 0.95
 #: How the campaigns of a sweep are seeded (see the module docstring).
 SEEDINGS = ("common", "independent")
+
+
+def significance_key(meaning: str) -> Any:
+    """The ``significance`` key of a study's section: the p below which an element is ``meaning``.
+
+    Parameters
+    ----------
+    meaning : str
+        What such an element is called in the study (``detected``, ``a hit``).
+
+    Returns
+    -------
+    dataclasses.Field
+        A :func:`~sma_nodes.core.experiment.config.config_key` in (0, 1), by default
+        :data:`~sma_nodes.core.statistics.detection.DEFAULT_SIGNIFICANCE`.
+    """
+    return config_key(
+        DEFAULT_SIGNIFICANCE,
+        Number(0, 1, low_open=True, high_open=True),
+        f"p below which an element is {meaning}",
+    )
 
 
 def campaign_seed(seed: int, settings: dict, repeat: int) -> int:
@@ -101,11 +125,7 @@ class SweepSettings:
         None, _grid, "dotted campaign keys -> lists of values; the sweep is their product"
     )
     repeats: int = config_key(8, Number(1, integer=True), "independent campaigns per grid point")
-    significance: float = config_key(
-        DEFAULT_SIGNIFICANCE,
-        Number(0, 1, low_open=True, high_open=True),
-        "p below which an element is detected",
-    )
+    significance: float = significance_key("detected")
     seeding: str = config_key(
         "common",
         choice(SEEDINGS),
@@ -116,10 +136,8 @@ class SweepSettings:
 def _apply(data: dict, settings: dict) -> dict:
     """A campaign dict with the dotted ``settings`` written in (a deep-enough copy)."""
     data = {section: dict(values or {}) for section, values in data.items()}
-    for dotted, value in settings.items():
-        section, key = dotted.split(".", 1)
-        data.setdefault(section, {})[key] = list(value) if isinstance(value, tuple) else value
-    return data
+    plain = {dotted: list(v) if isinstance(v, tuple) else v for dotted, v in settings.items()}
+    return nested_keys(plain, into=data)
 
 
 @dataclass(frozen=True)
