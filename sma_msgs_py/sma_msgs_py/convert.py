@@ -123,18 +123,20 @@ class Sample:
 _ARRAYS = ("position", "velocity", "effort")
 
 
-def joint_channels(channels) -> tuple:
+def joint_channels(channels: labels.Channels) -> tuple:
     """Indices into the sensor vector of the channels ``/rig/sensors`` carries: the
     displacements and velocities (the accelerations travel in :func:`acceleration_message`)."""
     return tuple(i for i, (_, kind) in enumerate(channels) if kind in KIND_ARRAYS)
 
 
-def acceleration_channels(channels) -> tuple:
+def acceleration_channels(channels: labels.Channels) -> tuple:
     """Indices into the sensor vector of the accelerometers (``/rig/accelerations``)."""
     return tuple(i for i, (_, kind) in enumerate(channels) if kind == ACCELERATION)
 
 
-def merge_channels(channels, joint_values: ArrayLike, accelerations: ArrayLike = ()) -> np.ndarray:
+def merge_channels(
+    channels: labels.Channels, joint_values: ArrayLike, accelerations: ArrayLike = ()
+) -> np.ndarray:
     """The sensor vector of ``channels``, in order, from the values of the two messages."""
     values = np.empty(len(channels))
     values[list(joint_channels(channels))] = np.asarray(joint_values, dtype=float)
@@ -267,7 +269,7 @@ def read_force(msg: JointState, dofs: int, actuators: tuple | None = None) -> Sa
 
 
 def acceleration_message(
-    key: SampleKey, stamp_ns: int, accelerations: ArrayLike, dofs: int, channels
+    key: SampleKey, stamp_ns: int, accelerations: ArrayLike, dofs: int, channels: labels.Channels
 ) -> JointTrajectory:
     """The accelerometers' readings of one sample (:data:`sma_msgs_py.contract.ACCELERATION_STREAM`).
 
@@ -288,7 +290,9 @@ def acceleration_message(
     return msg
 
 
-def read_accelerations(msg: JointTrajectory | bytes, dofs: int, channels) -> Sample:
+def read_accelerations(
+    msg: JointTrajectory | bytes, dofs: int, channels: labels.Channels
+) -> Sample:
     """Validated accelerometer sample; ``values``: the :func:`acceleration_channels` of
     ``channels`` in order. ``msg``: a JointTrajectory or its CDR bytes."""
     if isinstance(msg, bytes):

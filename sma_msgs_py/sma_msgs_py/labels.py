@@ -26,9 +26,11 @@ actuator; text that is empty or missing declares today's layout
 (:func:`every_mass_channels`, :func:`every_mass_actuators`).
 """
 
+from collections.abc import Sequence
 from typing import Any, Literal
 
 __all__ = [
+    "Channels",
     "POPULATIONS",
     "DESIGN_LABEL",
     "CASE_LABEL",
@@ -51,6 +53,9 @@ __all__ = [
     "parse_channels",
     "parse_actuators",
 ]
+
+#: A layout's sensor channels, ``(dof, kind)`` pairs (DOFs from 1), as announced.
+Channels = Sequence[tuple[int, str]]
 
 #: Random-stream keys of a trial: ``design`` is the healthy open-loop population the gains are
 #: designed from.
@@ -191,12 +196,12 @@ def every_mass_actuators(dofs: int) -> tuple:
     return tuple(range(1, dofs + 1))
 
 
-def channels_text(channels) -> str:
+def channels_text(channels: Channels) -> str:
     """``1:displacement,3:acceleration``: the announcement's text of ``(dof, kind)`` channels."""
     return ",".join(f"{dof}:{kind}" for dof, kind in channels)
 
 
-def actuators_text(actuators) -> str:
+def actuators_text(actuators: Sequence[int]) -> str:
     """``1,3``: the announcement's text of the DOFs that carry an actuator."""
     return ",".join(str(dof) for dof in actuators)
 
