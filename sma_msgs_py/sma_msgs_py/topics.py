@@ -23,6 +23,8 @@ __all__ = [
     "relative",
     "rig_arguments",
     "SENSORS",
+    "ACCELERATIONS",
+    "ACCELERATIONS_TYPE",
     "EXCITATION",
     "ACTUATOR",
     "TRIAL",
@@ -63,6 +65,11 @@ _RIG_ID = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
 
 #: ``sensor_msgs/JointState``: noisy displacement (position) and velocity of every mass.
 SENSORS = "/rig/sensors"
+#: ``trajectory_msgs/JointTrajectory``: the accelerometers' readings of a sample, in the
+#: ``accelerations`` of its one point (only on a layout with accelerometers).
+ACCELERATIONS = "/rig/accelerations"
+#: The type of :data:`ACCELERATIONS`. A bag holds the topic only if its trials have accelerometers.
+ACCELERATIONS_TYPE = "trajectory_msgs/msg/JointTrajectory"
 #: ``sensor_msgs/JointState``: the excitation ``u_c`` in ``effort``.
 EXCITATION = "/rig/excitation"
 #: ``sensor_msgs/JointState``: the actuator command ``u = u_c - F y`` in ``effort``.
@@ -143,6 +150,7 @@ TOPIC_TYPES = {
     IDENTIFIED: "std_msgs/msg/Float64MultiArray",
     DAMAGE_REPORT: "diagnostic_msgs/msg/DiagnosticArray",
     CLOCK: "rosgraph_msgs/msg/Clock",
+    ACCELERATIONS: ACCELERATIONS_TYPE,
 }
 
 #: The topics whose messages carry a sample key ``<rig>/<trial>/<index>`` in ``header.frame_id``.
@@ -166,6 +174,7 @@ RECORDED_QOS = {
     IDENTIFIED: REPORT_QOS,
     DAMAGE_REPORT: REPORT_QOS,
     CLOCK: CLOCK_QOS,
+    ACCELERATIONS: STREAM_QOS,
 }
 
 
@@ -253,12 +262,12 @@ def viewer_topic(name: str, type_name: str) -> bool:
 def viewer_qos(name: str) -> QoSProfile:
     """The QoS live_view subscribes to viewer topic ``name`` with.
 
-    Sample streams best-effort with a history of their own, so that a viewer that
-    cannot keep up never holds back a reliable writer; the rest as recorded (the
-    transient-local topics then hand over their history on subscription).
+    Sample streams (and the accelerometers' readings) best-effort with a history of their own,
+    so that a viewer that cannot keep up never holds back a reliable writer; the rest as
+    recorded (the transient-local topics then hand over their history on subscription).
     """
     default = default_name(name)
-    if default in SAMPLE_TOPICS:
+    if default in SAMPLE_TOPICS or default == ACCELERATIONS:
         return BEST_EFFORT_STREAM_QOS
     if default in RECORDED_QOS:
         return RECORDED_QOS[default]

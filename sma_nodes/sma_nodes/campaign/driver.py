@@ -46,7 +46,7 @@ from sma_msgs_py import labels, topics
 from sma_msgs_py.convert import MessageError, read_record
 
 from ..core.experiment.config import CampaignConfig, dotted_keys
-from ..core.experiment.offline_campaign import design_case
+from ..core.experiment.offline_campaign import design_case, layout_record
 from ..core.experiment.results import build_document, case_entry
 from ..core.experiment.trial_setup import campaign_damage, noise_levels
 from ..core.support.errors import SmaError
@@ -99,7 +99,7 @@ def node_parameters(config: CampaignConfig, out: Path, campaign: str, rig=topics
     """
     data = config.to_dict()
     del data["damage"]  # the plant's own, per node below
-    common = {name: ros_value(value) for name, value in dotted_keys(data).items()}
+    common = {name: ros_value(value, name) for name, value in dotted_keys(data).items()}
     home = rig_directory(out, rig)
     per_node = {
         "plant_simulator": {"damage.spring": config.damage.spring, "damage.fraction": 0.0},
@@ -586,6 +586,7 @@ class GraphCampaign:
             for case, gain in gains.items()
         }
         document = build_document(self.config, results("design"), designs, cases)
+        document["layout"] = layout_record(self.config)
         document["graph"] = {
             "domain_id": self.domain_id,
             "attached": self._rig_kind.attached,
