@@ -28,7 +28,7 @@ from sma_nodes.core.dynamics.simulate import simulate_trial
 from sma_nodes.core.experiment.config import config_from_dict
 from sma_nodes.core.experiment.results import evaluate_trial
 from sma_nodes.core.experiment.trial_setup import make_controller, make_plant, noise_levels
-from sma_nodes.identifier.offline import identify_bag
+from sma_nodes.identifier.offline import identify_bag, identify_bags
 from sma_nodes.identifier.recorder import TrialRecorder, bag_name
 from sma_nodes.nodes.bag_replay import BagReplay
 from sma_nodes.nodes.identifier_node import Identifier
@@ -144,6 +144,19 @@ def test_a_layout_s_bag_holds_its_accelerations_and_re_identifies_as_offline(rec
     assert result.quality == offline.quality != "failed"
     for name in ("M", "D", "K"):
         np.testing.assert_array_equal(getattr(result, name), getattr(offline, name))
+
+
+def test_sma_rig_identify_s_document_says_the_layout_the_bag_announced(recorded):
+    """``identify_bags`` with today's config: its document names the bag's layout, not the config's."""
+    directory, _, _ = recorded
+    today = CONFIG.replace(sensors={"channels": None}, actuators={"dofs": None})
+    document = identify_bags([directory], today)
+    channels = [list(c) for c in CONFIG.layout.channels]
+    assert document["config"]["sensors"]["channels"] == channels
+    assert document["config"]["actuators"]["dofs"] == [3]
+    assert document["layout"]["channels"] == channels
+    assert document["layout"]["actuators"] == [3]
+    assert document["layout"]["statement"] == CONFIG.identifiability.statement()
 
 
 @pytest.mark.slow  # a node graph

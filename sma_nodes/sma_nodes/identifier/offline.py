@@ -16,6 +16,7 @@ from ..bag.records import LABEL_KEY
 from ..core.control.design import design_gain
 from ..core.dynamics.controller import FEEDBACK_MODES
 from ..core.experiment.config import CampaignConfig
+from ..core.experiment.offline_campaign import layout_record
 from ..core.experiment.results import (
     average_model,
     build_document,
@@ -104,6 +105,10 @@ def identify_bags(paths, config: CampaignConfig = CampaignConfig()) -> dict:
     for path in bags:
         label, results = identify_bag(path, config)
         populations.setdefault(label, []).extend(results)
+    announced = _announced_layout(
+        config, [i for entries in populations.values() for i, _ in entries]
+    )
+    config = announced or config
     cases = {}
     for label, entries in populations.items():
         if label != "design":
@@ -126,7 +131,22 @@ def identify_bags(paths, config: CampaignConfig = CampaignConfig()) -> dict:
         config, None if design is None else [r for _, r in design], designs, cases
     )
     document["bags"] = [str(p) for p in bags]
+    if announced is not None:
+        document["layout"] = layout_record(config)
     return document
+
+
+def _announced_layout(config: CampaignConfig, infos) -> CampaignConfig | None:
+    """``config`` with the one layout other than today's that the trials announced (each trial is
+    identified with its own), so that the document says which; None for today's, or several."""
+    layouts = {(tuple(map(tuple, i.channels)), tuple(i.actuator_dofs)) for i in infos}
+    if len(layouts) != 1:
+        return None
+    ((channels, actuators),) = layouts
+    announced = config.replace(
+        sensors={"channels": [list(c) for c in channels]}, actuators={"dofs": list(actuators)}
+    )
+    return None if announced.layout.is_every_mass else announced
 
 
 def _designs(design, modes, config: CampaignConfig) -> dict:
