@@ -117,6 +117,28 @@ def test_a_complete_trial_stays_open_for_its_late_samples_after_the_next_trial_b
     ]
 
 
+def test_a_trial_identified_while_the_one_before_waits_is_closed_when_that_one_closes(tmp_path):
+    """The next trial completes and is identified while the first still waits for its commands:
+    both files close as soon as the commands are in, without waiting for shutdown."""
+    recorder = TrialRecorder(tmp_path, "unit", "rig", logging.getLogger("recorder"))
+    first, second = _info(7), _info(8)
+    lagging = {(topics.ACTUATOR, i) for i in range(SAMPLES - 3, SAMPLES)}
+    _complete_trial_but(recorder, first, lagging)
+    _announce(recorder, second, "running")
+    for index in range(SAMPLES):
+        _sample(recorder, 8, index)
+    _announce(recorder, second, "complete")
+    recorder.finish_trial(7)
+    recorder.finish_trial(8)  # its result is in before the first trial's last commands
+    for topic, index in sorted(lagging):
+        _sample(recorder, 7, index, (topic,))
+    directory = tmp_path / bag_name("unit", first.label)
+    trials = open_bag(directory).trials
+    assert [(t.trial_id, t.status) for t in trials] == [("7", "ok"), ("8", "ok")]
+    recorder.close()
+    assert recorder.late == 0
+
+
 def test_a_trial_whose_late_samples_never_come_is_closed_after_the_grace_and_says_how_many(
     tmp_path,
 ):

@@ -231,19 +231,20 @@ def test_trials_that_follow_each_other_at_once_keep_every_sample_of_a_lagging_st
     probe = graph.add(Probe)
     graph.start()
     try:
-        for _ in range(3):
+        # two trials: a third one announced while both wait would end the first (one may wait)
+        for _ in range(2):
             assert probe.call(topics.NEW_TRIAL).success
             wait_until(lambda: plant.info.state != "running", 120, "the trial")
         wait_until(
-            lambda: len(open_bag(tmp_path / bag_name("lag", "open_loop/healthy")).trials) == 3,
+            lambda: len(open_bag(tmp_path / bag_name("lag", "open_loop/healthy")).trials) == 2,
             300,
-            "three trials' files closed",
+            "both trials' files closed",
         )
         late = identifier.recorder.late
     finally:
         graph.close()
     bag = open_bag(tmp_path / bag_name("lag", "open_loop/healthy"))
-    assert [t.status for t in bag.trials] == ["ok"] * 3, f"{late} late messages"
+    assert [t.status for t in bag.trials] == ["ok"] * 2, f"{late} late messages"
     # every sample of every stream in its trial's file: nothing lost (a message the recorder counts
     # late beside whole files is a surplus one: CI once saw that, with every file whole)
     for summary in bag.files:

@@ -68,6 +68,7 @@ class TrialRecorder:
         self._finish_when_commands = False
         # the trial announced while the current one, complete, still waits for its late samples
         self._next = None  # (TrialInfo, latched state at its start, [(stream, message)] in order)
+        self._next_finished = False  # the waiting trial's result came: finish it when it starts
         self._last_progress = 0.0  # monotonic time of the current trial's newest sample
         self._lock = threading.Lock()  # the identification worker records its results too
         self.late = 0
@@ -196,6 +197,9 @@ class TrialRecorder:
         self._distinct = dict.fromkeys(streams, 0)
         for _, message in early:
             self._write(*message)
+        if self._next_finished:
+            self._next_finished = False
+            self._finish_current()
 
     def _end(self, trial_id, status=None, stopping=False, **info):
         label = self._current[1]
@@ -223,12 +227,17 @@ class TrialRecorder:
     def finish_trial(self, trial_id) -> None:
         """Close the trial's file once its result is recorded and its last command is in."""
         with self._lock:
-            if self._current is None or self._current[0] != trial_id:
-                return
-            if self._distinct[topics.ACTUATOR] >= self._samples:
-                self._end(trial_id)
-            else:
-                self._finish_when_commands = True
+            if self._next is not None and self._next[0].trial == trial_id:
+                # identified while the trial before it still waits for its late samples
+                self._next_finished = True
+            elif self._current is not None and self._current[0] == trial_id:
+                self._finish_current()
+
+    def _finish_current(self) -> None:
+        if self._distinct[topics.ACTUATOR] >= self._samples:
+            self._end(self._current[0])
+        else:
+            self._finish_when_commands = True
 
     def expire(self, grace_s: float) -> None:
         """Close a complete trial that waits for late samples once none came for ``grace_s``
