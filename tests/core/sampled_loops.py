@@ -60,3 +60,19 @@ def effective_by_logm(A: np.ndarray, B: np.ndarray, actuators: np.ndarray, dt: f
         M = sum(t * E for t, E in zip(theta, basis))
         residual = float(np.linalg.norm(system @ theta - rhs))
     return M, -M @ A2[n:, n:], M @ Ak, residual
+
+
+def moved_entries(model, effective: dict) -> set:
+    """``(matrix, row, column)`` of every entry of ``effective`` M, D, K that differs from
+    ``model``'s by more than 1e-9 of its matrix's largest entry: the upper triangle, and a lower
+    entry only where the effective matrix is not symmetric there."""
+    tol = {name: 1e-9 * np.abs(getattr(model, name)).max() for name in "MDK"}
+    n = model.K.shape[0]
+    return {
+        (name, i, j)
+        for name in "MDK"
+        for i in range(n)
+        for j in range(n)
+        if abs(effective[name][i, j] - getattr(model, name)[i, j]) > tol[name]
+        and (j >= i or abs(effective[name][i, j] - effective[name][j, i]) > tol[name])
+    }

@@ -15,7 +15,7 @@ from sma_nodes.core.dynamics.statespace import sampled_structure
 from sma_nodes.core.dynamics.structure import Structure
 from sma_nodes.core.support.errors import DesignError
 
-from .sampled_loops import effective_by_logm, sampled_plant
+from .sampled_loops import effective_by_logm, moved_entries, sampled_plant
 
 DT = 0.2
 EVERY_KIND = (
@@ -50,15 +50,7 @@ def exact_loop_structure(structure: Structure, layout: Layout, gain: np.ndarray)
 
 def assert_spillover_is_independent(model, design, independent, assigned):
     """The design's spillover report lists exactly the entries the independent loop moves."""
-    tol = {name: 1e-9 * np.abs(getattr(model, name)).max() for name in "MDK"}
-    expected = {
-        (name, i, j)
-        for name in "MDK"
-        for i in range(3)
-        for j in range(3)
-        if abs(independent[name][i, j] - getattr(model, name)[i, j]) > tol[name]
-        and (j >= i or abs(independent[name][i, j] - independent[name][j, i]) > tol[name])
-    }
+    expected = moved_entries(model, independent)
     reported = {(name, i, j) for name, i, j, *_ in design.spillover.moves}
     assert reported == expected
     for name, i, j, _before, after, assigned_here in design.spillover.moves:

@@ -11,7 +11,7 @@ from sma_nodes.core.dynamics.layout import Layout
 from sma_nodes.core.dynamics.structure import Structure
 from sma_nodes.core.support.errors import DesignError
 
-from .sampled_loops import effective_by_logm, sampled_plant
+from .sampled_loops import effective_by_logm, moved_entries, sampled_plant
 
 DT = 0.2
 ACCELEROMETERS = tuple((d, "acceleration") for d in (1, 2, 3))
@@ -133,15 +133,7 @@ def test_one_actuator_assigns_M33_and_reports_the_damping_it_moves(paper_structu
     assert residual < 1e-10
     assert M[2, 2] == pytest.approx(1.9797, abs=1e-4)
     independent = {"M": M, "D": D, "K": K}
-    tol = {name: 1e-9 * np.abs(getattr(model, name)).max() for name in "MDK"}
-    expected = {
-        (name, i, j)
-        for name in "MDK"
-        for i in range(3)
-        for j in range(3)
-        if abs(independent[name][i, j] - getattr(model, name)[i, j]) > tol[name]
-        and (j >= i or abs(independent[name][i, j] - independent[name][j, i]) > tol[name])
-    }
+    expected = moved_entries(model, independent)
     assert {(m.matrix, m.row, m.column) for m in design.spillover.moves} == expected
     for move in design.spillover.moves:
         assert move.closed_loop == pytest.approx(
