@@ -4,12 +4,9 @@ import numpy as np
 import pytest
 
 from sma_nodes.core.control.design import design_gain
-from sma_nodes.core.control.layout_design import (
-    LAYOUT_LOOPS,
-    assignable_statement,
-    design_layout_gain,
-)
+from sma_nodes.core.control.layout_design import assignable_statement, design_layout_gain
 from sma_nodes.core.control.layout_loops import layout_loop
+from sma_nodes.core.dynamics.controller import LAYOUT_LOOPS
 from sma_nodes.core.dynamics.layout import Layout
 from sma_nodes.core.dynamics.statespace import sampled_structure
 from sma_nodes.core.dynamics.structure import Structure
@@ -69,7 +66,12 @@ def assert_spillover_is_independent(model, design, independent, assigned):
 )
 def test_todays_layout_keeps_todays_gains_bit_for_bit(paper_structure, loop, mode):
     ours = design_layout_gain(paper_structure, DT, Layout.every_mass(3), loop, 0.05)
-    np.testing.assert_array_equal(ours.gain, design_gain(paper_structure, DT, mode, 0.05).gain)
+    today = design_gain(paper_structure, DT, mode, 0.05).gain
+    fed_back = today.shape[1]
+    np.testing.assert_array_equal(ours.gain[:, :fed_back], today)
+    # the layout loops' gain is on the whole sensor vector [z; z']: zero on what is not fed back
+    assert ours.gain.shape == (3, 6) if loop in LAYOUT_LOOPS else ours.gain.shape == today.shape
+    assert not ours.gain[:, fed_back:].any()
     assert ours.assignment_error() < 1e-9
     # every K entry is assigned (and D with velocity feedback); the hold moves M
     assigned = {"K"} | ({"D"} if mode == "full_state" else set())

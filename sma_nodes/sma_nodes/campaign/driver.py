@@ -47,7 +47,7 @@ from sma_msgs_py.convert import MessageError, read_record
 
 from ..core.experiment.config import CampaignConfig, dotted_keys
 from ..core.experiment.offline_campaign import design_case, layout_record
-from ..core.experiment.results import build_document, case_entry
+from ..core.experiment.results import build_document, case_entry, design_summary
 from ..core.experiment.trial_setup import campaign_damage, noise_levels
 from ..core.support.errors import SmaError
 from ..identifier.store import ResultStore
@@ -359,11 +359,8 @@ class GraphCampaign:
         design = design_case(self.config, trials, case)
         identified = sum(r.ok for r in trials)
         self.store.save_design(case, design, identified)
-        self._say(
-            f"{case} gain from {identified} design trials: stiffness error "
-            f"{design.stiffness_error():.2e}, spectral radius {design.spectral_radius:.4f}"
-        )
-        return design.gain
+        self._say(f"{case} gain from {identified} design trials: {design_summary(design)}")
+        return design.controller_gain
 
     def _setups(self, case, gain, population, label) -> dict:
         """What every rig's nodes are set to for one population: node name -> parameters."""

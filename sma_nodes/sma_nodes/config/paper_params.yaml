@@ -33,6 +33,8 @@
       target_stiffness_fraction: 0.05
       cases: [open_loop, full_state, position]
       force_limit: 0.0
+      target_mass_factor: 1.0
+      nearest_target: false
     identification:
       observer_order: 10
       hankel_rows: 60

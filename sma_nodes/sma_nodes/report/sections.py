@@ -97,9 +97,19 @@ def design_section(document: dict) -> list:
         achieved = design.get("achieved", {}).get(mode, {})
         lines += [f"### {case_label(mode)}", ""]
         shape = np.shape(gain)
-        what = "F = [F1, F2] on [z; z']" if mode == "full_state" else "F = F1 on z"
+        what = {
+            "full_state": "F = [F1, F2] on [z; z']",
+            "position": "F = F1 on z",
+        }.get(mode, "on the layout's channels (and, compensated, on the last command u[k-1])")
         lines += _matrix_block(f"Gain {what} ({shape[0]} x {shape[1]}) of u = u_c - F y:", gain)
-        if gamma is not None:
+        for name, assigned in achieved.get("assigned", {}).items():
+            lines += _matrix_block(
+                f"Target {name}-bar on the DOFs {assigned['dofs']} (assignable block):",
+                assigned["target"],
+            )
+        if "choice" in achieved:
+            lines += [f"Designed: {achieved['choice']}.", ""]
+        if gamma is not None and mode in ("full_state", "position"):
             lines += _matrix_block(f"Target stiffness gamma K (gamma = {gamma:g}), N/m:", gamma * K)
         if "K" in achieved:
             lines += _matrix_block(
@@ -113,6 +123,13 @@ def design_section(document: dict) -> list:
         if "M" in achieved:
             lines += _matrix_block("Achieved effective mass, kg:", achieved["M"])
         facts = []
+        if "assignment_error" in achieved:
+            facts.append(
+                "assignment error max|achieved - target| / max|target| on the assigned blocks = "
+                f"{achieved['assignment_error']:.2e}"
+            )
+        if achieved.get("spillover"):
+            facts.append("entries the loop moves: " + "; ".join(achieved["spillover"]))
         if "stiffness_error" in achieved:
             facts.append(
                 f"stiffness error max|K_achieved - gamma K| / max|gamma K| = {achieved['stiffness_error']:.2e}"

@@ -24,8 +24,20 @@ __all__ = [
     "save_figure",
 ]
 
-CASE_LABELS = {"open_loop": "Open loop", "full_state": "Full-state SMA", "position": "Position SMA"}
-CASE_COLORS = {"open_loop": "#6c757d", "full_state": "#2a9d8f", "position": "#e76f51"}
+CASE_LABELS = {
+    "open_loop": "Open loop",
+    "full_state": "Full-state SMA",
+    "position": "Position SMA",
+    "every_channel": "SMA on every channel",
+    "displacement_channels": "SMA on the displacement channels",
+}
+CASE_COLORS = {
+    "open_loop": "#6c757d",
+    "full_state": "#2a9d8f",
+    "position": "#e76f51",
+    "every_channel": "#264653",
+    "displacement_channels": "#e9c46a",
+}
 HEALTHY_COLOR, DAMAGED_COLOR = "#1f5fa8", "#c0392b"
 DPI = 150
 #: matplotlib rc settings of every report figure

@@ -8,6 +8,7 @@ exactly (ZOH-equivalent continuous model, then CBSI), has the target
 stiffness (and, with full-state feedback, damping).
 """
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -20,7 +21,14 @@ from ..dynamics.structure import Structure
 from ..identification.cbsi import SecondOrderModel, cbsi
 from ..support.errors import DesignError, SmaError
 
-__all__ = ["GainDesign", "closed_loop", "effective_structure", "check_loop", "design_gain"]
+__all__ = [
+    "GainDesign",
+    "closed_loop",
+    "effective_structure",
+    "check_loop",
+    "verified_loop",
+    "design_gain",
+]
 
 
 @dataclass(frozen=True)
@@ -46,6 +54,11 @@ class GainDesign:
     target_D: np.ndarray | None
     achieved: SecondOrderModel
     spectral_radius: float
+
+    @property
+    def controller_gain(self) -> np.ndarray:
+        """The gain the controller runs (:attr:`gain`)."""
+        return self.gain
 
     def stiffness_error(self) -> float:
         """Largest ``|K_achieved - K_target|`` relative to the largest target element."""
@@ -94,20 +107,47 @@ def check_loop(
         If the loop is unstable, or its effective stiffness is not positive
         definite (the structure would lose its static stiffness).
     """
-    loop = closed_loop(plant, gain, mode)
-    radius = float(np.max(np.abs(np.linalg.eigvals(loop.A))))
+    radius = float(np.max(np.abs(np.linalg.eigvals(closed_loop(plant, gain, mode).A))))
+    return verified_loop(
+        mode, radius, lambda: effective_structure(plant, gain, mode, input_matrix=input_matrix).K
+    )
+
+
+def verified_loop(
+    mode: str, radius: float, stiffness: Callable[[], np.ndarray], where: str = ""
+) -> float:
+    """``radius``, for a loop that is stable and keeps a positive-definite effective stiffness.
+
+    Parameters
+    ----------
+    mode : str
+        The loop's name, for the message.
+    radius : float
+        Its discrete spectral radius.
+    stiffness : callable
+        Returns its effective ``K`` (may raise :class:`~sma_nodes.core.support.errors.SmaError`).
+    where : str
+        Said after "the loop is unstable" and "not positive definite", e.g.
+        ``" on the nominal structure"``.
+
+    Raises
+    ------
+    DesignError
+        One line: unstable, without a second-order equivalent, or not positive definite.
+    """
     if not radius < 1.0:
         raise DesignError(
-            f"the {mode} loop is unstable: discrete spectral radius {radius:.4f} >= 1"
+            f"the {mode} loop is unstable{where}: discrete spectral radius {radius:.4f} >= 1"
         )
     try:
-        K = effective_structure(plant, gain, mode, input_matrix=input_matrix).K
+        K = stiffness()
     except SmaError as exc:
         raise DesignError(f"the {mode} loop has no second-order equivalent: {exc}") from exc
     low = float(np.min(np.linalg.eigvalsh(0.5 * (K + K.T))))
     if not low > 0:
         raise DesignError(
-            f"the {mode} loop's effective stiffness is not positive definite (smallest eigenvalue {low:.4g})"
+            f"the {mode} loop's effective stiffness is not positive definite{where} "
+            f"(smallest eigenvalue {low:.4g})"
         )
     return radius
 

@@ -29,29 +29,27 @@ from typing import NamedTuple
 import numpy as np
 from scipy.optimize import root
 
+from ..dynamics.controller import LAYOUT_LOOPS, compensated_gain
 from ..dynamics.layout import Layout, output_equation
 from ..dynamics.statespace import sampled_structure
 from ..dynamics.structure import Structure
 from ..identification.cbsi import SecondOrderModel
 from ..support.errors import DesignError, SmaError
-from .design import design_gain
+from .design import design_gain, verified_loop
 from .layout_loops import compensate, layout_loop, loop_structure, spectral_radius
 
 __all__ = [
-    "LAYOUT_LOOPS",
     "SPILLOVER_RTOL",
     "AssignableBlock",
     "assignable_block",
     "assignable_statement",
+    "loop_assigns",
     "MovedEntry",
     "Spillover",
     "spillover",
     "LayoutDesign",
     "design_layout_gain",
 ]
-
-#: Loops of a layout, named by what they feed back.
-LAYOUT_LOOPS = ("every_channel", "displacement_channels")
 
 #: On today's layout each loop is one of :func:`design_gain`'s modes.
 _TODAYS_MODE = {
@@ -63,6 +61,8 @@ _TODAYS_MODE = {
 
 #: The effective matrix each sensor kind assigns (Eq. 18).
 _ASSIGNED_BY = {"displacement": "K", "velocity": "D", "acceleration": "M"}
+#: The channel kinds each layout loop feeds back.
+_FED_BACK_KINDS = {"every_channel": tuple(_ASSIGNED_BY), "displacement_channels": ("displacement",)}
 _UNITS = {"K": "N/m", "D": "N s/m", "M": "kg"}
 _A_SENSOR = {
     "displacement": "a displacement",
@@ -161,6 +161,11 @@ def assignable_block(layout: Layout, kind: str) -> AssignableBlock:
         tuple(rows[d] for d in dofs),
         tuple(columns[d] for d in dofs),
     )
+
+
+def loop_assigns(layout: Layout, loop: str) -> bool:
+    """Whether a layout loop assigns anything: an actuator collocated with a sensor it feeds back."""
+    return any(assignable_block(layout, kind).dofs for kind in _FED_BACK_KINDS[loop])
 
 
 def assignable_statement(layout: Layout, structure: Structure) -> list[str]:
@@ -280,8 +285,9 @@ class LayoutDesign:
     loop : str
         One of :data:`LAYOUT_LOOPS`, or ``full_state`` / ``position`` on today's layout.
     gain : ndarray, shape (r, q)
-        On the layout's whole sensor vector; zero on the channels not fed back. On
-        today's layout, :func:`design_gain`'s gain on ``[z; z']`` (or ``z``).
+        ``F`` on the layout's whole sensor vector; zero on the channels not fed back. Under
+        the names ``full_state`` and ``position``, :func:`design_gain`'s gain on ``[z; z']``
+        (or ``z``).
     targets : dict
         ``K``, ``D``, ``M`` (those assigned) to the target block on the collocated DOFs,
         as designed.
@@ -294,6 +300,9 @@ class LayoutDesign:
         Largest discrete closed-loop eigenvalue magnitude.
     choice : str
         What was designed: the target itself, or the nearest reachable one and why.
+    feedthrough : ndarray, shape (q, r), or None
+        The design model's ``Da``, the estimate the controller compensates with when the
+        loop feeds back an accelerometer; None otherwise.
     """
 
     loop: str
@@ -304,6 +313,15 @@ class LayoutDesign:
     spillover: Spillover
     spectral_radius: float
     choice: str
+    feedthrough: np.ndarray | None = None
+
+    @property
+    def controller_gain(self) -> np.ndarray:
+        """The gain the controller runs: ``F``, or ``[F, -F Da_hat]`` when compensating
+        (:func:`~sma_nodes.core.dynamics.controller.compensated_gain`)."""
+        if self.feedthrough is None:
+            return self.gain
+        return compensated_gain(self.gain, self.feedthrough)
 
     def assignment_error(self) -> float:
         """Largest ``|achieved - target|`` on the assigned blocks, relative to the largest target."""
@@ -363,6 +381,9 @@ def _reachable_target(
 def _todays_design(model: Structure, dt: float, layout: Layout, loop: str, fraction, tolerance):
     """:func:`design_gain` on today's layout, as a :class:`LayoutDesign`."""
     today = design_gain(model, dt, _TODAYS_MODE[loop], fraction, tolerance=tolerance)
+    gain = today.gain
+    if loop in LAYOUT_LOOPS:  # on the whole sensor vector [z; z'], as on any layout
+        gain = np.hstack([gain, np.zeros((gain.shape[0], layout.outputs - gain.shape[1]))])
     blocks = {"K": assignable_block(layout, "displacement")}
     targets = {"K": today.target_K}
     if today.target_D is not None:
@@ -371,7 +392,7 @@ def _todays_design(model: Structure, dt: float, layout: Layout, loop: str, fract
     assigned = {name: block.cells for name, block in blocks.items()}
     return LayoutDesign(
         loop,
-        today.gain,
+        gain,
         targets,
         blocks,
         today.achieved,
@@ -455,7 +476,7 @@ def design_layout_gain(
         raise DesignError(f"target stiffness fraction must be in (0, 1], got {stiffness_fraction}")
     if not np.array_equal(model.B, layout.input_matrix()):
         raise DesignError("the design model's B is not the layout's actuators")
-    kinds = ("displacement",) if loop == "displacement_channels" else tuple(_ASSIGNED_BY)
+    kinds = _FED_BACK_KINDS[loop]
     scales = {"K": stiffness_fraction, "D": np.sqrt(stiffness_fraction), "M": mass_factor}
     blocks, targets, choices = {}, {}, []
     for kind in kinds:
@@ -474,6 +495,7 @@ def design_layout_gain(
             f"sensor it feeds back ({', '.join(kinds)})"
         )
     r, q = layout.inputs, layout.outputs
+    feedthrough = None
     if "M" in blocks:  # state [x; u[k-1]], the accelerometers' feedthrough compensated exactly
         sensed = sampled_structure(model, dt, layout)
         feedthrough = output_equation(model, layout)[1]
@@ -524,18 +546,8 @@ def design_layout_gain(
             f"the {loop} design did not converge (relative residual {final:.3g}): {solution.message}"
         )
     gain = gain_of(solution.x)
-    radius = spectral_radius(loop_of(gain))
-    if not radius < 1.0:
-        raise DesignError(
-            f"the {loop} loop is unstable: discrete spectral radius {radius:.4f} >= 1"
-        )
     achieved = effective(solution.x)
-    low = float(np.min(np.linalg.eigvalsh(0.5 * (achieved.K + achieved.K.T))))
-    if not low > 0:
-        raise DesignError(
-            f"the {loop} loop's effective stiffness is not positive definite "
-            f"(smallest eigenvalue {low:.4g})"
-        )
+    radius = verified_loop(loop, spectral_radius(loop_of(gain)), lambda: achieved.K)
     assigned = {name: block.cells for name, block in blocks.items()}
     return LayoutDesign(
         loop,
@@ -546,4 +558,5 @@ def design_layout_gain(
         spillover(model, achieved, assigned),
         radius,
         "; ".join(choices),
+        feedthrough if "M" in blocks else None,
     )

@@ -17,6 +17,7 @@ whose extra poles sit near ``-f`` (negative real: no continuous equivalent).
 
 import numpy as np
 
+from ..dynamics.controller import FeedbackLaw, compensated_gain
 from ..dynamics.layout import Layout, output_equation
 from ..dynamics.statespace import DiscreteModel, modal_form, sampled_structure
 from ..dynamics.structure import Structure
@@ -29,6 +30,8 @@ __all__ = [
     "compensated_loop",
     "spectral_radius",
     "loop_structure",
+    "running_loop",
+    "sensed_structure",
 ]
 
 
@@ -92,21 +95,13 @@ def compensate(
     DesignError
         If ``I + F Da_hat`` is singular: the loop has no solution ``u[k]``.
     """
-    r, states = gain.shape[0], plant.A.shape[0]
+    r, outputs = gain.shape
     estimate = (1.0 + feedthrough_error) * feedthrough
-    algebraic = np.eye(r) + gain @ estimate
-    if np.linalg.cond(algebraic) > 1e12:
-        raise DesignError("I + F Da_hat is singular: the compensated loop has no solution u[k]")
-    solve = np.linalg.inv(algebraic)
-    # y[k] - Da_hat u[k-1] from the state [x; u[k-1]]
-    compensated = plant.C - np.hstack([np.zeros((gain.shape[1], states - r)), estimate])
-    dofs = (states - r) // 2
+    law = FeedbackLaw("every_channel", compensated_gain(gain, estimate), r, outputs)
+    A, B = law.sensed_loop(plant.A, plant.B, plant.C)
+    dofs = (plant.A.shape[0] - r) // 2
     return DiscreteModel(
-        A=plant.A - plant.B @ solve @ gain @ compensated,
-        B=plant.B @ solve,
-        C=np.eye(dofs, states),
-        D=np.zeros((dofs, r)),
-        dt=plant.dt,
+        A=A, B=B, C=np.eye(dofs, plant.A.shape[0]), D=np.zeros((dofs, r)), dt=plant.dt
     )
 
 
@@ -119,10 +114,14 @@ def compensated_loop(
 ) -> DiscreteModel:
     """The sampled loop from ``u_c`` to the displacements under the compensated feedback.
 
+    The :func:`running_loop` of the compensated gain with ``Da_hat = (1 + e) Da``, ``Da``
+    the structure's own.
+
     Parameters
     ----------
-    structure, dt
-        Sampled as :func:`sampled_structure` samples them (its ``B`` the layout's actuators).
+    structure : Structure
+        Its ``B`` is the layout's actuators; sampled every ``dt``.
+    dt : float
     layout : Layout
         With at least one accelerometer (read before the hold update).
     gain : ndarray, shape (r, q)
@@ -144,8 +143,8 @@ def compensated_loop(
     if not layout.has_acceleration:
         raise DesignError("the compensated loop needs an acceleration channel; the layout has none")
     _check_gain(layout, gain)
-    plant = sampled_structure(structure, dt, layout)
-    return compensate(plant, output_equation(structure, layout)[1], gain, feedthrough_error)
+    estimate = (1.0 + feedthrough_error) * output_equation(structure, layout)[1]
+    return running_loop(structure, dt, layout, "every_channel", compensated_gain(gain, estimate))
 
 
 def spectral_radius(loop: DiscreteModel) -> float:
@@ -154,17 +153,21 @@ def spectral_radius(loop: DiscreteModel) -> float:
 
 
 def loop_structure(
-    loop: DiscreteModel, input_matrix: np.ndarray
+    loop: DiscreteModel, input_matrix: np.ndarray, **sensing
 ) -> tuple[SecondOrderModel, np.ndarray]:
     """The effective ``M``, ``D``, ``K`` of a loop's ``2N`` structural modes, and the others.
 
     Parameters
     ----------
     loop : DiscreteModel
-        Output the ``N`` displacements; order ``2N``, or ``2N + r`` for a compensated loop,
-        whose ``r`` smallest eigenvalues (the held force) are left out.
+        Output the ``N`` displacements, or the channels ``sensing`` describes; order ``2N``,
+        or ``2N + r`` for a compensated loop, whose ``r`` smallest eigenvalues (the held
+        force) are left out.
     input_matrix : ndarray, shape (N, r)
         The actuators.
+    **sensing
+        ``output_dofs`` and ``output_orders`` of :func:`cbsi`, for a loop whose outputs are
+        not the displacements.
 
     Returns
     -------
@@ -180,10 +183,68 @@ def loop_structure(
     """
     modal = modal_form(loop)
     by_size = np.argsort(-np.abs(modal.eigenvalues), kind="stable")
-    structural = 2 * loop.C.shape[0]
+    structural = 2 * input_matrix.shape[0]
     if by_size.size == structural:
-        return cbsi(modal, input_matrix=input_matrix), modal.eigenvalues[:0]
+        return cbsi(modal, input_matrix=input_matrix, **sensing), modal.eigenvalues[:0]
     kept = np.sort(by_size[:structural])
-    return cbsi(modal.select(kept), input_matrix=input_matrix), modal.eigenvalues[
+    return cbsi(modal.select(kept), input_matrix=input_matrix, **sensing), modal.eigenvalues[
         by_size[structural:]
     ]
+
+
+def running_loop(
+    structure: Structure, dt: float, layout: Layout, mode: str, gain, sensed: bool = False
+) -> DiscreteModel:
+    """The sampled loop a controller runs: ``structure`` under the gain of any loop.
+
+    Parameters
+    ----------
+    structure, dt
+        Sampled as :func:`sampled_structure` samples them (its ``B`` the layout's actuators).
+    layout : Layout
+    mode : str
+        One of :data:`~sma_nodes.core.dynamics.controller.LOOPS`.
+    gain : array_like or None
+        As :class:`~sma_nodes.core.dynamics.controller.FeedbackLaw` takes it: a compensated
+        gain brings its own feedthrough estimate (the design model's), which the true
+        structure's ``Da`` need not equal.
+    sensed : bool
+        Output the layout's identified channels (:attr:`Layout.identified_channels`) instead
+        of the displacements.
+
+    Returns
+    -------
+    DiscreteModel
+        Input ``u_c``; order ``2N``, or ``2N + r`` with accelerometers.
+    """
+    plant = sampled_structure(structure, dt, layout)
+    law = FeedbackLaw(mode, gain, layout.inputs, layout.outputs)
+    A, B = law.sensed_loop(plant.A, plant.B, plant.C)
+    C = plant.C[list(layout.identified_channels)] if sensed else np.eye(layout.dofs, A.shape[0])
+    return DiscreteModel(A=A, B=B, C=C, D=np.zeros((C.shape[0], B.shape[1])), dt=dt)
+
+
+def sensed_structure(
+    structure: Structure, dt: float, layout: Layout, mode: str, gain
+) -> SecondOrderModel:
+    """What a perfect identifier finds in the loop through the layout's own sensors.
+
+    With displacements it is the loop's effective structure (:func:`loop_structure`). An
+    accelerometer read before the hold update sees the force of the past period, so in a
+    loop that feeds the accelerometers back, the identified channels are not the derivatives
+    of the displacements' modes: the structure they show differs from the displacements'
+    (by more, the more the feedback force moves within a period). This is the truth an
+    identifier with these sensors is measured against.
+
+    Raises
+    ------
+    IdentificationError
+        If the structural modes have no second-order continuous equivalent.
+    """
+    loop = running_loop(structure, dt, layout, mode, gain, sensed=True)
+    return loop_structure(
+        loop,
+        layout.input_matrix(),
+        output_dofs=layout.identified_dofs(),
+        output_orders=layout.identified_orders(),
+    )[0]

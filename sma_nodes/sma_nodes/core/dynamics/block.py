@@ -22,6 +22,9 @@ took 2.5-14 ms and was off by up to 1.6e-12, because the eigenvectors of the
 lightly damped closed loop are ill-conditioned, and it fails outright on a
 defective (critically damped) loop; the scan needs no decomposition.
 
+A feedthrough-compensated law (:class:`~.controller.FeedbackLaw` with a history gain)
+feeds back its own last command too: the recursion then runs on ``[x; u[k-1]]``.
+
 Saturation makes the loop nonlinear. A trial whose unsaturated commands stay
 within the force limit is exact as a linear block; one that would clip (or
 that diverges) runs through the steppers instead, and is reported as such.
@@ -76,22 +79,51 @@ def run_trial_block(
         they raise for a non-finite sample).
     """
     spare = copy.deepcopy((plant, controller))  # the streams as they were, for a fallback
-    model = plant.model
+    model, law = plant.model, controller.law
     measurement_noise, process_noise = plant.draw_noise(samples)
     excitation = controller.excitation.draw(samples)
-    loop_gain = controller.gain @ controller.selection
-    closed = model.A - model.B @ loop_gain @ model.C
-    drive = (excitation - measurement_noise @ loop_gain.T + process_noise) @ model.B.T
-    drive[0] += closed @ plant.state
+    loop_gain = law.sensor_gain
+    if law.history_gain is None:
+        closed = model.A - model.B @ loop_gain @ model.C
+        drive = (excitation - measurement_noise @ loop_gain.T + process_noise) @ model.B.T
+        start = plant.state
+    else:
+        closed, drive, start = _compensated_recursion(
+            model, law, excitation, measurement_noise, process_noise, plant.state, controller
+        )
+    drive[0] += closed @ start
     with np.errstate(over="ignore", invalid="ignore"):  # a diverging loop goes to the steppers
         after = linear_recursion(closed, drive)
-        states = np.vstack([plant.state[None, :], after[:-1]])
-        measured = states @ model.C.T + measurement_noise
-        command = excitation - measured @ loop_gain.T
+        states = np.vstack([start[None, :], after[:-1]])
+        plant_states = states[:, : model.A.shape[0]]
+        measured = plant_states @ model.C.T + measurement_noise
+        if law.history_gain is None:
+            command = excitation - measured @ loop_gain.T
+        else:
+            command = after[:, model.A.shape[0] :]  # u[k] is the next sample's last command
     if not (np.all(np.isfinite(after)) and np.all(np.abs(command) <= controller.force_limit)):
         spare_plant, spare_controller = spare
         record = run_steppers(spare_plant, spare_controller, samples)
         plant.state, plant.sample = spare_plant.state, spare_plant.sample
+        controller.previous = spare_controller.previous
         return record, "stepper"
-    plant.state, plant.sample = after[-1].copy(), plant.sample + samples
+    plant.state, plant.sample = after[-1, : model.A.shape[0]].copy(), plant.sample + samples
+    controller.previous = command[-1].copy()
     return SimulatedTrial(excitation=excitation, measured=measured, command=command), "block"
+
+
+def _compensated_recursion(
+    model, law, excitation, measurement_noise, process_noise, state, controller
+):
+    """The loop of a compensated law as one recursion on ``[x; u[k-1]]``.
+
+    The plant's held force includes the process noise and the controller's last command
+    does not, so both are states: with ``u = S u_c - G (C x + v) - H u[k-1]``,
+    ``x+ = A x + B (u + w)`` and ``u[k-1]+ = u``.
+    """
+    A, B, C = model.A, model.B, model.C
+    G, H, S = law.sensor_gain, law.history_gain, law.excitation_gain
+    closed = np.block([[A - B @ G @ C, -B @ H], [-G @ C, -H]])
+    commanded = excitation @ S.T - measurement_noise @ G.T
+    drive = np.hstack([(commanded + process_noise) @ B.T, commanded])
+    return closed, drive, np.concatenate([state, controller.previous])

@@ -12,7 +12,7 @@ from typing import Any
 
 import yaml
 
-from ..dynamics.controller import FEEDBACK_MODES
+from ..dynamics.controller import LOOPS
 from ..dynamics.layout import Identifiability, Layout, identifiability
 from ..identification.cbsi import CBSI_VARIANTS
 from ..identification.era import ERA_METHODS
@@ -148,10 +148,16 @@ def _cases(value):
     if not isinstance(value, list) or not value:
         raise ValueError(f"expected a non-empty list of cases, got {value!r}")
     for item in value:
-        choice(FEEDBACK_MODES)(item)
+        choice(LOOPS)(item)
     if len(set(value)) != len(value):
         raise ValueError(f"cases repeat: {value}")
     return tuple(value)
+
+
+def _flag(value):
+    if not isinstance(value, bool):
+        raise ValueError(f"expected true or false, got {value!r}")
+    return value
 
 
 def _orders(value):
@@ -260,6 +266,16 @@ class ControlConfig:
     )
     cases: tuple = config_key(
         ("open_loop", "full_state", "position"), _cases, "feedback cases to run"
+    )
+    target_mass_factor: float = config_key(
+        1.0,
+        Number(0, low_open=True),
+        "every_channel with accelerometers at actuators: M-bar = factor M on their block",
+    )
+    nearest_target: bool = config_key(
+        False,
+        _flag,
+        "design the nearest reachable target where the layout cannot reach it (else refuse)",
     )
     force_limit: float = config_key(
         None, _optional(Number(0, low_open=True)), "actuator saturation in N (null: none)"

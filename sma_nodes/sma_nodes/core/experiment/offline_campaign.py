@@ -18,7 +18,10 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
-from ..control.design import GainDesign, check_loop, design_gain
+from ..control.design import GainDesign, check_loop, design_gain, verified_loop
+from ..control.layout_design import LayoutDesign, design_layout_gain, loop_assigns
+from ..control.layout_loops import loop_structure, running_loop, spectral_radius
+from ..dynamics.controller import FEEDBACK_MODES, LAYOUT_LOOPS
 from ..dynamics.simulate import DEFAULT_SIMULATION, simulate_trial
 from ..dynamics.statespace import sampled_structure
 from ..support.environment import limit_blas_threads, worker_context
@@ -43,6 +46,7 @@ from .trial_setup import (
 __all__ = [
     "run_population_trial",
     "design_case",
+    "check_running_loop",
     "check_campaign_layout",
     "layout_record",
     "run_campaign",
@@ -80,7 +84,9 @@ def _nominal_model(config: CampaignConfig):
     return sampled_structure(nominal_structure(config), config.dt)
 
 
-def design_case(config: CampaignConfig, design_trials: list, mode: str) -> GainDesign:
+def design_case(
+    config: CampaignConfig, design_trials: list, mode: str
+) -> GainDesign | LayoutDesign:
     """The ``mode`` gain designed from the design population (its :func:`average_model`).
 
     The one design step of the offline campaign and the graph driver.
@@ -91,11 +97,15 @@ def design_case(config: CampaignConfig, design_trials: list, mode: str) -> GainD
     design_trials : list of TrialResult
         The design population, in any order (it is averaged in index order).
     mode : str
-        ``full_state`` or ``position``.
+        ``full_state`` or ``position`` (today's layout), or a layout loop
+        (:data:`~sma_nodes.core.dynamics.controller.LAYOUT_LOOPS`: any layout, designed by
+        :func:`~sma_nodes.core.control.layout_design.design_layout_gain` with the config's
+        ``control.target_mass_factor`` and ``control.nearest_target``).
 
     Returns
     -------
-    GainDesign
+    GainDesign or LayoutDesign
+        Its ``controller_gain`` is what the controller runs.
 
     Raises
     ------
@@ -108,9 +118,40 @@ def design_case(config: CampaignConfig, design_trials: list, mode: str) -> GainD
     if model is None:
         reason = design_trials[0].note if design_trials else "the design population is empty"
         raise SmaError(f"no design trial could be identified: {reason}")
-    design = design_gain(model, config.dt, mode, config.control.target_stiffness_fraction)
-    check_loop(_nominal_model(config), design.gain, mode)
-    return design
+    control = config.control
+    if mode in FEEDBACK_MODES:
+        design = design_gain(model, config.dt, mode, control.target_stiffness_fraction)
+        check_loop(_nominal_model(config), design.gain, mode)
+        return design
+    layout_design = design_layout_gain(
+        dataclasses.replace(model, B=config.layout.input_matrix()),
+        config.dt,
+        config.layout,
+        mode,
+        control.target_stiffness_fraction,
+        mass_factor=control.target_mass_factor,
+        nearest=control.nearest_target,
+    )
+    check_running_loop(config, mode, layout_design.controller_gain)
+    return layout_design
+
+
+def check_running_loop(config: CampaignConfig, mode: str, gain) -> float:
+    """Spectral radius of a layout loop on the nominal structure; refuse one that fails there.
+
+    Raises
+    ------
+    DesignError
+        If the nominal loop is unstable, or has no second-order equivalent with a positive
+        definite stiffness.
+    """
+    loop = running_loop(nominal_structure(config), config.dt, config.layout, mode, gain)
+    return verified_loop(
+        mode,
+        spectral_radius(loop),
+        lambda: loop_structure(loop, config.layout.input_matrix())[0].K,
+        " on the nominal structure",
+    )
 
 
 def check_campaign_layout(config: CampaignConfig) -> None:
@@ -120,9 +161,9 @@ def check_campaign_layout(config: CampaignConfig) -> None:
     ------
     ConfigError
         One line: if the layout does not identify M, D and K in full (the campaign compares
-        them); or if a closed loop is asked of a layout other than today's (``full_state`` and
-        ``position`` feed back displacement and velocity on every mass). The same holds offline
-        and through the node graph.
+        them); or if ``full_state`` or ``position`` is asked of a layout other than today's
+        (they feed back displacement and velocity on every mass: the layout loops run on any
+        layout). The same holds offline and through the node graph.
     """
     layout, verdict = config.layout, config.identifiability
     if verdict.level != "full":
@@ -130,13 +171,19 @@ def check_campaign_layout(config: CampaignConfig) -> None:
             f"sensors.channels: {verdict.statement()}; a campaign compares M, D and K, so it "
             "needs them in full"
         )
+    for case in config.control.cases:
+        if case in LAYOUT_LOOPS and not loop_assigns(layout, case):
+            raise ConfigError(
+                f"control.cases: the {case} loop of this layout assigns nothing: no actuator is "
+                "collocated with a sensor it feeds back (see sma-rig layout)"
+            )
     if layout.is_every_mass:
         return
-    closed = [case for case in config.control.cases if case != "open_loop"]
-    if closed:
+    todays = [case for case in config.control.cases if case in ("full_state", "position")]
+    if todays:
         raise ConfigError(
-            f"control.cases: {closed[0]} feeds back displacement and velocity on every mass; "
-            "on this layout give control.cases: [open_loop]"
+            f"control.cases: {todays[0]} feeds back displacement and velocity on every mass; "
+            f"on this layout use open_loop, {' or '.join(LAYOUT_LOOPS)}"
         )
 
 
@@ -225,7 +272,7 @@ def run_campaign(
         entries = {}
         trial_results = list(design_trials)
         for mode in cases:
-            gain = designs[mode].gain if mode in designs else None
+            gain = designs[mode].controller_gain if mode in designs else None
             if gain is None:
                 check_loop(_nominal_model(config), None, mode, config.layout.input_matrix())
             noise = noise_levels(config, mode, gain)

@@ -18,7 +18,9 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from ..control.design import GainDesign, effective_structure
-from ..dynamics.controller import feedback_outputs
+from ..control.layout_design import LayoutDesign
+from ..control.layout_loops import sensed_structure
+from ..dynamics.controller import FEEDBACK_MODES, FeedbackLaw, feedback_outputs
 from ..dynamics.statespace import sampled_structure
 from ..dynamics.structure import Structure
 from ..identification.cbsi import CBSI_VARIANTS
@@ -32,12 +34,14 @@ from .trial_setup import identification_settings, noise_levels
 __all__ = [
     "TrialResult",
     "evaluate_trial",
+    "true_effective_structure",
     "by_index",
     "population_summary",
     "compare_populations",
     "comparable",
     "average_model",
     "design_record",
+    "design_summary",
     "case_entry",
     "build_document",
 ]
@@ -100,13 +104,7 @@ def evaluate_trial(
     recorded in the result (quality ``failed``), not raised, so one bad trial
     does not lose a campaign.
     """
-    K_true = (
-        None
-        if truth is None
-        else effective_structure(
-            sampled_structure(truth, config.dt), gain, mode, input_matrix=truth.B
-        ).K
-    )
+    K_true = None if truth is None else true_effective_structure(config, truth, mode, gain).K
     try:
         ident = identify(
             excitation,
@@ -128,6 +126,20 @@ def evaluate_trial(
         K_true,
         K_diag_by_cbsi=stiffness_by_cbsi(ident),
     )
+
+
+def true_effective_structure(config: CampaignConfig, truth: Structure, mode: str, gain):
+    """What a perfect identifier finds in the loop of ``truth`` under ``mode`` and ``gain``.
+
+    Today's modes keep :func:`~sma_nodes.core.control.design.effective_structure`; the layout
+    loops read the loop the controller runs on the config's layout through its sensors
+    (:func:`~sma_nodes.core.control.layout_loops.sensed_structure`).
+    """
+    if mode in FEEDBACK_MODES:
+        return effective_structure(
+            sampled_structure(truth, config.dt), gain, mode, input_matrix=truth.B
+        )
+    return sensed_structure(truth, config.dt, config.layout, mode, gain)
 
 
 def _identified(matrix: np.ndarray | None) -> np.ndarray:
@@ -233,8 +245,28 @@ def average_model(results: Iterable[TrialResult]) -> Structure | None:
     )
 
 
-def design_record(design: GainDesign) -> dict:
-    """A :class:`~sma_nodes.core.control.design.GainDesign` as plain lists (stored and reported)."""
+def design_record(design: GainDesign | LayoutDesign) -> dict:
+    """A designed gain as plain lists (stored and reported).
+
+    A :class:`~sma_nodes.core.control.design.GainDesign` (today's modes) gives its gain,
+    targets and errors; a :class:`~sma_nodes.core.control.layout_design.LayoutDesign` the gain
+    the controller runs, the assigned blocks (DOFs, targets), the spillover, the choice made and
+    the feedthrough estimate compensated.
+    """
+    if isinstance(design, LayoutDesign):
+        return {
+            "gain": design.controller_gain.tolist(),
+            "assigned": {
+                name: {"dofs": list(block.dofs), "target": design.targets[name].tolist()}
+                for name, block in design.blocks.items()
+            },
+            "achieved": {name: getattr(design.achieved, name).tolist() for name in ("M", "D", "K")},
+            "assignment_error": design.assignment_error(),
+            "spillover": design.spillover.lines(),
+            "choice": design.choice,
+            "feedthrough": None if design.feedthrough is None else design.feedthrough.tolist(),
+            "spectral_radius": design.spectral_radius,
+        }
     return {
         "gain": design.gain.tolist(),
         "target_K": design.target_K.tolist(),
@@ -247,6 +279,15 @@ def design_record(design: GainDesign) -> dict:
         "stiffness_error": design.stiffness_error(),
         "spectral_radius": design.spectral_radius,
     }
+
+
+def design_summary(design: GainDesign | LayoutDesign) -> str:
+    """One line on how well a design met its target, and its loop's spectral radius."""
+    if isinstance(design, LayoutDesign):
+        error = f"assignment error {design.assignment_error():.2e}"
+    else:
+        error = f"stiffness error {design.stiffness_error():.2e}"
+    return f"{error}, spectral radius {design.spectral_radius:.4f}"
 
 
 def case_entry(
@@ -263,8 +304,28 @@ def case_entry(
         **populations,
         **compare_populations(populations["healthy"], populations["damaged"]),
         "noise": {"measurement_std": noise[0].tolist(), "process_std": noise[1].tolist()},
-        "fed_back_channels": int(feedback_outputs(mode, config.structure.dofs).shape[0]),
+        "fed_back_channels": fed_back_channels(config, mode, gain),
     }
+
+
+def fed_back_channels(config: CampaignConfig, mode: str, gain) -> int:
+    """How many of the layout's sensor channels ``mode`` and ``gain`` feed back."""
+    if mode in FEEDBACK_MODES:
+        return int(feedback_outputs(mode, config.structure.dofs).shape[0])
+    law = FeedbackLaw(mode, gain, config.layout.inputs, config.layout.outputs)
+    return int(np.count_nonzero(np.any(law.sensor_gain != 0, axis=0)))
+
+
+#: What a design record tells of its loop beside the achieved matrices (today's designs: the
+#: first and the last).
+_DESIGN_FACTS = (
+    "stiffness_error",
+    "assignment_error",
+    "assigned",
+    "choice",
+    "spillover",
+    "spectral_radius",
+)
 
 
 def build_document(
@@ -295,11 +356,7 @@ def build_document(
             else {}
         )
         achieved = {
-            mode: {
-                **d["achieved"],
-                "stiffness_error": d["stiffness_error"],
-                "spectral_radius": d["spectral_radius"],
-            }
+            mode: {**d["achieved"], **{key: d[key] for key in _DESIGN_FACTS if key in d}}
             for mode, d in designs.items()
         }
         document["design"] = {

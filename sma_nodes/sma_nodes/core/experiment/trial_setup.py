@@ -17,7 +17,12 @@ from numpy.typing import ArrayLike
 from sma_msgs_py.labels import POPULATIONS
 
 from ..control.design import closed_loop
-from ..dynamics.controller import ControllerStepper, ExcitationGenerator
+from ..dynamics.controller import (
+    FEEDBACK_MODES,
+    ControllerStepper,
+    ExcitationGenerator,
+    FeedbackLaw,
+)
 from ..dynamics.plant import PlantStepper, stationary_rms
 from ..dynamics.statespace import sampled_structure
 from ..dynamics.structure import Structure, chain_structure, damage_springs, scatter_springs
@@ -114,10 +119,14 @@ def noise_levels(
         config.layout,
     )
     if config.sensors.noise_reference == "open_loop_signal" or mode == "open_loop":
-        loop = nominal  # the closed loop of open_loop is the plant itself, on any layout
-    else:
+        A, B = nominal.A, nominal.B  # the closed loop of open_loop is the plant itself
+    elif mode in FEEDBACK_MODES:
         loop = closed_loop(nominal, gain, mode)
-    rms = stationary_rms(loop.A, loop.B, nominal.C, config.trial.excitation_std)
+        A, B = loop.A, loop.B
+    else:
+        law = FeedbackLaw(mode, gain, nominal.B.shape[1], nominal.C.shape[0])
+        A, B = law.sensed_loop(nominal.A, nominal.B, nominal.C)
+    rms = stationary_rms(A, B, nominal.C, config.trial.excitation_std)
     return config.sensors.measurement_noise * rms, np.full(
         nominal.B.shape[1], config.sensors.process_noise * config.trial.excitation_std
     )
