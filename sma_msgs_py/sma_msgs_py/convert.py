@@ -177,6 +177,21 @@ def _placed_message(key, stamp_ns, dofs, places, values) -> JointState:
     return msg
 
 
+#: Values per DOF of a ``sensor`` or ``force`` sample of today's layout: ``[z; z']``, one force
+#: on every mass.
+_PER_DOF = {"sensor": 2, "force": 1}
+
+
+def _sample_message(kind: str, key: SampleKey, stamp_ns: int, values, dofs, devices) -> JointState:
+    """The ``sensor`` or ``force`` JointState of ``values`` on the layout's ``devices`` (the
+    sensor channels or the actuated DOFs; None: today's, then ``dofs`` follows from the values)."""
+    values = np.asarray(values, dtype=float)
+    if dofs is None and devices is not None:
+        raise ValueError(f"a layout's {kind} message needs its dofs")
+    dofs = values.size // _PER_DOF[kind] if dofs is None else dofs
+    return _placed_message(key, stamp_ns, dofs, _places(dofs, kind, devices), values)
+
+
 def sensor_message(
     key: SampleKey,
     stamp_ns: int,
@@ -192,11 +207,7 @@ def sensor_message(
     ``dofs`` defaults to half the values); ``measured`` holds the values of its
     :func:`joint_channels`, in order (an accelerometer's travel in :func:`acceleration_message`).
     """
-    values = np.asarray(measured, dtype=float)
-    if dofs is None and channels is not None:
-        raise ValueError("a layout's sensor message needs its dofs")
-    dofs = values.size // 2 if dofs is None else dofs
-    return _placed_message(key, stamp_ns, dofs, _places(dofs, "sensor", channels), values)
+    return _sample_message("sensor", key, stamp_ns, measured, dofs, channels)
 
 
 def force_message(
@@ -211,11 +222,7 @@ def force_message(
     ``actuators``: the DOF of each force, None for one on every mass (then ``dofs`` defaults to
     the number of forces).
     """
-    values = np.asarray(forces, dtype=float)
-    if dofs is None and actuators is not None:
-        raise ValueError("a layout's force message needs its dofs")
-    dofs = values.size if dofs is None else dofs
-    return _placed_message(key, stamp_ns, dofs, _places(dofs, "force", actuators), values)
+    return _sample_message("force", key, stamp_ns, forces, dofs, actuators)
 
 
 def _check_joint_state(msg: JointState, dofs: int, places) -> Sample:
@@ -247,15 +254,20 @@ def _check_joint_state(msg: JointState, dofs: int, places) -> Sample:
 (_FORCE_ARRAY,) = (f.name for f in stream(topics.ACTUATOR).arrays)
 
 
+def _read_sample(kind: str, msg: JointState | bytes, dofs: int, devices) -> Sample:
+    """The validated ``sensor`` or ``force`` sample of a JointState or its CDR bytes."""
+    if isinstance(msg, bytes):
+        return _codec(dofs, kind, devices).decode(msg)
+    return _check_joint_state(msg, dofs, _places(dofs, kind, devices))
+
+
 def read_sensor(msg: JointState, dofs: int, channels: tuple | None = None) -> Sample:
     """Validated sensor sample; ``values``: those of the :func:`joint_channels` of ``channels``
     in order (None: today's, ``[z; z']``).
 
     ``msg``: a JointState or its CDR bytes.
     """
-    if isinstance(msg, bytes):
-        return _codec(dofs, "sensor", channels).decode(msg)
-    return _check_joint_state(msg, dofs, _places(dofs, "sensor", channels))
+    return _read_sample("sensor", msg, dofs, channels)
 
 
 def read_force(msg: JointState, dofs: int, actuators: tuple | None = None) -> Sample:
@@ -263,9 +275,7 @@ def read_force(msg: JointState, dofs: int, actuators: tuple | None = None) -> Sa
 
     ``msg``: a JointState or its CDR bytes.
     """
-    if isinstance(msg, bytes):
-        return _codec(dofs, "force", actuators).decode(msg)
-    return _check_joint_state(msg, dofs, _places(dofs, "force", actuators))
+    return _read_sample("force", msg, dofs, actuators)
 
 
 def acceleration_message(
