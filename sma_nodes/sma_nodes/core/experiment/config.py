@@ -183,6 +183,12 @@ def _optional(check):
     return lambda value: None if value is None else check(value)
 
 
+def _layout_key(check: Callable, doc: str) -> Any:
+    """A key of the sensor and actuator layout: null by default (today's layout), checked by
+    ``check`` otherwise, and fixed while a node runs."""
+    return config_key(None, _optional(check), doc, read_only=True)
+
+
 @dataclass(frozen=True)
 class StructureConfig:
     dofs: int = config_key(3, Number(1, integer=True), "number of masses", read_only=True)
@@ -216,23 +222,16 @@ class SensorConfig:
         choice(NOISE_REFERENCES),
         "which signal RMS the noise fractions refer to",
     )
-    channels: tuple = config_key(
-        None,
-        _optional(_pairs),
+    channels: tuple = _layout_key(
+        _pairs,
         "[dof, kind] of each sensor channel, kind displacement, velocity or acceleration "
         "(null: displacement and velocity on every mass)",
-        read_only=True,
     )
 
 
 @dataclass(frozen=True)
 class ActuatorConfig:
-    dofs: tuple = config_key(
-        None,
-        _optional(_dof_list),
-        "the DOFs that carry an actuator (null: every mass)",
-        read_only=True,
-    )
+    dofs: tuple = _layout_key(_dof_list, "the DOFs that carry an actuator (null: every mass)")
 
 
 @dataclass(frozen=True)
