@@ -47,8 +47,7 @@ def era_example_from_config(
         identification_settings(config),
         orders,
         frequencies,
-        dofs=layout.dofs,
-        delay=layout.markov_delay,
+        layout,
     )
     example["source"] = f"open-loop {population} trial {trial}"
     return example

@@ -10,6 +10,7 @@ from collections.abc import Iterable
 import numpy as np
 from numpy.typing import ArrayLike
 
+from ..dynamics.layout import Layout
 from ..dynamics.statespace import modal_form
 from ..support.errors import SmaError
 from .era import RANK_TOLERANCE, era, hankel_svd, match_modes
@@ -31,14 +32,14 @@ def era_example_from_record(
     settings: IdentificationSettings = IdentificationSettings(),
     orders: Iterable[int] | None = None,
     true_frequencies_hz: Iterable[float] | None = None,
-    dofs: int | None = None,
-    delay: int = 0,
+    layout: Layout | None = None,
 ) -> dict:
     """The data of a stabilization diagram for one input/output record.
 
-    ``dofs`` is the structure's (default: one output per DOF) and ``delay`` the
-    Markov parameters the Hankel matrix leaves out (1 with accelerometers, as in
-    :func:`~sma_nodes.core.identification.era.era`).
+    ``layout``, as in :func:`~sma_nodes.core.identification.identify.identify`: the
+    structure's DOF and the Markov parameters the Hankel matrix leaves out (one with
+    accelerometers, as in :func:`~sma_nodes.core.identification.era.era`); without it, one
+    output per DOF and none left out.
 
     OKID with ``settings.observer_order``, one Hankel SVD of
     ``settings.era.rows x cols`` blocks, then ERA realizations at every order
@@ -67,7 +68,8 @@ def era_example_from_record(
     """
     u, y = check_io(u, y)
     q, r = y.shape[1], u.shape[1]
-    true_order = 2 * (q if dofs is None else dofs)
+    true_order = 2 * (q if layout is None else layout.dofs)
+    delay = 0 if layout is None else layout.markov_delay
     era_settings = settings.era
     markov = okid(u, y, settings.observer_order, era_settings.rows + era_settings.cols + delay)
     s = hankel_svd(markov, era_settings.rows, era_settings.cols, delay)[1]
