@@ -54,7 +54,7 @@ except ImportError:  # not POSIX: no locking
 
 from ..core.support.atomic import write_atomic
 from . import yamlfmt
-from .errors import CorruptBagError, NotARigBagError
+from .errors import BagError, CorruptBagError, NotARigBagError
 
 __all__ = [
     "METADATA_FILE",
@@ -63,6 +63,7 @@ __all__ = [
     "FileEntry",
     "TopicEntry",
     "bag_directory",
+    "lock_bag",
     "read_metadata",
     "write_metadata",
 ]
@@ -307,6 +308,15 @@ class DirectoryLock:
 
     def __del__(self) -> None:
         self.release()
+
+
+def lock_bag(directory: Path, refusal: str) -> DirectoryLock:
+    """The :class:`DirectoryLock` of a bag directory, taken; :class:`BagError` ``refusal`` when
+    another process holds it."""
+    lock = DirectoryLock(directory)
+    if not lock.acquire():
+        raise BagError(refusal)
+    return lock
 
 
 def write_metadata(directory: Path, metadata: BagMetadata) -> None:

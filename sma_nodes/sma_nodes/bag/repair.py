@@ -54,10 +54,10 @@ from .metadata import (
     METADATA_FILE,
     ROS_DISTRO,
     BagMetadata,
-    DirectoryLock,
     FileEntry,
     TopicEntry,
     bag_directory,
+    lock_bag,
     read_metadata,
     write_metadata,
 )
@@ -192,12 +192,11 @@ def repair_bag(directory: str | Path) -> RepairReport:
             "(custom_data has no rig_bag key); not repairing it"
         )
 
-    lock = DirectoryLock(directory)
-    if not lock.acquire():
-        raise BagError(
-            f"{directory} is being recorded (its writer holds the bag's lock); "
-            "repair it once the recording has stopped"
-        )
+    lock = lock_bag(
+        directory,
+        f"{directory} is being recorded (its writer holds the bag's lock); "
+        "repair it once the recording has stopped",
+    )
     try:
         return _repair(directory, old, old_text)
     finally:

@@ -47,11 +47,10 @@ from .errors import BagError
 from .mcapio import CHUNK_SIZE, LIBRARY, PROFILE, make_writer
 from .metadata import (
     METADATA_FILE,
-    ROS_DISTRO,
     BagMetadata,
-    DirectoryLock,
     FileEntry,
     TopicEntry,
+    lock_bag,
     write_metadata,
 )
 from .qos import QosLike, qos_list
@@ -225,9 +224,7 @@ class BagWriter:
                     "a bag is never written over another"
                 )
         self._dir.mkdir(parents=True, exist_ok=True)
-        self._lock = DirectoryLock(self._dir)
-        if not self._lock.acquire():
-            raise BagError(f"{self._dir} is being written by another process")
+        self._lock = lock_bag(self._dir, f"{self._dir} is being written by another process")
         try:
             write_metadata(self._dir, self._metadata())
         except BaseException:
@@ -299,9 +296,7 @@ class BagWriter:
     def _metadata(self, extra: FileEntry | None = None) -> BagMetadata:
         files = list(self._files) + ([extra] if extra is not None else [])
         topics = [TopicEntry(**vars(t.entry)) for t in self._topics]
-        return BagMetadata(
-            topics=topics, files=files, custom_data=dict(self._custom), ros_distro=ROS_DISTRO
-        )
+        return BagMetadata(topics=topics, files=files, custom_data=dict(self._custom))
 
     # --- public API -------------------------------------------------------------
 
