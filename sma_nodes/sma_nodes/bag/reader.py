@@ -101,15 +101,24 @@ def _topic_counts(check: FileCheck) -> dict:
     return counts
 
 
+@dataclass(eq=False)
 class Bag:
-    """An opened, checked rig bag. Build it with :func:`open_bag`."""
+    """An opened, checked rig bag. Build it with :func:`open_bag`.
 
-    def __init__(self, directory: Path, metadata: BagMetadata, files: list, unlisted: list):
-        self.directory = directory
-        self.metadata = metadata
-        self.files = files
-        self.unlisted_files = unlisted
-        self.custom_data = dict(metadata.custom_data)
+    ``custom_data``, ``topics`` (name -> :class:`TopicSummary`) and ``trials`` (the
+    :class:`TrialRecord` of every file that has one) follow from the metadata and the files.
+    """
+
+    directory: Path
+    metadata: BagMetadata
+    files: list  # of FileSummary, as the metadata lists them
+    unlisted_files: list  # the MCAP files in the directory the metadata does not list
+    custom_data: dict = field(init=False)
+    topics: dict = field(init=False)
+    trials: list = field(init=False)
+
+    def __post_init__(self):
+        self.custom_data = dict(self.metadata.custom_data)
         self.topics = {
             t.name: TopicSummary(
                 t.name,
@@ -118,9 +127,9 @@ class Bag:
                 list(t.offered_qos_profiles),
                 t.type_description_hash,
             )
-            for t in metadata.topics
+            for t in self.metadata.topics
         }
-        self.trials = [f.trial for f in files if f.trial is not None]
+        self.trials = [f.trial for f in self.files if f.trial is not None]
 
     @property
     def message_count(self) -> int:
