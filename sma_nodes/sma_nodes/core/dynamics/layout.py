@@ -149,17 +149,21 @@ class Layout:
 
     @property
     def identified_channels(self) -> tuple:
-        """Indices of the channels the identification uses: every one, except a velocity
-        channel on a DOF that also has a displacement channel.
+        """Indices of the channels the identification uses: every one, except a velocity or an
+        acceleration channel on a DOF that also has a displacement channel.
 
-        Such a velocity adds no DOF to the mode shapes, only its own noise; the identifier has
-        used the displacements alone in today's layout since the start.
+        Such a channel adds no DOF to the mode shapes, only its own noise; the identifier has
+        used the displacements alone in today's layout since the start. And in a loop that
+        feeds an accelerometer back, the accelerometer (read before the hold update) sees
+        another structure than the displacements do
+        (:func:`~sma_nodes.core.control.layout_loops.sensed_structure`): the displacements
+        see the one the design assigns.
         """
         displaced = {d for d, kind in self.channels if kind == "displacement"}
         return tuple(
             i
             for i, (d, kind) in enumerate(self.channels)
-            if not (kind == "velocity" and d in displaced)
+            if kind == "displacement" or d not in displaced
         )
 
     def identified_orders(self) -> np.ndarray:
@@ -181,7 +185,7 @@ class Layout:
         none of the structure's modes (the held force appears as r poles at z = 0), so the
         realization starts at the second one.
         """
-        return int(self.has_acceleration)
+        return int(any(self.channels[i][1] == "acceleration" for i in self.identified_channels))
 
     def describe(self) -> str:
         """One line: the channels and the actuators."""
@@ -261,7 +265,7 @@ def identifiability(layout: Layout, observer_order: int, validation_order: int) 
         )
     else:
         reason += "; an actuator on every DOF"
-    if layout.has_acceleration:
+    if layout.markov_delay:
         reason += (
             "; accelerometers read before the hold update (Hankel from the 2nd Markov parameter)"
         )
