@@ -218,18 +218,27 @@ def _sweep(args) -> int:
 def _pod(args) -> int:
     from .campaign.pod import run_pod
     from .core.studies.pod import load_pod
-    from .report.pod import a90_table, headline, write_pod_report
+    from .report.pod import a90_table, excluded_lines, headline, layout_table, write_pod_report
 
     pod = load_pod(args.config)  # every key checked before any work
 
     def report(document, out):
         rows = document.pop("rows")
         path = write_pod_report(document, rows, out / "report")["report"]
-        print(a90_table(document))
-        print("\n" + headline(document))
+        if pod.layouts:
+            print(layout_table(document))
+            print("\n".join(["", *excluded_lines(document)]))
+        else:
+            print(a90_table(document))
+            print("\n" + headline(document))
         return path
 
-    return _run_study(args, pod, f"pod: {', '.join(pod.cases)}", run_pod, "pod.json", report)
+    summary = f"pod: {', '.join(pod.cases)}"
+    if pod.layouts:
+        summary += f" on layouts {', '.join(pod.studied_layouts())}"
+        for name, record in pod.excluded().items():
+            print(f"layout {name} left out: {record['statement']}", file=sys.stderr)
+    return _run_study(args, pod, summary, run_pod, "pod.json", report)
 
 
 def _view(args) -> int:

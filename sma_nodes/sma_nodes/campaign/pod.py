@@ -7,7 +7,8 @@ stored in ``DIR/campaigns/`` as they finish, loaded again on a rerun). Then
 * ``DIR/pod.json``: the analysis of :func:`sma_nodes.core.studies.pod.analyse`, the
   config, the grids run and the campaigns that failed;
 * ``DIR/hitmiss.csv``: one row per campaign, case and element
-  (:data:`~sma_nodes.core.studies.pod.HITMISS_COLUMNS`), so anyone can refit it.
+  (:data:`~sma_nodes.core.studies.pod.HITMISS_COLUMNS`), so anyone can refit it;
+  a layout study's rows start with the campaign's ``layout``.
 """
 
 import csv
@@ -16,7 +17,14 @@ from pathlib import Path
 import numpy as np
 
 from ..core.statistics.detection import element_name
-from ..core.studies.pod import HITMISS_COLUMNS, Pod, analyse, auto_fractions, hit_miss_rows
+from ..core.studies.pod import (
+    HITMISS_COLUMNS,
+    LAYOUT_COLUMN,
+    Pod,
+    analyse,
+    auto_fractions,
+    hit_miss_rows,
+)
 from ..core.support.atomic import write_json
 from .sweep import run_campaigns
 
@@ -47,16 +55,20 @@ def _pilot_grids(pod: Pod, store: Path, jobs, scheduler, progress) -> dict:
     return grids
 
 
-def write_hitmiss(path, rows) -> Path:
-    """``hitmiss.csv``: the :data:`HITMISS_COLUMNS` of every row (element as ``K11``...)."""
+def write_hitmiss(path, rows, layouts: bool = False) -> Path:
+    """``hitmiss.csv``: the :data:`HITMISS_COLUMNS` of every row (element as ``K11``...),
+    after the :data:`LAYOUT_COLUMN` with ``layouts``.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
+    layout_column = [LAYOUT_COLUMN] if layouts else []
     with path.open("w", newline="") as f:
         writer = csv.writer(f)
-        writer.writerow(HITMISS_COLUMNS)
+        writer.writerow([*layout_column, *HITMISS_COLUMNS])
         for r in rows:
             writer.writerow(
                 [
+                    *(r[column] for column in layout_column),
                     r["case"],
                     element_name(r["element"]),
                     repr(r["fraction"]),
@@ -103,6 +115,10 @@ def _length_summary(pod: Pod, out: Path, store: Path, jobs, scheduler, progress)
 def run_pod(pod: Pod, out, jobs: int = 1, scheduler: str = None, progress=None, store=None) -> dict:
     """Run (or resume) a POD study into ``out``; write ``pod.json`` and ``hitmiss.csv``.
 
+    A layout study runs every campaign once per layout identified in full, each
+    with the seed the campaign has in every layout (paired), and tags its rows
+    with the layout.
+
     Parameters
     ----------
     pod : Pod
@@ -117,7 +133,8 @@ def run_pod(pod: Pod, out, jobs: int = 1, scheduler: str = None, progress=None, 
     -------
     dict
         The ``pod.json`` document, plus ``"run": {"computed", "loaded"}`` and ``"rows"``
-        (the hit/miss rows of :func:`~sma_nodes.core.studies.pod.hit_miss_rows`), not written.
+        (the hit/miss rows of :func:`~sma_nodes.core.studies.pod.hit_miss_rows`, with their
+        ``layout`` in a layout study), not written.
 
     Raises
     ------
@@ -131,24 +148,36 @@ def run_pod(pod: Pod, out, jobs: int = 1, scheduler: str = None, progress=None, 
         if pod.settings.fractions == "auto"
         else pod.grids()
     )
-    campaigns = pod.campaigns(grids)
+    # (layout or None, the study it belongs to, fraction, repeat, cases) per campaign
+    studies = (
+        {name: pod.at_layout(name) for name in pod.studied_layouts()}
+        if pod.layouts
+        else {None: pod}
+    )
+    campaigns = [
+        (name, study, fraction, repeat, cases)
+        for name, study in studies.items()
+        for fraction, repeat, cases in study.campaigns(grids[name] if pod.layouts else grids)
+    ]
     tasks = [
         (
-            pod.campaign_config(fraction, repeat, cases).to_dict(),
-            {"settings": {"damage.fraction": fraction}, "repeat": repeat},
+            study.campaign_config(fraction, repeat, cases).to_dict(),
+            {"settings": _settings(name, fraction), "repeat": repeat},
         )
-        for fraction, repeat, cases in campaigns
+        for name, study, fraction, repeat, cases in campaigns
     ]
     records, run = run_campaigns(tasks, store, jobs, scheduler, progress)
     rows, errors = [], []
-    for (fraction, repeat, _), record in zip(campaigns, records):
+    for (name, _, fraction, repeat, _), record in zip(campaigns, records):
         if "error" in record:
-            errors.append(f"damage.fraction = {fraction}, repeat {repeat}: {record['error']}")
+            where = ", ".join(f"{k} = {v}" for k, v in _settings(name, fraction).items())
+            errors.append(f"{where}, repeat {repeat}: {record['error']}")
         else:
-            rows += hit_miss_rows(record["document"], fraction, repeat, pod.settings.significance)
+            found = hit_miss_rows(record["document"], fraction, repeat, pod.settings.significance)
+            rows += found if name is None else [{LAYOUT_COLUMN: name, **r} for r in found]
     document = {
         "config": pod.base.to_dict(),
-        "pod": {**pod.to_dict(), "grids": {case: list(grid) for case, grid in grids.items()}},
+        "pod": {**pod.to_dict(), "grids": _plain_grids(grids)},
         **analyse(rows, pod, seed=pod.base.trial.seed),
         "campaigns": {"run": len(records), "failed": len(errors), "errors": errors},
     }
@@ -156,5 +185,19 @@ def run_pod(pod: Pod, out, jobs: int = 1, scheduler: str = None, progress=None, 
         document["lengths"], more = _length_summary(pod, out, store, jobs, scheduler, progress)
         run = {k: run[k] + more[k] for k in run}
     write_json(out / "pod.json", document)
-    write_hitmiss(out / "hitmiss.csv", rows)
+    write_hitmiss(out / "hitmiss.csv", rows, layouts=bool(pod.layouts))
     return {**document, "run": run, "rows": rows}
+
+
+def _settings(layout: str | None, fraction: float) -> dict:
+    """A campaign's label: its fraction, after its layout in a layout study."""
+    return (
+        {"damage.fraction": fraction}
+        if layout is None
+        else {"layout": layout, "damage.fraction": fraction}
+    )
+
+
+def _plain_grids(grids: dict) -> dict:
+    """``case -> list`` (or ``layout -> case -> list``) of the grids, for JSON."""
+    return {k: _plain_grids(v) if isinstance(v, dict) else list(v) for k, v in grids.items()}

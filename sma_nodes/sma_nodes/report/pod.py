@@ -10,6 +10,12 @@
 * ``report.md``: the headline, the a90/95 table, the SMA gain, the false
   calls and the model check, every sentence generated from ``pod.json``.
 
+A layout study's report has instead the layout table (a90, a90/95, false-call
+rate and localization per layout and loop), the layouts left out with what they
+identify, ``layouts.png`` (a90/95 and localization bars per layout and loop),
+and per studied layout its a90/95 and false-call tables and
+``pod_curves_<layout>.png``.
+
 Rendering only: the numbers are :func:`sma_nodes.core.studies.pod.analyse`'s.
 """
 
@@ -29,6 +35,10 @@ __all__ = [
     "pod_markdown",
     "pod_curves_figure",
     "length_of_test_figure",
+    "layout_document",
+    "layout_table",
+    "excluded_lines",
+    "layout_figure",
     "write_pod_report",
 ]
 
@@ -327,12 +337,145 @@ def length_of_test_figure(document: dict):
     return fig
 
 
+# --------------------------------------------------------------------------- layout study
+
+
+def layout_document(document: dict, name: str) -> dict:
+    """Layout ``name``'s part of a layout study's document, shaped as a study without layouts
+    (``cases``, ``false_calls``, ``gain``), so the tables and curves above draw it."""
+    return {**document, **document["layouts"][name]}
+
+
+def _rate_text(rate, counts) -> str:
+    return "n/a" if rate is None else f"{100 * rate:.0f} % ({counts[0]} / {counts[1]})"
+
+
+def layout_table(document: dict) -> str:
+    """The Markdown table of a layout study: per layout and loop, on the damaged spring's element."""
+    element = _own_element(document)
+    lines = [
+        f"| Layout | Loop | a90 ({element}) | a90/95 ({element}) | false-call rate | localization |",
+        "|---|---|---|---|---|---|",
+    ]
+    for row in document["layout_table"]:
+        lines.append(
+            f"| {row['layout']} | {case_label(row['case'])} | {_pct(row['a90'])} | "
+            f"{_pct(row['a90_95']) if row['a90_95'] is not None else 'does not exist'} | "
+            f"{_rate_text(row['false_call_rate'], row['false_calls'])} | "
+            f"{_rate_text(row['localization'], row['located'])} |"
+        )
+    return "\n".join(lines)
+
+
+def excluded_lines(document: dict) -> list:
+    """One line per layout left out of the numbers, with what it identifies."""
+    return [
+        f"- {name} ({record['description']}): left out: {record['statement']}."
+        for name, record in document["excluded"].items()
+    ]
+
+
+def _layout_markdown(document: dict, figures: dict) -> str:
+    """``report.md`` of a layout study."""
+    pod = document["pod"]
+    spring, _ = _damaged(document)
+    lines = [
+        "# Probability of detection per sensor/actuator layout",
+        "",
+        f"Spring {spring} loses stiffness. Hit: p < {pod['significance']} and T > 0 on the "
+        f"element. {pod['repeats']} campaigns per fraction and layout, paired: campaign "
+        "(fraction, repeat) has one seed in every layout. False-call rate: flags on the elements "
+        "the loss does not change and on every element at fraction 0. Localization: the share "
+        "of damaged campaigns whose flagged elements are exactly the damaged spring's "
+        f"signature. {document['campaigns']['run']} campaigns, "
+        f"{document['campaigns']['failed']} failed.",
+        "",
+        layout_table(document),
+        "",
+    ]
+    if "layouts" in figures:
+        lines += [f"![a90/95 and localization per layout]({figures['layouts']})", ""]
+    excluded = excluded_lines(document)
+    if excluded:
+        lines += ["## Layouts left out", "", *excluded, ""]
+    for name, result in document["layouts"].items():
+        single = layout_document(document, name)
+        lines += [f"## {name}", "", f"{result['layout']['description']}.", "", headline(single), ""]
+        lines += [a90_table(single), "", *_why_lines(single), ""]
+        lines += ["False calls:", "", *_false_call_lines(single), ""]
+        if f"pod_curves_{name}" in figures:
+            lines += [f"![POD curves, {name}]({figures[f'pod_curves_{name}']})", ""]
+    failed = document["campaigns"]["errors"]
+    if failed:
+        lines += ["## Failed campaigns", "", *(f"- {e}" for e in failed), ""]
+    return "\n".join(lines)
+
+
+def layout_figure(document: dict):
+    """a90/95 (log scale) and localization bars, a group per layout, a bar per loop."""
+    table = document["layout_table"]
+    names = list(document["layouts"])
+    cases = list(dict.fromkeys(row["case"] for row in table))
+    width = 0.8 / max(len(cases), 1)
+    with styled():
+        fig = new_figure(max(6.4, 1.3 * len(names) + 2.5), 6.4)
+        bound_ax, located_ax = fig.subplots(2, 1, sharex=True)
+        for c, case in enumerate(cases):
+            mine = {row["layout"]: row for row in table if row["case"] == case}
+            x = np.arange(len(names)) - 0.4 + width * (c + 0.5)
+            color = case_color(case, c)
+            bounds = [mine.get(n, {}).get("a90_95") for n in names]
+            drawn = [(xi, 100 * b) for xi, b in zip(x, bounds) if b is not None]
+            if drawn:
+                bound_ax.bar(*zip(*drawn), width * 0.92, color=color, label=case_label(case))
+            for xi, b, n in zip(x, bounds, names):
+                if b is None and n in mine:  # no bar: say why there is none
+                    bound_ax.annotate(
+                        "no a90/95",
+                        (xi, 0),
+                        xycoords=("data", "axes fraction"),
+                        xytext=(0, 3),
+                        textcoords="offset points",
+                        ha="center",
+                        va="bottom",
+                        fontsize=8,
+                        rotation=90,
+                        color=color,
+                    )
+            rates = [mine.get(n, {}).get("localization") for n in names]
+            located_ax.bar(
+                x,
+                [100 * r if r is not None else 0.0 for r in rates],
+                width * 0.92,
+                color=color,
+                label=case_label(case),
+            )
+        bound_ax.set_yscale("log")
+        bound_ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        bound_ax.set_ylabel(f"a90/95 of {_own_element(document)} (% loss)")
+        bound_ax.set_title("a90/95: the loss found at 90 % POD, 95 % confidence (lower: better)")
+        bound_ax.grid(True, axis="y", which="both", alpha=0.25)
+        # every loop has a localization bar; an a90/95 bar only where the bound exists
+        fig.legend(
+            *located_ax.get_legend_handles_labels(), loc="outside right upper", frameon=False
+        )
+        located_ax.set_ylim(0, 105)
+        located_ax.set_ylabel("damaged campaigns located (%)")
+        located_ax.set_title("Localization: flagged elements = the damaged spring's")
+        located_ax.grid(True, axis="y", alpha=0.25)
+        located_ax.set_xticks(np.arange(len(names)), names, rotation=20, ha="right")
+    return fig
+
+
 def write_pod_report(document: dict, rows, out_dir) -> dict:
-    """Write ``pod_curves.png``, ``length_of_test.png`` (with ``lengths``) and ``report.md``.
+    """Write ``pod_curves.png``, ``length_of_test.png`` (with ``lengths``) and ``report.md``;
+    of a layout study ``layouts.png``, ``pod_curves_<layout>.png`` and ``report.md``.
 
     Returns ``name -> path``.
     """
     out_dir = Path(out_dir)
+    if "layouts" in document:
+        return _write_layout_report(document, rows, out_dir)
     files = {
         "pod_curves": save_figure(pod_curves_figure(document, rows), out_dir / "pod_curves.png")
     }
@@ -343,5 +486,21 @@ def write_pod_report(document: dict, rows, out_dir) -> dict:
     relative = {name: path.name for name, path in files.items()}
     report = out_dir / "report.md"
     report.write_text(pod_markdown(document, relative) + "\n")
+    files["report"] = report
+    return files
+
+
+def _write_layout_report(document: dict, rows, out_dir: Path) -> dict:
+    files = {}
+    if document["layouts"]:
+        files["layouts"] = save_figure(layout_figure(document), out_dir / "layouts.png")
+    for name in document["layouts"]:
+        mine = [r for r in rows if r["layout"] == name]
+        files[f"pod_curves_{name}"] = save_figure(
+            pod_curves_figure(layout_document(document, name), mine),
+            out_dir / f"pod_curves_{name}.png",
+        )
+    report = out_dir / "report.md"
+    report.write_text(_layout_markdown(document, {n: p.name for n, p in files.items()}) + "\n")
     files["report"] = report
     return files

@@ -10,6 +10,8 @@ A POD file is a campaign config plus a ``pod:`` section::
       significance: 0.01
       link: auto                 # logit | probit | cloglog | auto
       scale: auto                # linear | log | auto
+      layouts:                   # optional: the layout study
+        accelerometers: {sensors.channels: [[1, acceleration], [2, acceleration], [3, acceleration]]}
 
 Campaign ``(fraction, repeat)`` runs the cases whose grid holds ``fraction``,
 with a seed hashed from the two (:func:`~sma_nodes.core.studies.sweep.campaign_seed`),
@@ -33,12 +35,15 @@ from ..experiment.config import (
     choice,
     config_from_dict,
     config_key,
+    dotted_keys,
+    nested_keys,
     read_yaml,
 )
-from ..experiment.offline_campaign import check_campaign_layout
+from ..experiment.offline_campaign import check_campaign_layout, layout_record
 from ..statistics.detection import (
     detected_elements,
     element_name,
+    locate,
     signed_t,
     spring_signature,
 )
@@ -63,6 +68,10 @@ __all__ = [
     "auto_fractions",
     "hit_miss_rows",
     "HITMISS_COLUMNS",
+    "LAYOUT_COLUMN",
+    "LAYOUT_KEYS",
+    "layout_entry",
+    "localization",
     "analyse",
     "AUTO_POINTS",
     "LENGTH_KEYS",
@@ -98,14 +107,49 @@ def _fraction_list(value, where=""):
     return tuple(sorted(float(v) for v in value))
 
 
+def _case_fractions(value, where=""):
+    if not isinstance(value, dict) or not value:
+        raise ValueError(f"{where}expected a list per case, got {value!r}")
+    return {case: _fraction_list(v, f"{where}{case}: ") for case, v in value.items()}
+
+
 def _fractions(value):
     if value == "auto":
         return value
     if isinstance(value, dict):
-        if not value:
-            raise ValueError("expected a list per case, got an empty mapping")
-        return {case: _fraction_list(v, f"{case}: ") for case, v in value.items()}
+        per_layout = [isinstance(v, dict) for v in value.values()]
+        if any(per_layout) and not all(per_layout):
+            raise ValueError(
+                f"expected a list per case or a mapping of cases per layout, not both: {value!r}"
+            )
+        if value and all(per_layout):
+            return {name: _case_fractions(v, f"{name}: ") for name, v in value.items()}
+        return _case_fractions(value)
     return _fraction_list(value)
+
+
+#: The keys a layout of ``pod.layouts`` may set (the campaign's sensor/actuator layout).
+LAYOUT_KEYS = ("sensors.channels", "actuators.dofs")
+
+
+def _layouts(value):
+    if value is None:
+        return None
+    if not isinstance(value, dict) or not value:
+        raise ValueError(f"expected a mapping of layout names to layouts, got {value!r}")
+    for name, overrides in value.items():
+        if not isinstance(name, str):
+            raise ValueError(f"expected a layout name, got {name!r}")
+        if not isinstance(overrides, dict):
+            raise ValueError(
+                f"{name}: expected a mapping of {' and/or '.join(LAYOUT_KEYS)}, got {overrides!r}"
+            )
+        for key in overrides:
+            if key not in LAYOUT_KEYS:
+                raise ValueError(
+                    f"{name}: {key}: not a layout key; a layout sets {' and/or '.join(LAYOUT_KEYS)}"
+                )
+    return value
 
 
 #: Trial keys ``pod.lengths`` may vary (the length-of-test study).
@@ -132,8 +176,13 @@ def _lengths(value):
 class PodSettings:
     """The ``pod:`` section of a POD file."""
 
-    fractions: str | dict[str, tuple[float, ...]] | tuple[float, ...] | None = config_key(
-        None, _fractions, "damage fractions: one list, a list per case, or auto (from a pilot)"
+    fractions: str | dict[str, tuple[float, ...]] | dict[str, dict] | tuple[float, ...] | None = (
+        config_key(
+            None,
+            _fractions,
+            "damage fractions: one list, a list per case, a mapping of cases per layout, "
+            "or auto (from a pilot)",
+        )
     )
     repeats: int = config_key(10, Number(1, integer=True), "campaigns per fraction")
     significance: float = significance_key("a hit")
@@ -150,6 +199,19 @@ class PodSettings:
     lengths: dict[str, tuple[int, ...]] | None = config_key(
         None, _lengths, "length of test: the study again at each trial.samples (or trial.trials)"
     )
+    layouts: dict[str, dict] | None = config_key(
+        None,
+        _layouts,
+        "layout study: name -> {sensors.channels, actuators.dofs}; each campaign runs per layout",
+    )
+
+
+def layout_entry(config: CampaignConfig) -> dict:
+    """A layout of a layout study's document: its ``results.json`` record
+    (:func:`~sma_nodes.core.experiment.offline_campaign.layout_record`: ``channels``,
+    ``actuators``, ``identifiable``, ``statement``) and its one-line ``description``.
+    """
+    return {**layout_record(config), "description": config.layout.describe()}
 
 
 @dataclass(frozen=True)
@@ -163,11 +225,60 @@ class Pod:
     def cases(self) -> tuple:
         return self.base.control.cases
 
+    @property
+    def layouts(self) -> tuple:
+        """The names of ``pod.layouts``, in file order (empty without a layout study)."""
+        return tuple(self.settings.layouts or ())
+
+    def layout_config(self, name: str, source: str = "config") -> CampaignConfig:
+        """The base campaign with layout ``name``'s keys set (``source`` prefixes an error)."""
+        dotted = dotted_keys(self.base.to_dict())
+        dotted.update((self.settings.layouts or {})[name])
+        return config_from_dict(nested_keys(dotted), source)
+
+    def excluded(self) -> dict:
+        """``name -> layout record`` of the layouts that do not identify M, D and K in full.
+
+        Their campaigns are not run (a campaign compares identified M, D and K);
+        the record (:func:`layout_entry`) says what they identify, in its ``statement``.
+        """
+        records = {name: layout_entry(self.layout_config(name)) for name in self.layouts}
+        return {name: r for name, r in records.items() if r["identifiable"] != "full"}
+
+    def studied_layouts(self) -> tuple:
+        """The layouts whose campaigns run: those identified in full."""
+        excluded = self.excluded()
+        return tuple(name for name in self.layouts if name not in excluded)
+
+    def at_layout(self, name: str) -> "Pod":
+        """Layout ``name``'s study alone: its base config and grids, no ``layouts``.
+
+        The base seed is kept, so campaign ``(fraction, repeat)`` has the same seed
+        in every layout (a paired comparison).
+        """
+        per_layout = self._fractions_per_layout()
+        fractions = self.settings.fractions if per_layout is None else per_layout[name]
+        return Pod(
+            self.layout_config(name), replace(self.settings, fractions=fractions, layouts=None)
+        )
+
+    def _fractions_per_layout(self) -> dict[str, dict] | None:
+        """``layout -> case -> fractions`` when ``fractions`` has the per-layout form, else None."""
+        fractions = self.settings.fractions
+        if isinstance(fractions, dict) and all(isinstance(v, dict) for v in fractions.values()):
+            return fractions  # type: ignore[return-value]  # every value is a dict (checked above)
+        return None
+
     def grids(self) -> dict:
-        """``case -> fractions`` of a study with given fractions (not ``auto``)."""
+        """``case -> fractions`` of a study with given fractions (not ``auto``).
+
+        With ``layouts``: ``layout -> case -> fractions`` of the studied layouts.
+        """
         fractions = self.settings.fractions
         if fractions == "auto":
             raise ValueError("fractions: auto needs a pilot (see auto_fractions)")
+        if self.layouts:
+            return {name: self.at_layout(name).grids() for name in self.studied_layouts()}
         if isinstance(fractions, dict):
             return {case: fractions[case] for case in self.cases if case in fractions}
         return {case: fractions for case in self.cases}
@@ -204,10 +315,16 @@ class Pod:
 
     def to_dict(self) -> dict:
         fractions = self.settings.fractions
-        return {
-            "fractions": fractions
-            if fractions == "auto"
-            else {c: list(v) for c, v in self.grids().items()},
+        if fractions == "auto":
+            given: str | dict = fractions
+        elif self.layouts:
+            given = {
+                name: {c: list(v) for c, v in grid.items()} for name, grid in self.grids().items()
+            }
+        else:
+            given = {c: list(v) for c, v in self.grids().items()}
+        document = {
+            "fractions": given,
             "repeats": self.settings.repeats,
             "significance": self.settings.significance,
             "link": self.settings.link,
@@ -216,6 +333,9 @@ class Pod:
             if self.settings.lengths is None
             else {k: list(v) for k, v in self.settings.lengths.items()},
         }
+        if self.layouts:  # a study without layouts keeps its document as it was
+            document["layouts"] = self.settings.layouts
+        return document
 
 
 def pod_from_dict(data: object, source: str = "pod") -> Pod:
@@ -226,7 +346,8 @@ def pod_from_dict(data: object, source: str = "pod") -> Pod:
     ConfigError
         On a bad campaign or ``pod:`` key: no or empty fractions, a negative
         fraction or one of 1 or more, ``repeats < 1``, an unknown link or
-        scale, or a per-case list for a case the base config does not run.
+        scale, or a per-case list for a case the base config does not run;
+        with ``layouts``, as :func:`_check_layout_study` says.
     """
     if not isinstance(data, dict) or "pod" not in data:
         raise ConfigError(f"{source}: a POD file needs a pod: section (fractions, repeats, ...)")
@@ -235,6 +356,14 @@ def pod_from_dict(data: object, source: str = "pod") -> Pod:
     if settings.fractions is None:
         raise ConfigError(f"{source}: pod.fractions: missing; give a list, a list per case or auto")
     base = config_from_dict(data, source)
+    pod = Pod(base, settings)
+    if pod.layouts:
+        _check_layout_study(pod, source)
+        return pod
+    if pod._fractions_per_layout() is not None:
+        raise ConfigError(
+            f"{source}: pod.fractions: a mapping of cases per layout needs pod.layouts"
+        )
     try:
         check_campaign_layout(base)
     except ConfigError as exc:
@@ -249,13 +378,68 @@ def pod_from_dict(data: object, source: str = "pod") -> Pod:
                     f"{source}: pod.lengths: {dotted} = {value}: {str(exc).split(': ', 2)[-1]}"
                 ) from None
     if isinstance(settings.fractions, dict):
-        for case in settings.fractions:
-            if case not in base.control.cases:
+        _check_cases(settings.fractions, base, f"{source}: pod.fractions")
+    return pod
+
+
+def _check_cases(cases: Iterable[str], base: CampaignConfig, where: str) -> None:
+    for case in cases:
+        if case not in base.control.cases:
+            raise ConfigError(
+                f"{where}: {case}: not a case the base config runs "
+                f"(control.cases: {', '.join(base.control.cases)})"
+            )
+
+
+def _check_layout_study(pod: Pod, source: str) -> None:
+    """Refuse a bad layout study before any work; a layout not identified in full is no error.
+
+    Raises
+    ------
+    ConfigError
+        One line naming the key: ``fractions: auto`` or ``lengths`` with layouts,
+        per-layout fractions that miss or add a layout or name a case the base
+        does not run, a layout key the campaign config refuses, or a loop a
+        studied layout cannot run.
+    """
+    settings = pod.settings
+    if settings.fractions == "auto":
+        raise ConfigError(
+            f"{source}: pod.fractions: auto: not with pod.layouts; give the fractions "
+            "(one list, a list per case, or a mapping of cases per layout)"
+        )
+    if settings.lengths is not None:
+        raise ConfigError(
+            f"{source}: pod.lengths: not with pod.layouts; study the length of test per layout "
+            "in a POD file of its own"
+        )
+    per_layout = pod._fractions_per_layout()
+    if per_layout is not None:
+        for name in per_layout:
+            if name not in pod.layouts:
                 raise ConfigError(
-                    f"{source}: pod.fractions: {case}: not a case the base config runs "
-                    f"(control.cases: {', '.join(base.control.cases)})"
+                    f"{source}: pod.fractions: {name}: not a layout of pod.layouts "
+                    f"({', '.join(pod.layouts)})"
                 )
-    return Pod(base, settings)
+        for name in pod.layouts:
+            if name not in per_layout:
+                raise ConfigError(
+                    f"{source}: pod.fractions: {name}: missing; the per-layout form gives every "
+                    "layout of pod.layouts its fractions"
+                )
+            _check_cases(per_layout[name], pod.base, f"{source}: pod.fractions: {name}")
+    elif isinstance(settings.fractions, dict):
+        _check_cases(settings.fractions, pod.base, f"{source}: pod.fractions")
+    for name in pod.layouts:
+        where = f"{source}: pod.layouts.{name}"
+        config = pod.layout_config(name, where)
+        if config.identifiability.level != "full":
+            continue  # reported by Pod.excluded, not run
+        runs = pod.at_layout(name).grids()
+        try:
+            check_campaign_layout(config.replace(control={"cases": list(runs)}))
+        except ConfigError as exc:
+            raise ConfigError(f"{where}: {exc}") from None
 
 
 def load_pod(path: str | Path) -> Pod:
@@ -301,6 +485,8 @@ def auto_fractions(
 
 #: The columns of ``hitmiss.csv``, one row per campaign, case and element.
 HITMISS_COLUMNS = ("case", "element", "fraction", "repeat", "seed", "hit", "T", "p")
+#: The column a layout study's rows carry first: the name of the campaign's layout.
+LAYOUT_COLUMN = "layout"
 
 
 def hit_miss_rows(document: dict, fraction: float, repeat: int, significance: float) -> list:
@@ -434,27 +620,8 @@ def _gain(
     }
 
 
-def analyse(rows: list[dict], pod: Pod, seed: int = 0) -> dict:
-    """The hit/miss analysis of a POD study's campaigns (``pod.json`` but its ``config``).
-
-    Parameters
-    ----------
-    rows : list of dict
-        One per campaign, case and 0-based element: ``case``, ``element``,
-        ``fraction``, ``repeat``, ``seed``, ``hit``, ``T``, ``p``, and for the
-        model check ``difference`` (healthy - damaged mean), ``std`` (pooled)
-        and ``trials`` ``[healthy, damaged]``.
-    pod : Pod
-    seed : int
-        Seed of the gain's resampling.
-
-    Returns
-    -------
-    dict
-        ``cases[case][element]``: the :class:`~sma_nodes.core.statistics.hitmiss.HitMissFit`
-        fields and ``model``; ``false_calls[case]``; ``gain[case]`` for every
-        closed-loop case (on the damaged spring's own element).
-    """
+def _analyse_loops(rows: list[dict], pod: Pod, seed: int) -> dict:
+    """:func:`analyse` of a study without layouts: fits, false calls and gains per loop."""
     settings = pod.settings
     dofs, spring = pod.base.structure.dofs, pod.base.damage.spring
     changed = set(spring_signature(spring, dofs))
@@ -489,3 +656,122 @@ def analyse(rows: list[dict], pod: Pod, seed: int = 0) -> dict:
             if case != "open_loop":
                 gains[case] = _gain(rows, cases, case, spring - 1, settings.bootstrap, seed)
     return {"cases": cases, "false_calls": calls, "gain": gains}
+
+
+def localization(rows: list[dict], spring: int, dofs: int) -> dict:
+    """How often one loop's damaged campaigns locate the damage exactly.
+
+    A damaged campaign (fraction > 0) locates it when its flagged elements (the
+    rows' hits: :func:`~sma_nodes.core.statistics.detection.detected_elements`)
+    are exactly the signature of the damaged spring: :func:`~sma_nodes.core.statistics.detection.locate`
+    finds that spring alone.
+
+    Parameters
+    ----------
+    rows : list of dict
+        Hit/miss rows of one layout and one case (:func:`hit_miss_rows`).
+    spring : int
+        The damaged spring, 1-based.
+    dofs : int
+
+    Returns
+    -------
+    dict
+        ``located`` and ``campaigns`` (counts), ``rate`` (their ratio, None
+        without a damaged campaign) and ``by_fraction``: per fraction
+        ``{"fraction", "located", "campaigns"}``.
+    """
+    flagged: dict[tuple[float, int], set] = {}
+    for r in rows:
+        if r["fraction"] > 0:
+            found = flagged.setdefault((r["fraction"], r["repeat"]), set())
+            if r["hit"]:
+                found.add(r["element"])
+    per_fraction: dict[float, list[int]] = {}
+    for (fraction, _), found in sorted(flagged.items()):
+        where = locate(found, dofs)
+        counts = per_fraction.setdefault(fraction, [0, 0])
+        counts[0] += where["exact"] and where["springs"] == [spring]
+        counts[1] += 1
+    located = sum(k for k, _ in per_fraction.values())
+    campaigns = sum(n for _, n in per_fraction.values())
+    return {
+        "located": located,
+        "campaigns": campaigns,
+        "rate": located / campaigns if campaigns else None,
+        "by_fraction": [
+            {"fraction": f, "located": k, "campaigns": n} for f, (k, n) in per_fraction.items()
+        ],
+    }
+
+
+def _layout_table(layouts: dict, element: str) -> list:
+    """One row per studied layout and loop: a90, a90/95 on ``element``, false calls, localization."""
+    table = []
+    for name, result in layouts.items():
+        for case, fits in result["cases"].items():
+            fit, calls = fits[element], result["false_calls"][case]
+            table.append(
+                {
+                    "layout": name,
+                    "case": case,
+                    "element": element,
+                    "a90": fit["a90"],
+                    "a90_95": fit["a90_95"] if fit["exists"] else None,
+                    "why": fit["why"],
+                    "false_call_rate": calls["k"] / calls["n"] if calls["n"] else None,
+                    "false_calls": [calls["k"], calls["n"]],
+                    "localization": result["localization"][case]["rate"],
+                    "located": [
+                        result["localization"][case]["located"],
+                        result["localization"][case]["campaigns"],
+                    ],
+                }
+            )
+    return table
+
+
+def analyse(rows: list[dict], pod: Pod, seed: int = 0) -> dict:
+    """The hit/miss analysis of a POD study's campaigns (``pod.json`` but its ``config``).
+
+    Parameters
+    ----------
+    rows : list of dict
+        One per campaign, case and 0-based element: ``case``, ``element``,
+        ``fraction``, ``repeat``, ``seed``, ``hit``, ``T``, ``p``, and for the
+        model check ``difference`` (healthy - damaged mean), ``std`` (pooled)
+        and ``trials`` ``[healthy, damaged]``; in a layout study also ``layout``.
+    pod : Pod
+    seed : int
+        Seed of the gain's resampling.
+
+    Returns
+    -------
+    dict
+        Without layouts: ``cases[case][element]``: the
+        :class:`~sma_nodes.core.statistics.hitmiss.HitMissFit` fields and ``model``;
+        ``false_calls[case]``; ``gain[case]`` for every closed-loop case (on the
+        damaged spring's own element). With layouts: ``layouts[name]``, each
+        those three, its ``layout`` record and ``localization[case]``
+        (:func:`localization`); ``excluded`` (:meth:`Pod.excluded`); and
+        ``layout_table``, one row per layout and loop on the damaged spring's element.
+    """
+    if not pod.layouts:
+        return _analyse_loops(rows, pod, seed)
+    spring, dofs = pod.base.damage.spring, pod.base.structure.dofs
+    layouts = {}
+    for name in pod.studied_layouts():
+        study = pod.at_layout(name)
+        mine = [r for r in rows if r[LAYOUT_COLUMN] == name]
+        result = _analyse_loops(mine, study, seed)
+        result["layout"] = layout_entry(study.base)
+        result["localization"] = {
+            case: localization([r for r in mine if r["case"] == case], spring, dofs)
+            for case in result["cases"]
+        }
+        layouts[name] = result
+    return {
+        "layouts": layouts,
+        "excluded": pod.excluded(),
+        "layout_table": _layout_table(layouts, element_name(spring - 1)),
+    }
