@@ -412,10 +412,11 @@ def _layout_markdown(document: dict, figures: dict) -> str:
 
 
 def layout_figure(document: dict):
-    """a90/95 (log scale) and localization bars, a group per layout, a bar per loop."""
+    """a90/95 and localization bars, a group per layout, a bar per loop, each with its value."""
     table = document["layout_table"]
     names = list(document["layouts"])
     cases = list(dict.fromkeys(row["case"] for row in table))
+    spring, changed = _damaged(document)
     width = 0.8 / max(len(cases), 1)
     with styled():
         fig = new_figure(max(6.4, 1.3 * len(names) + 2.5), 6.4)
@@ -424,44 +425,37 @@ def layout_figure(document: dict):
             mine = {row["layout"]: row for row in table if row["case"] == case}
             x = np.arange(len(names)) - 0.4 + width * (c + 0.5)
             color = case_color(case, c)
-            bounds = [mine.get(n, {}).get("a90_95") for n in names]
-            drawn = [(xi, 100 * b) for xi, b in zip(x, bounds) if b is not None]
-            if drawn:
-                bound_ax.bar(*zip(*drawn), width * 0.92, color=color, label=case_label(case))
-            for xi, b, n in zip(x, bounds, names):
-                if b is None and n in mine:  # no bar: say why there is none
-                    bound_ax.annotate(
-                        "no a90/95",
-                        (xi, 0),
-                        xycoords=("data", "axes fraction"),
-                        xytext=(0, 3),
-                        textcoords="offset points",
-                        ha="center",
-                        va="bottom",
-                        fontsize=8,
-                        rotation=90,
-                        color=color,
-                    )
-            rates = [mine.get(n, {}).get("localization") for n in names]
-            located_ax.bar(
+            bounds = [mine[n]["a90_95"] if n in mine else None for n in names]
+            bars = bound_ax.bar(
                 x,
-                [100 * r if r is not None else 0.0 for r in rates],
+                [100 * b if b is not None else 0.0 for b in bounds],
                 width * 0.92,
                 color=color,
                 label=case_label(case),
             )
-        bound_ax.set_yscale("log")
-        bound_ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+            # a missing bound has no bar: the label says so instead of a zero
+            bound_ax.bar_label(
+                bars, [_pct(b) if b is not None else "none" for b in bounds], fontsize=8
+            )
+            rates = [mine[n]["localization"] if n in mine else None for n in names]
+            bars = located_ax.bar(
+                x, [100 * r if r is not None else 0.0 for r in rates], width * 0.92, color=color
+            )
+            located_ax.bar_label(
+                bars, [f"{100 * r:.0f} %" if r is not None else "n/a" for r in rates], fontsize=8
+            )
+        bound_ax.set_ylim(0, None)
+        bound_ax.margins(y=0.15)
         bound_ax.set_ylabel(f"a90/95 of {_own_element(document)} (% loss)")
-        bound_ax.set_title("a90/95: the loss found at 90 % POD, 95 % confidence (lower: better)")
-        bound_ax.grid(True, axis="y", which="both", alpha=0.25)
-        # every loop has a localization bar; an a90/95 bar only where the bound exists
-        fig.legend(
-            *located_ax.get_legend_handles_labels(), loc="outside right upper", frameon=False
+        bound_ax.set_title(
+            f"Smallest loss of spring {spring} found: a90/95 (lower is better; none: no bound)"
         )
-        located_ax.set_ylim(0, 105)
+        bound_ax.grid(True, axis="y", alpha=0.25)
+        fig.legend(*bound_ax.get_legend_handles_labels(), loc="outside right upper", frameon=False)
+        located_ax.set_ylim(0, 112)
         located_ax.set_ylabel("damaged campaigns located (%)")
-        located_ax.set_title("Localization: flagged elements = the damaged spring's")
+        signature = ", ".join(element_name(i) for i in changed)
+        located_ax.set_title(f"Localization: flagged elements exactly {signature}")
         located_ax.grid(True, axis="y", alpha=0.25)
         located_ax.set_xticks(np.arange(len(names)), names, rotation=20, ha="right")
     return fig
