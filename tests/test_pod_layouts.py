@@ -236,6 +236,10 @@ def test_per_layout_fractions_give_each_layout_its_grid_and_the_seeds_stay_paire
         ),
         ("fractions: auto, layouts: {a: {}}", "pod.fractions: auto: not with pod.layouts"),
         (
+            "layouts: {sparse: {sensors.channels: [[1, displacement], [3, displacement]]}}",
+            "pod.layouts: none identifies M, D and K in full, so no campaign can run",
+        ),
+        (
             "lengths: {trial.samples: [1000, 2000]}, layouts: {a: {}}",
             "pod.lengths: not with pod.layouts",
         ),

@@ -107,9 +107,9 @@ def _fraction_list(value, where=""):
     return tuple(sorted(float(v) for v in value))
 
 
-def _case_fractions(value, where=""):
-    if not isinstance(value, dict) or not value:
-        raise ValueError(f"{where}expected a list per case, got {value!r}")
+def _case_fractions(value: dict, where=""):
+    if not value:
+        raise ValueError(f"{where}expected a list per case, got an empty mapping")
     return {case: _fraction_list(v, f"{where}{case}: ") for case, v in value.items()}
 
 
@@ -399,8 +399,8 @@ def _check_layout_study(pod: Pod, source: str) -> None:
     ConfigError
         One line naming the key: ``fractions: auto`` or ``lengths`` with layouts,
         per-layout fractions that miss or add a layout or name a case the base
-        does not run, a layout key the campaign config refuses, or a loop a
-        studied layout cannot run.
+        does not run, a layout key the campaign config refuses, a loop a
+        studied layout cannot run, or no layout identified in full.
     """
     settings = pod.settings
     if settings.fractions == "auto":
@@ -440,6 +440,10 @@ def _check_layout_study(pod: Pod, source: str) -> None:
             check_campaign_layout(config.replace(control={"cases": list(runs)}))
         except ConfigError as exc:
             raise ConfigError(f"{where}: {exc}") from None
+    if not pod.studied_layouts():
+        raise ConfigError(
+            f"{source}: pod.layouts: none identifies M, D and K in full, so no campaign can run"
+        )
 
 
 def load_pod(path: str | Path) -> Pod:
