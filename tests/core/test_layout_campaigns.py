@@ -2,6 +2,8 @@
 the compensated law, the block against the steppers, the truth a perfect identifier finds
 through the layout's sensors, and what an identified trial finds."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -208,3 +210,40 @@ def test_the_controller_compensates_with_the_design_models_feedthrough():
         design.controller_gain, np.hstack([design.gain, -design.gain @ design.feedthrough])
     )
     assert Layout.every_mass(3).is_every_mass
+
+
+def _identified_like(model, index, scale=2e-3):
+    """The ``index``-th of a sequence of unsymmetric perturbations, as identified models are."""
+    rng = np.random.default_rng(0)
+    for _ in range(index + 1):
+        M, D, K = (
+            X + rng.standard_normal(X.shape) * scale * np.abs(X).max()
+            for X in (model.M, model.D, model.K)
+        )
+    return dataclasses.replace(model, M=M, D=D, K=K)
+
+
+def test_a_target_the_sampled_loop_cannot_reach_is_met_in_least_squares_where_allowed():
+    config = _config("mixed, every actuator")
+    model = _identified_like(nominal_structure(config), 11)
+    # 0.05 K on K11 is out of reach (K11 > 10): the nearest K11 and D33 the bound allows are not
+    # reached exactly by this model's sampled loop
+    exact = design_layout_gain(
+        nominal_structure(config),
+        config.dt,
+        config.layout,
+        "every_channel",
+        0.05,
+        mass_factor=2.0,
+        nearest=True,
+    )
+    assert "least squares on the assigned entries" not in exact.choice
+    assert exact.assignment_error() < 1e-9
+    arguments = (model, config.dt, config.layout, "every_channel", 0.05)
+    design = design_layout_gain(*arguments, mass_factor=2.0, nearest=True)
+    assert "only in least squares on the assigned entries: largest miss" in design.choice
+    miss = float(design.choice.rsplit("largest miss ", 1)[1].split(" ")[0])
+    assert 1e-3 < miss < 0.5
+    # the miss it states is the design's own, on the assigned blocks
+    assert design.assignment_error() == pytest.approx(miss, rel=1e-2)
+    assert design.spectral_radius < 1

@@ -324,13 +324,18 @@ class LayoutDesign:
         return compensated_gain(self.gain, self.feedthrough)
 
     def assignment_error(self) -> float:
-        """Largest ``|achieved - target|`` on the assigned blocks, relative to the largest target."""
-        errors = []
-        for name, target in self.targets.items():
-            inside = self.blocks[name].indices
-            got = getattr(self.achieved, name)[np.ix_(inside, inside)]
-            errors.append(float(np.abs(got - target).max() / np.abs(target).max()))
-        return max(errors)
+        """Largest ``|achieved - target|`` on the assigned blocks, relative to the largest target
+        of its matrix."""
+        return _assignment_error(self.targets, self.blocks, self.achieved)
+
+
+def _assignment_error(targets: dict, blocks: dict, achieved: SecondOrderModel) -> float:
+    errors = []
+    for name, target in targets.items():
+        inside = blocks[name].indices
+        got = getattr(achieved, name)[np.ix_(inside, inside)]
+        errors.append(float(np.abs(got - target).max() / np.abs(target).max()))
+    return max(errors)
 
 
 def _reachable_target(
@@ -438,7 +443,9 @@ def design_layout_gain(
         elsewhere it must be 1.
     nearest : bool
         For an unreachable target, design the nearest reachable one (see ``margin``)
-        instead of refusing; :attr:`LayoutDesign.choice` says so.
+        instead of refusing; and where the sampled loop cannot reach even that exactly, the
+        gain that reaches it in least squares on the assigned entries (Levenberg-Marquardt).
+        :attr:`LayoutDesign.choice` says which.
     margin : float
         With ``nearest``: the Schur complement of the designed block keeps at least this
         fraction of the open loop's smallest eigenvalue of it.
@@ -541,6 +548,13 @@ def design_layout_gain(
 
     solution = root(residual, start, method="hybr", options={"xtol": 1e-13})
     final = np.abs(residual(solution.x)).max()
+    least_squares = not final <= tolerance and nearest
+    if least_squares:
+        # the sampled loop may not reach a target the open-loop bound allows: the nearest it
+        # reaches, in least squares on the assigned entries
+        solution = root(residual, start, method="lm", options={"xtol": 1e-15})
+        final = np.abs(residual(solution.x)).max()
+        tolerance = max(tolerance, final) if final < 1.0 else tolerance  # 1e6: no equivalent
     if not final <= tolerance:
         raise DesignError(
             f"the {loop} design did not converge (relative residual {final:.3g}): {solution.message}"
@@ -548,6 +562,12 @@ def design_layout_gain(
     gain = gain_of(solution.x)
     achieved = effective(solution.x)
     radius = verified_loop(loop, spectral_radius(loop_of(gain)), lambda: achieved.K)
+    if least_squares:
+        choices.append(
+            "the sampled loop reaches these targets only in least squares on the assigned "
+            f"entries: largest miss {_assignment_error(targets, blocks, achieved):.3g} of its "
+            "matrix's largest target"
+        )
     assigned = {name: block.cells for name, block in blocks.items()}
     return LayoutDesign(
         loop,

@@ -269,7 +269,7 @@ class ControlConfig:
     target_mass_factor: float = config_key(
         1.0,
         Number(0, low_open=True),
-        "every_channel with accelerometers at actuators: M-bar = factor M on their block",
+        "M-bar = factor M on the block of accelerometers at actuators (every_channel; 1 elsewhere)",
     )
     nearest_target: bool = config_key(
         False,

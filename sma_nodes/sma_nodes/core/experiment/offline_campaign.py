@@ -19,7 +19,12 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from ..control.design import GainDesign, check_loop, design_gain, verified_loop
-from ..control.layout_design import LayoutDesign, design_layout_gain, loop_assigns
+from ..control.layout_design import (
+    LayoutDesign,
+    assignable_block,
+    design_layout_gain,
+    loop_assigns,
+)
 from ..control.layout_loops import loop_structure, running_loop, spectral_radius
 from ..dynamics.controller import FEEDBACK_MODES, LAYOUT_LOOPS
 from ..dynamics.simulate import DEFAULT_SIMULATION, simulate_trial
@@ -100,7 +105,8 @@ def design_case(
         ``full_state`` or ``position`` (today's layout), or a layout loop
         (:data:`~sma_nodes.core.dynamics.controller.LAYOUT_LOOPS`: any layout, designed by
         :func:`~sma_nodes.core.control.layout_design.design_layout_gain` with the config's
-        ``control.target_mass_factor`` and ``control.nearest_target``).
+        ``control.nearest_target``, and ``control.target_mass_factor`` where every_channel
+        feeds back an accelerometer collocated with an actuator; 1 elsewhere).
 
     Returns
     -------
@@ -123,13 +129,16 @@ def design_case(
         design = design_gain(model, config.dt, mode, control.target_stiffness_fraction)
         check_loop(_nominal_model(config), design.gain, mode)
         return design
+    # the mass factor is the layout's where an actuator carries an accelerometer, and
+    # every_channel feeds it back: a study over layouts gives all of them one config
+    assigns_mass = mode == "every_channel" and assignable_block(config.layout, "acceleration").dofs
     layout_design = design_layout_gain(
         dataclasses.replace(model, B=config.layout.input_matrix()),
         config.dt,
         config.layout,
         mode,
         control.target_stiffness_fraction,
-        mass_factor=control.target_mass_factor,
+        mass_factor=control.target_mass_factor if assigns_mass else 1.0,
         nearest=control.nearest_target,
     )
     check_running_loop(config, mode, layout_design.controller_gain)
