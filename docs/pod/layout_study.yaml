@@ -7,14 +7,35 @@ structure: {dofs: 3, mass: 1.0, stiffness: 10.0, damping_alpha: 0.0, damping_bet
 sensors: {rate_hz: 5.0, process_noise: 0.005, measurement_noise: 0.005}
 trial: {samples: 2000, trials: 10, seed: 2004}
 damage: {spring: 3, fraction: 0.005}
-# open_loop runs on every layout; the closed loops of any layout (every_channel,
-# displacement_channels) may be added here once they exist: any case name works
-control: {cases: [open_loop]}
+# the loops of issue 28 on every layout: open_loop and every_channel (SMA on every channel kind the
+# layout has). every_channel targets 0.05 K and 0.224 D on the blocks where displacement and velocity
+# channels are collocated with actuators (the least-squares nearest reachable where a layout cannot
+# reach them: nearest_target), and 2 M where accelerometers are (target_mass_factor)
+control: {cases: [open_loop, every_channel], target_mass_factor: 2.0, nearest_target: true}
 pod:
-  # one grid for every layout, placed wide (0.05 % to 1.2 %) to hold every layout's a90; the
-  # per-layout form is {layout: {case: [...]}}, one entry per layout of pod.layouts
+  # per layout and loop: 0 and 9 even steps over [0.6, 2] x the a50 a 3-repeat pilot of a shared wide
+  # grid (0.01 % to 1.2 %) showed (docs/pod.md, "The layout study"); the base actuator's open loop
+  # moved up once (its first a90, 0.151 %, lay beyond that grid's 0.14 %); and 1 % in every grid,
+  # the paper's loss, where the localization of every layout and loop is compared
   fractions:
-    open_loop: [0.0, 0.0005, 0.00075, 0.001, 0.0015, 0.002, 0.003, 0.004, 0.006, 0.008, 0.012]
+    displacement_everywhere:
+      open_loop: [0.0, 0.00102, 0.00132, 0.00161, 0.00191, 0.00221, 0.00251, 0.0028, 0.0031, 0.0034, 0.01]
+      every_channel: [0.0, 0.00018, 0.000232, 0.000285, 0.000337, 0.00039, 0.000442, 0.000495, 0.000547, 0.0006, 0.01]
+    accelerometers_everywhere:
+      open_loop: [0.0, 0.00054, 0.000697, 0.000855, 0.00101, 0.00117, 0.00133, 0.00148, 0.00164, 0.0018, 0.01]
+      every_channel: [0.0, 0.0015, 0.00194, 0.00237, 0.00281, 0.00325, 0.00369, 0.00413, 0.00456, 0.005, 0.01]
+    accelerometers_tip_actuator:
+      open_loop: [0.0, 0.00048, 0.00062, 0.00076, 0.0009, 0.00104, 0.00118, 0.00132, 0.00146, 0.0016, 0.01]
+      every_channel: [0.0, 0.00132, 0.0017, 0.00209, 0.00248, 0.00286, 0.00325, 0.00363, 0.00401, 0.0044, 0.01]
+    accelerometers_base_actuator:
+      open_loop: [0.0, 0.0006, 0.000775, 0.00095, 0.00113, 0.0013, 0.00148, 0.00165, 0.00182, 0.002, 0.01]
+      every_channel: [0.0, 0.0015, 0.00194, 0.00237, 0.00281, 0.00325, 0.00369, 0.00413, 0.00456, 0.005, 0.01]
+    mixed:
+      open_loop: [0.0, 0.00048, 0.00062, 0.00076, 0.0009, 0.00104, 0.00118, 0.00132, 0.00146, 0.0016, 0.01]
+      every_channel: [0.0, 0.00132, 0.0017, 0.00209, 0.00248, 0.00286, 0.00325, 0.00363, 0.00401, 0.0044, 0.01]
+    sparse:                  # left out (modal data only); a grid all the same
+      open_loop: [0.0, 0.00054, 0.000697, 0.000855, 0.00101, 0.00117, 0.00133, 0.00148, 0.00164, 0.0018, 0.01]
+      every_channel: [0.0, 0.0015, 0.00194, 0.00237, 0.00281, 0.00325, 0.00369, 0.00413, 0.00456, 0.005, 0.01]
   repeats: 10
   significance: 0.01
   link: auto

@@ -137,3 +137,18 @@ def test_t_test_pod_matches_simulated_pooled_t():
     assert t_test_pod(effect, 2 * trials - 2, 0.01) == pytest.approx(simulated, abs=0.01)
     assert t_test_pod(0.0, 18, 0.01) == pytest.approx(0.005)
     assert t_test_pod(t_test_effect(0.5, 18, 0.01), 18, 0.01) == pytest.approx(0.5)
+
+
+def test_a_band_probability_whose_profile_cannot_reproduce_the_fit_has_no_bound():
+    # a layout study's K22 (docs/pod/layout_study.yaml): near separation, the cloglog profile
+    # through the fitted point at p = 0.01 does not converge back to the fit, so no bound is
+    # bracketed there; the band says NaN instead of stopping the report
+    with (Path(__file__).parent / "data" / "lr_band_no_bracket.csv").open() as f:
+        rows = list(csv.DictReader(line for line in f if not line.startswith("#")))
+    sizes = np.array([float(r["fraction"]) for r in rows])
+    hits = np.array([r["hit"] == "1" for r in rows])
+    fit = fit_hit_miss(sizes, hits, "cloglog", "linear", limit=1.0)
+    band = lr_band(sizes, hits, fit, [0.01, 0.5, 0.9], limit=1.0)
+    assert np.isnan(band[0])
+    assert fit.a50 < band[1] < band[2]
+    assert band[2] == pytest.approx(fit.a90_95, rel=1e-6)

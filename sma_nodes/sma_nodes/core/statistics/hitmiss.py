@@ -145,7 +145,9 @@ def _lr_bound(
     def excess(t_bound):
         return _profile_deviance(t, hits, link, t_bound, q_p) - deviance - criterion
 
-    if excess(limit) <= 0:
+    # the profile through the fitted point must reproduce the fit; near separation its GLM may
+    # not converge, and then no bound is bracketed
+    if excess(limit) <= 0 or not excess(t_p) < 0:
         return None
     return float(optimize.brentq(excess, t_p, limit, xtol=1e-10, rtol=1e-12))
 
