@@ -121,6 +121,8 @@ class Sample:
 
 #: The ``JointState`` arrays, in the order of the message.
 _ARRAYS = ("position", "velocity", "effort")
+#: The arrays of a ``JointTrajectoryPoint``, in the order of the message.
+_POINT_ARRAYS = ("positions", "velocities", "accelerations", "effort")
 
 
 def joint_channels(channels: labels.Channels) -> tuple:
@@ -306,10 +308,11 @@ def read_accelerations(
     """Validated accelerometer sample; ``values``: the :func:`acceleration_channels` of
     ``channels`` in order. ``msg``: a JointTrajectory or its CDR bytes."""
     if isinstance(msg, bytes):
-        try:
-            msg = deserialize_message(msg, JointTrajectory)
-        except Exception as exc:  # rclpy raises its RMWError for bytes that are no JointTrajectory
-            raise MessageError("cdr", f"not a serialized JointTrajectory: {exc}") from None
+        return _codec(dofs, ACCELERATION, tuple(channels)).decode(msg)
+    return _check_trajectory(msg, dofs, channels)
+
+
+def _check_trajectory(msg: JointTrajectory, dofs: int, channels: labels.Channels) -> Sample:
     key = SampleKey.parse(msg.header.frame_id)
     if list(msg.joint_names) != dof_names(dofs):
         raise MessageError(
@@ -361,23 +364,33 @@ def _codec(dofs: int, kind: str, devices: tuple | None) -> "SampleCodec":
 
 
 class SampleCodec:
-    """CDR bytes of the sensor or force ``JointState`` of an N-DOF rig, without message objects.
+    """CDR bytes of the sensor or force ``JointState`` of an N-DOF rig, or of its accelerometer
+    ``JointTrajectory`` (:func:`acceleration_message`), without message objects.
 
     Parameters
     ----------
     dofs : int
     kind : str
-        ``sensor`` (the arrays of the channels' kinds) or ``force`` (``effort``).
+        ``sensor`` (the arrays of the channels' kinds), ``force`` (``effort``) or
+        ``acceleration`` (the point's ``accelerations``).
     devices : tuple, optional
         The sensor channels ``(dof, kind)`` or the actuated DOFs, in the order of the values;
-        None for today's layout.
+        None for today's layout (``acceleration``: the channels, of which it carries the
+        accelerometers).
     """
 
     def __init__(self, dofs: int, kind: str, devices: tuple | None = None):
         self.dofs = dofs
-        self.places = _places(dofs, kind, devices)
-        used = [name for name in _ARRAYS if any(name == n for n, _ in self.places)]
-        self._counts = [dofs if name in used else 0 for name in _ARRAYS]
+        self._trajectory = kind == ACCELERATION
+        self._devices = devices
+        if self._trajectory:
+            channels = devices or ()
+            self.places = tuple(("accelerations", d - 1) for d, k in channels if k == ACCELERATION)
+        else:
+            self.places = _places(dofs, kind, devices)
+        arrays = _POINT_ARRAYS if self._trajectory else _ARRAYS
+        used = [name for name in arrays if any(name == n for n, _ in self.places)]
+        self._counts = [dofs if name in used else 0 for name in arrays]
         # where each value sits among the arrays' entries, and the entries that must be NaN
         offsets = {name: used.index(name) * dofs for name in used}
         self._slots = [offsets[name] + entry for name, entry in self.places]
@@ -410,14 +423,20 @@ class SampleCodec:
             text = name.encode() + b"\x00"
             add("I", 4, len(text), 4)
             add(f"{len(text)}s", len(text), text)
+        if self._trajectory:
+            add("I", 4, 1, 4)  # one point
         for count in self._counts:
             add("I", 4, count, 4)
             for _ in range(count):
                 add("d", 8, None, 8)
+        if self._trajectory:  # the point's time_from_start: zero
+            add("i", 4, 0, 4)
+            add("I", 4, 0, 4)
         return struct.Struct("".join(fmt)), fixed, tuple(expected), doubles
 
     def encode(self, key: SampleKey, stamp_ns: int, values: ArrayLike) -> bytes:
-        """The serialized message :func:`sensor_message` or :func:`force_message` would build."""
+        """The serialized message :func:`sensor_message`, :func:`force_message` or
+        :func:`acceleration_message` would build."""
         frame = key.encode().encode() + b"\x00"
         head = (
             _CDR_LE
@@ -437,16 +456,23 @@ class SampleCodec:
         return head + _ZEROS[:pad] + layout.pack(*items)
 
     def decode(self, data: bytes | memoryview) -> Sample:
-        """The validated sample in ``data``, as :func:`read_sensor` / :func:`read_force` give it.
+        """The validated sample in ``data``, as :func:`read_sensor` / :func:`read_force` /
+        :func:`read_accelerations` give it.
 
         Raises
         ------
         MessageError
-            As the readers do; ``cdr`` if the bytes are no JointState at all.
+            As the readers do; ``cdr`` if the bytes are no JointState (JointTrajectory) at all.
         """
         sample = self._decode_fast(bytes(data))
         if sample is not None:
             return sample
+        if self._trajectory:
+            try:
+                trajectory = deserialize_message(bytes(data), JointTrajectory)
+            except Exception as exc:  # rclpy's RMWError for bytes that are no JointTrajectory
+                raise MessageError("cdr", f"not a serialized JointTrajectory: {exc}") from None
+            return _check_trajectory(trajectory, self.dofs, self._devices or ())
         try:
             msg = deserialize_message(bytes(data), JointState)
         except Exception as exc:  # rclpy raises its RMWError for bytes that are no JointState
@@ -454,7 +480,7 @@ class SampleCodec:
         return _check_joint_state(msg, self.dofs, self.places)
 
     def _decode_fast(self, data: bytes):
-        """The sample if ``data`` is a little-endian JointState of this layout, valid; else None."""
+        """The sample if ``data`` is a little-endian message of this layout, valid; else None."""
         head = _stamped_key(data)
         if head is None:
             return None

@@ -45,6 +45,7 @@ from std_msgs.msg import String
 from sma_msgs_py import labels, topics
 from sma_msgs_py.convert import MessageError, read_record
 
+from ..core.dynamics.controller import feeds_back_accelerometers
 from ..core.experiment.config import CampaignConfig, dotted_keys
 from ..core.experiment.offline_campaign import design_case, layout_record
 from ..core.experiment.results import build_document, case_entry, design_summary
@@ -392,11 +393,13 @@ class GraphCampaign:
         if not queue:
             return
         setups = self._setups(case, gain, population, label)
+        # the controller subscribes to the accelerations when its loop comes to feed them back
+        reads = feeds_back_accelerometers(case, gain, self.config.layout.channels)
         work = TrialQueue(queue, self.attempts)
 
         def run_on(rig):
             try:
-                self._ready(rig, setups)
+                self._ready(rig, setups, reads)
                 while (index := work.take(self._check_interrupted)) is not None:
                     reason = self._run_trial(rig, label, index)
                     if reason is None:
@@ -417,7 +420,7 @@ class GraphCampaign:
                         )
                         return
                     self._recover(rig)
-                    self._ready(rig, setups)
+                    self._ready(rig, setups, reads)
             except RigLost as exc:
                 self.dropped[rig.id] = str(exc)
                 self._say(f"rig /{rig.id} leaves the campaign: {exc}")
@@ -446,13 +449,17 @@ class GraphCampaign:
                 + "; the stored trials are kept: run the same command again to resume"
             )
 
-    def _ready(self, rig, setups):
+    def _ready(self, rig, setups, reads_accelerations=False):
         """Set ``rig``'s nodes up for a population; a node lost meanwhile is recovered, then the
-        rig is set up again."""
+        rig is set up again. A loop that feeds back accelerometers waits until the plant's
+        writer has matched the controller's reader of them."""
         for _ in range(self.attempts):
             try:
+                since = time.monotonic()
                 for name, values in setups.items():
                     self._set(rig, name, alive=rig.check_nodes, **values)
+                if reads_accelerations:
+                    rig.wait_accelerations_read(since)
                 return
             except NodeDied as exc:
                 self._say(f"/{rig.id} lost a node while being set up ({exc})")

@@ -192,6 +192,18 @@ class Rig:
                 lambda: ("connected", [self.node(n) for n in nodes if not connected(n)]),
             )
 
+    def wait_accelerations_read(self, since: float) -> None:
+        """Until the plant's accelerometer writer has matched the controller's reader too (made
+        when its loop came to feed them back), as heartbeats newer than ``since`` say."""
+        self._wait(
+            lambda: (
+                self.client.connected("sma_controller", since)
+                and self.client.connected("plant_simulator", since, readers_accelerations=2)
+            ),
+            f"the controller to read {self.name(topics.ACCELERATIONS)}",
+            lambda: ("connected", [self.node("sma_controller"), self.node("plant_simulator")]),
+        )
+
     def _readers(self, outputs: dict, since: float) -> dict:
         """The readers each writer must have matched (see :meth:`wait_connected`)."""
         return {

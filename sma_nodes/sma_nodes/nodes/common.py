@@ -122,7 +122,7 @@ class Diagnostics:
         self._node = node
         self._counters = counters
         self._state = state or dict  # values that say how far the node is, not faults
-        self._inputs = list(inputs)
+        self.inputs = list(inputs)  # a node may add one it comes to need, or remove it
         self._outputs = dict(outputs)  # name -> publisher
         self._publisher = node.create_publisher(DiagnosticArray, "/diagnostics", 10)
         # which process speaks: two nodes of one name on a domain show as two instances
@@ -132,7 +132,7 @@ class Diagnostics:
     def publish(self) -> None:
         values = {k: int(v) for k, v in self._counters().items()}
         # subscriptions no publisher is matched with yet (the node is still being discovered)
-        values["unmatched_inputs"] = sum(s.get_publisher_count() == 0 for s in self._inputs)
+        values["unmatched_inputs"] = sum(s.get_publisher_count() == 0 for s in self.inputs)
         level = DiagnosticStatus.WARN if any(values.values()) else DiagnosticStatus.OK
         status = DiagnosticStatus(
             level=level,

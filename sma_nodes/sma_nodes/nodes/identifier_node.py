@@ -13,6 +13,7 @@ With ``record_dir`` set, every rig topic is recorded by a
 :class:`sma_nodes.identifier.recorder.TrialRecorder`: one bag per population, one file per trial.
 """
 
+import dataclasses
 import sys
 import threading
 import time
@@ -39,10 +40,14 @@ from sma_msgs_py.convert import (
 )
 
 from ..core.control.design import design_gain
+from ..core.control.layout_design import design_layout_gain
+from ..core.dynamics.controller import LAYOUT_LOOPS
+from ..core.dynamics.layout import Layout
 from ..core.experiment.results import (
     average_model,
     comparable,
     compare_populations,
+    design_summary,
     population_summary,
 )
 from ..core.statistics.detection import (
@@ -91,7 +96,8 @@ class Identifier(Node):
             ),
             "design_mode": (
                 "full_state",
-                "gain the design service computes: full_state or position",
+                "gain the design service computes: full_state or position (today's layout), "
+                "every_channel or displacement_channels (the layout of the design trials)",
             ),
             "significance": (
                 DEFAULT_SIGNIFICANCE,
@@ -399,9 +405,8 @@ class Identifier(Node):
             )
             return response
         first = min(entries, key=lambda e: e[0].index)[0]
-        fraction = self.settings.config.control.target_stiffness_fraction
         try:
-            design = design_gain(model, 1.0 / first.rate_hz, mode, fraction)
+            design = self._designed(model, first, mode)
         except SmaError as exc:
             response.success, response.message = False, f"design refused: {exc}"
             return response
@@ -411,15 +416,30 @@ class Identifier(Node):
         self._publish(
             self._designed_pub,
             topics.DESIGNED_GAIN,
-            matrices_message(labels.gain_label(mode), {"F": design.gain}),
+            matrices_message(labels.gain_label(mode), {"F": design.controller_gain}),
         )
         response.success = True
-        response.message = (
-            f"{mode} gain from {len(entries)} trials: stiffness error "
-            f"{design.stiffness_error():.2e}, spectral radius {design.spectral_radius:.4f}"
-        )
+        response.message = f"{mode} gain from {len(entries)} trials: {design_summary(design)}"
         self.get_logger().info(response.message)
         return response
+
+    def _designed(self, model, first, mode):
+        """The ``mode`` gain of the averaged ``model``, at the rate and on the layout the design
+        trials announced (``first``: the first of them)."""
+        control = self.settings.config.control
+        fraction, dt = control.target_stiffness_fraction, 1.0 / first.rate_hz
+        if mode not in LAYOUT_LOOPS:  # today's modes; it refuses any other name
+            return design_gain(model, dt, mode, fraction)
+        layout = Layout(first.dofs, first.channels, first.actuator_dofs)
+        return design_layout_gain(
+            dataclasses.replace(model, B=layout.input_matrix()),
+            dt,
+            layout,
+            mode,
+            fraction,
+            mass_factor=control.target_mass_factor,
+            nearest=control.nearest_target,
+        )
 
     def destroy_node(self):
         self._worker.shutdown(wait=True)

@@ -173,7 +173,13 @@ class PlantSimulator(Node):
                 "missed_deadlines": self.missed_deadlines,
             },
             [commands],
-            {"sensors": self._sensor_pub, "trial": self._trial_pub, "truth": self._truth_pub},
+            {
+                "sensors": self._sensor_pub,
+                "trial": self._trial_pub,
+                "truth": self._truth_pub,
+                # its readers: the identifier, and a controller whose loop feeds them back
+                **({"accelerations": self._acceleration_pub} if self._acceleration_pub else {}),
+            },
         )
 
     # --- parameters -------------------------------------------------------

@@ -5,6 +5,12 @@ the plant announces, it seeds its excitation stream from the announcement's
 (seed, population, index), exactly as the offline campaign does; then it
 answers every sensor sample with the excitation and the command, once and
 in order: a duplicated or out-of-order sample is refused and counted.
+
+A loop that feeds back accelerometers (a layout loop whose gain is nonzero on an
+acceleration channel) answers a sample once both its messages are in, the
+displacements and velocities on ``SENSORS`` and the accelerations on
+``ACCELERATIONS``, paired by their sample key in whichever order they arrive. Only
+such a loop subscribes to the accelerations; every other answers the sensors alone.
 """
 
 import sys
@@ -16,6 +22,7 @@ from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
+from trajectory_msgs.msg import JointTrajectory
 
 from sma_msgs_py import labels, topics
 from sma_msgs_py.convert import (
@@ -28,7 +35,14 @@ from sma_msgs_py.convert import (
     read_trial,
 )
 
-from ..core.dynamics.controller import FEEDBACK_MODES, feedback_outputs
+from ..core.dynamics.controller import (
+    FEEDBACK_MODES,
+    LAYOUT_LOOPS,
+    LOOPS,
+    FeedbackLaw,
+    feedback_outputs,
+    feeds_back_accelerometers,
+)
 from ..core.dynamics.layout import Layout
 from ..core.experiment.trial_setup import make_controller
 from ..core.support.errors import SmaError
@@ -39,6 +53,9 @@ __all__ = ["SmaController", "main"]
 
 GAIN_SOURCES = ("parameter", "topic")
 _EARLY_BACKLOG = 100
+#: The two messages of a sample on a layout with accelerometers.
+_SENSORS, _ACCELERATIONS = "sensors", "accelerations"
+_PARTNER = {_SENSORS: _ACCELERATIONS, _ACCELERATIONS: _SENSORS}
 
 
 class SmaController(Node):
@@ -56,10 +73,13 @@ class SmaController(Node):
             self, ("structure", "trial", "control", "sensors.channels", "actuators.dofs")
         )
         own = {
-            "mode": ("open_loop", f"feedback mode: {', '.join(FEEDBACK_MODES)}"),
+            "mode": ("open_loop", f"feedback loop: {', '.join(LOOPS)}"),
             "gain": (
                 [0.0],
-                "F, row-major, N x 2N (full_state) or N x N (position); ignored in open_loop",
+                "F, row-major: N x 2N (full_state) or N x N (position); in a layout loop r x q "
+                "on the layout's q channels (actuators.dofs x sensors.channels, in order), or "
+                "r x (q + r) compensated, [F, -F Da_hat], its last r columns on the last "
+                "command; ignored in open_loop",
             ),
             "gain_source": (
                 "parameter",
@@ -69,12 +89,15 @@ class SmaController(Node):
         declare_own(self, own)
         self.rig_id = rig_of(self)
         self.dofs = self.settings.config.structure.dofs
-        self._use_layout(self.settings.config.layout)
+        # the rig's layout (read-only parameters): what a layout loop's gain is shaped for
+        self.rig_layout = self.settings.config.layout
+        self._use_layout(self.rig_layout)
         self._designed = None
         self.gain = self._checked_gain(
             self.get_parameter("mode").value, self.get_parameter("gain").value
         )
         self.add_on_set_parameters_callback(self._validate_own)
+        self._acceleration_input = None  # the subscription, while a loop feeds them back
 
         self._excitation_pub = rig_publisher(self, JointState, topics.EXCITATION, topics.STREAM_QOS)
         self._command_pub = rig_publisher(self, JointState, topics.ACTUATOR, topics.STREAM_QOS)
@@ -104,7 +127,10 @@ class SmaController(Node):
         self.trial = None
         self.stepper = None
         self._answered = None  # (index, stamp) of the last sample of this trial answered
-        self._early = []  # samples of a trial whose announcement has not arrived yet
+        # a trial that feeds back accelerometers: index -> {stream: sample} of the samples
+        # one of whose two messages is in; None: the sensors alone answer
+        self._halves = None
+        self._early = []  # (stream, sample) of a trial whose announcement has not arrived yet
         self._started = set()  # ids of the trials announced here
         self.rejected = Rejections(self.get_logger(), "messages")
         self.diagnostics = Diagnostics(
@@ -113,21 +139,30 @@ class SmaController(Node):
             inputs,
             {"excitation": self._excitation_pub, "commands": self._command_pub},
         )
+        self._follow_accelerometers(self.get_parameter("mode").value, self.gain)
         self._publish_active_gain()
 
     # --- gain ---------------------------------------------------------------
     def _checked_gain(self, mode, values):
-        if mode not in FEEDBACK_MODES:
-            raise SmaError(f"mode must be one of {', '.join(FEEDBACK_MODES)}, got {mode!r}")
+        """The gain matrix of ``values`` for ``mode`` on the rig's layout; None in open loop."""
+        if mode not in LOOPS:
+            raise SmaError(f"mode must be one of {', '.join(LOOPS)}, got {mode!r}")
         if mode == "open_loop":
             return None
-        shape = (self.dofs, feedback_outputs(mode, self.dofs).shape[0])
         F = np.asarray(values, dtype=float)
-        if F.size != shape[0] * shape[1] or not np.all(np.isfinite(F)):
-            raise SmaError(
-                f"a {mode} gain needs {shape[0] * shape[1]} finite values ({shape[0]} x {shape[1]}), got {F.size}"
-            )
-        return F.reshape(shape)
+        if mode in FEEDBACK_MODES:
+            shapes = [(self.dofs, feedback_outputs(mode, self.dofs).shape[0])]
+        else:
+            r, q = self.rig_layout.inputs, self.rig_layout.outputs
+            shapes = [(r, q), (r, q + r)]
+        fitting = [shape for shape in shapes if shape[0] * shape[1] == F.size]
+        if not fitting or not np.all(np.isfinite(F)):
+            needed = " or ".join(f"{a * b} ({a} x {b})" for a, b in shapes)
+            raise SmaError(f"a {mode} gain needs {needed} finite values, got {F.size}")
+        F = F.reshape(fitting[0])
+        if mode in LAYOUT_LOOPS:  # a compensated gain whose loop has no solution u[k]
+            FeedbackLaw(mode, F, self.rig_layout.inputs, self.rig_layout.outputs)
+        return F
 
     def _validate_own(self, parameters) -> SetParametersResult:
         values = {p.name: p.value for p in parameters}
@@ -147,8 +182,32 @@ class SmaController(Node):
                 return SetParametersResult(successful=False, reason=str(exc))
             self.gain = candidate
             self.get_logger().info(f"mode {mode}, gain from {source}")
+            self._follow_accelerometers(mode, candidate)
             self._publish_active_gain(mode)
         return SetParametersResult(successful=True)
+
+    def _follow_accelerometers(self, mode, gain):
+        """Subscribe to the accelerations once a loop feeds them back: before its first trial,
+        so the plant's writer matches it in time. Unsubscribed at the next trial that does not."""
+        if self._acceleration_input is not None or not feeds_back_accelerometers(
+            mode, gain, self.rig_layout.channels
+        ):
+            return
+        # taken serialized and read by the codec, as the sensors
+        self._acceleration_input = self.create_subscription(
+            JointTrajectory,
+            topics.relative(topics.ACCELERATIONS),
+            self._on_accelerations,
+            topics.STREAM_QOS,
+            raw=True,
+        )
+        self.diagnostics.inputs.append(self._acceleration_input)
+        self.get_logger().info(f"{mode} feeds back accelerometers: reading {topics.ACCELERATIONS}")
+
+    def _stop_reading_accelerations(self):
+        self.diagnostics.inputs.remove(self._acceleration_input)
+        self.destroy_subscription(self._acceleration_input)
+        self._acceleration_input = None
 
     @property
     def designed_mode(self):
@@ -184,8 +243,9 @@ class SmaController(Node):
             SampleCodec(self.dofs, "sensor", layout.channels if declared else None),
             SampleCodec(self.dofs, "force", layout.actuators if declared else None),
         )
-        # open loop on a layout with accelerometers: the command reads no sensor, and this node
-        # does not subscribe to their readings; the sensor vector gets zeros there
+        self._acceleration_codec = SampleCodec(self.dofs, "acceleration", layout.channels)
+        # a loop that does not feed the accelerometers back (open loop, a zero column) reads
+        # none of their readings: the sensor vector gets zeros there
         self._accelerometers = np.zeros(len(acceleration_channels(layout.channels)))
 
     def _on_trial(self, msg):
@@ -198,6 +258,8 @@ class SmaController(Node):
                 "foreign", f"trial announcement of rig {info.rig!r}, this is {self.rig_id!r}"
             )
         if info.state != "running":
+            if self.trial is not None and info.trial == self.trial.trial:
+                self._drop_unpaired(f"trial {info.trial} ended ({info.state})")
             return  # the end of a trial: nothing to answer any more
         if info.dofs != self.dofs:
             return self.rejected(
@@ -207,37 +269,62 @@ class SmaController(Node):
             )
         layout = Layout(info.dofs, info.channels, info.actuator_dofs)
         mode = self.get_parameter("mode").value
+        if self.trial is not None:
+            self._drop_unpaired(f"trial {info.trial} started")
         self.trial = info
         self._started.add(info.trial)
         self._answered = None
         self._use_layout(layout)
-        if mode != "open_loop" and not layout.is_every_mass:
+        pairing = feeds_back_accelerometers(mode, self.gain, layout.channels)
+        if self._acceleration_input is not None and not pairing:
+            self._stop_reading_accelerations()
+        self._halves = {} if pairing else None
+        try:
+            self.stepper = self._stepper(info, layout, mode, pairing)
+        except SmaError as exc:
             self.stepper = None
-            self.rejected(
-                "layout",
-                f"trial {info.trial} has the layout {layout.describe()}: {mode} feeds back a "
-                "displacement and a velocity on every mass; run this layout open_loop",
-                info.trial,
-            )
-        else:
-            declared = not layout.is_every_mass
-            config = self.settings.config.replace(
-                trial={"seed": info.seed},
-                sensors={"channels": [list(c) for c in layout.channels] if declared else None},
-                actuators={"dofs": list(layout.actuators) if declared else None},
-            )
-            self.stepper = make_controller(config, mode, self.gain, info.population, info.index)
+            self.rejected("layout", f"trial {info.trial} refused: {exc}", info.trial)
         waiting, self._early = self._early, []
-        for sample in waiting:
+        for stream, sample in waiting:
             if sample.key.trial == info.trial:
-                self._respond(sample)
+                self._take(stream, sample)
             else:
-                self._unanswered(sample, f"trial {info.trial} started")
+                self._unanswered(stream, sample, f"trial {info.trial} started")
 
-    def _unanswered(self, sample, why):
+    def _stepper(self, info, layout, mode, pairing):
+        """The trial's controller stepper, seeded from its announcement, on its layout.
+
+        Raises
+        ------
+        SmaError
+            One line: the loop cannot run on the announced layout.
+        """
+        if mode in ("full_state", "position") and not layout.is_every_mass:
+            raise SmaError(
+                f"it has the layout {layout.describe()}: {mode} feeds back a displacement and "
+                f"a velocity on every mass; run this layout open_loop or {' or '.join(LAYOUT_LOOPS)}"
+            )
+        if pairing and self._acceleration_input is None:
+            raise SmaError(
+                f"its layout {layout.describe()} has accelerometers the {mode} gain feeds back, "
+                "and the rig's sensors.channels, which this controller reads, none"
+            )
+        declared = not layout.is_every_mass
+        config = self.settings.config.replace(
+            trial={"seed": info.seed},
+            sensors={"channels": [list(c) for c in layout.channels] if declared else None},
+            actuators={"dofs": list(layout.actuators) if declared else None},
+        )
+        try:
+            return make_controller(config, mode, self.gain, info.population, info.index)
+        except SmaError as exc:
+            raise SmaError(f"on its layout {layout.describe()}, {exc}") from None
+
+    def _unanswered(self, stream, sample, why):
         self.rejected(
             "unannounced",
-            f"sample {sample.key.encode()} of a trial never announced here, dropped: {why}",
+            f"{stream} of sample {sample.key.encode()} of a trial never announced here, "
+            f"dropped: {why}",
             sample.key.trial,
         )
 
@@ -246,6 +333,16 @@ class SmaController(Node):
             sample = self._sensor_codec.decode(data)
         except MessageError as exc:
             return self.rejected(exc.kind, str(exc))
+        self._on_sample(_SENSORS, sample)
+
+    def _on_accelerations(self, data):
+        try:
+            sample = self._acceleration_codec.decode(data)
+        except MessageError as exc:
+            return self.rejected(exc.kind, str(exc))
+        self._on_sample(_ACCELERATIONS, sample)
+
+    def _on_sample(self, stream, sample):
         if sample.key.rig != self.rig_id:
             return self.rejected(
                 "foreign", f"sample of rig {sample.key.rig!r}, this is {self.rig_id!r}"
@@ -260,39 +357,86 @@ class SmaController(Node):
             # its announcement is still on its way; keep a bounded backlog
             if len(self._early) >= _EARLY_BACKLOG:
                 self._unanswered(
-                    self._early.pop(0), f"{_EARLY_BACKLOG} samples already wait for their trial"
+                    *self._early.pop(0), f"{_EARLY_BACKLOG} messages already wait for their trial"
                 )
-            self._early.append(sample)
+            self._early.append((stream, sample))
             return
-        self._respond(sample)
+        self._take(stream, sample)
 
-    def _respond(self, sample):
+    def _take(self, stream, sample):
+        """One of a sample's messages, of the trial in progress: answered, or kept for its partner."""
         if self.stepper is None:
             return self.rejected(
                 "layout",
-                f"sample {sample.key.encode()} of trial {sample.key.trial}, refused for its layout",
+                f"{stream} of sample {sample.key.encode()} of trial {sample.key.trial}, refused "
+                "for its layout",
                 sample.key.trial,
             )
-        # each sample is answered once, in order: a second answer would draw the excitation stream twice
-        if self._answered is not None:
-            index, stamp = self._answered
-            if sample.key.index == index:
+        if self._out_of_turn(stream, sample):
+            return
+        if self._halves is None:
+            if stream == _ACCELERATIONS:
                 return self.rejected(
-                    "duplicate",
-                    f"sample {sample.key.encode()} was already answered",
+                    "unread",
+                    f"accelerations of sample {sample.key.encode()}: its loop feeds back none",
                     sample.key.trial,
                 )
-            if sample.key.index < index or sample.stamp_ns <= stamp:
-                return self.rejected(
-                    "out_of_order",
-                    f"sample {sample.key.encode()} (stamp {sample.stamp_ns} ns) after sample "
-                    f"{index} (stamp {stamp} ns)",
-                    sample.key.trial,
-                )
+            return self._respond(sample, self._accelerometers)
+        halves = self._halves.setdefault(sample.key.index, {})
+        if stream in halves:
+            return self.rejected(
+                "duplicate",
+                f"{stream} of sample {sample.key.encode()} came twice, kept the first",
+                sample.key.trial,
+            )
+        halves[stream] = sample
+        if len(halves) == 2:
+            del self._halves[sample.key.index]
+            self._drop_unpaired(f"sample {sample.key.index} was answered", sample.key.index)
+            self._respond(halves[_SENSORS], halves[_ACCELERATIONS].values)
+
+    def _out_of_turn(self, stream, sample) -> bool:
+        """Refuse a message of a sample answered already, or older than it: each sample is
+        answered once, in order (a second answer would draw the excitation stream twice)."""
+        if self._answered is None:
+            return False
+        index, stamp = self._answered
+        if sample.key.index == index:
+            self.rejected(
+                "duplicate",
+                f"{stream} of sample {sample.key.encode()}, which was already answered",
+                sample.key.trial,
+            )
+            return True
+        if sample.key.index < index or sample.stamp_ns <= stamp:
+            self.rejected(
+                "out_of_order",
+                f"{stream} of sample {sample.key.encode()} (stamp {sample.stamp_ns} ns) after "
+                f"sample {index} (stamp {stamp} ns)",
+                sample.key.trial,
+            )
+            return True
+        return False
+
+    def _drop_unpaired(self, why, before=None):
+        """Count the kept messages (of samples before ``before``; None: all) whose partner never
+        came: they will never be answered."""
+        if not self._halves:
+            return
+        for index in sorted(i for i in self._halves if before is None or i < before):
+            ((stream, sample),) = self._halves.pop(index).items()
+            self.rejected(
+                "unpaired",
+                f"{stream} of sample {sample.key.encode()} came without its {_PARTNER[stream]}, "
+                f"never answered: {why}",
+                sample.key.trial,
+            )
+
+    def _respond(self, sample, accelerations):
         self._answered = (sample.key.index, sample.stamp_ns)
         measured = sample.values
-        if self._accelerometers.size:
-            measured = merge_channels(self.layout.channels, measured, self._accelerometers)
+        if accelerations.size:
+            measured = merge_channels(self.layout.channels, measured, accelerations)
         u_c, u = self.stepper.command(measured)
         # the command first: the plant waits for it, only the identifier for the excitation
         self._command_pub.publish(self._force_codec.encode(sample.key, sample.stamp_ns, u))

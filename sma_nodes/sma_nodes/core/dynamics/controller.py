@@ -25,6 +25,7 @@ __all__ = [
     "LOOPS",
     "feedback_outputs",
     "compensated_gain",
+    "feeds_back_accelerometers",
     "FeedbackLaw",
     "ExcitationGenerator",
     "ControllerStepper",
@@ -64,6 +65,18 @@ def compensated_gain(gain: np.ndarray, feedthrough: np.ndarray) -> np.ndarray:
         ``Da_hat``, the estimated feedthrough of the sensors.
     """
     return np.hstack([gain, -gain @ feedthrough])
+
+
+def feeds_back_accelerometers(mode: str, gain, channels) -> bool:
+    """Whether the loop's gain acts on an accelerometer of the ``(dof, kind)`` ``channels``.
+
+    Only a layout loop does, where a column of ``F`` on an acceleration channel is nonzero:
+    its controller needs the accelerometers' readings to answer a sample.
+    """
+    if mode not in LAYOUT_LOOPS or gain is None:
+        return False
+    columns = [i for i, (_, kind) in enumerate(channels) if kind == "acceleration"]
+    return bool(np.any(np.asarray(gain, dtype=float)[:, columns]))
 
 
 class FeedbackLaw:
