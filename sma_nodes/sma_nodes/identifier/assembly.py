@@ -13,6 +13,7 @@ identified is reported (``rejected``, :attr:`TrialBook.discarded`), never
 dropped silently.
 """
 
+import dataclasses
 import time
 from dataclasses import dataclass
 
@@ -346,7 +347,7 @@ class TrialBook:
         if trial.truth is None:
             return None
         try:
-            return checked_truth(trial.truth["M"], trial.truth["D"], trial.truth["K"], info.dofs)
+            truth = checked_truth(trial.truth["M"], trial.truth["D"], trial.truth["K"], info.dofs)
         except SmaError as exc:
             self.rejected(
                 "truth_invalid",
@@ -354,6 +355,8 @@ class TrialBook:
                 info.trial,
             )
             return None
+        # the plant sends M, D, K; its actuators, which a loop's truth depends on, are the layout's
+        return dataclasses.replace(truth, B=_layout(info).input_matrix())
 
     def expire(self, grace_s: float) -> list:
         """Drop trials announced complete ``grace_s`` ago that still miss samples (a gap).

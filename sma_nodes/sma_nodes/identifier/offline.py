@@ -13,8 +13,7 @@ from sma_msgs_py import topics
 from ..bag import open_bag
 from ..bag.errors import BagError
 from ..bag.records import LABEL_KEY
-from ..core.control.design import design_gain
-from ..core.dynamics.controller import FEEDBACK_MODES
+from ..core.dynamics.controller import LOOPS
 from ..core.experiment.config import CampaignConfig
 from ..core.experiment.offline_campaign import layout_record
 from ..core.experiment.results import (
@@ -27,6 +26,7 @@ from ..core.experiment.results import (
 )
 from ..core.support.errors import SmaError
 from .assembly import TrialBook
+from .design import design_from_trials
 
 __all__ = ["find_bags", "identify_bag", "identify_bags"]
 
@@ -125,7 +125,7 @@ def identify_bags(paths, config: CampaignConfig = CampaignConfig()) -> dict:
             result.update(compare_populations(result["healthy"], result["damaged"]))
     design = populations.get("design")
     designs = _designs(
-        design, [case for case in cases if case in FEEDBACK_MODES and case != "open_loop"], config
+        design, [case for case in cases if case in LOOPS and case != "open_loop"], config
     )
     document = build_document(
         config, None if design is None else [r for _, r in design], designs, cases
@@ -154,13 +154,11 @@ def _designs(design, modes, config: CampaignConfig) -> dict:
     model = None if design is None else average_model([r for _, r in design])
     if model is None:
         return {}
-    rate_hz = min(design, key=lambda entry: entry[0].index)[0].rate_hz
+    first = min(design, key=lambda entry: entry[0].index)[0]
     designs = {}
     for mode in modes:
         try:
-            designs[mode] = design_record(
-                design_gain(model, 1.0 / rate_hz, mode, config.control.target_stiffness_fraction)
-            )
+            designs[mode] = design_record(design_from_trials(model, first, mode, config.control))
         except SmaError:
             continue
     return designs

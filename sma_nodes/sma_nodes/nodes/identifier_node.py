@@ -13,7 +13,6 @@ With ``record_dir`` set, every rig topic is recorded by a
 :class:`sma_nodes.identifier.recorder.TrialRecorder`: one bag per population, one file per trial.
 """
 
-import dataclasses
 import sys
 import threading
 import time
@@ -39,10 +38,6 @@ from sma_msgs_py.convert import (
     record_message,
 )
 
-from ..core.control.design import design_gain
-from ..core.control.layout_design import design_layout_gain
-from ..core.dynamics.controller import LAYOUT_LOOPS
-from ..core.dynamics.layout import Layout
 from ..core.experiment.results import (
     average_model,
     comparable,
@@ -59,6 +54,7 @@ from ..core.statistics.detection import (
 )
 from ..core.support.errors import SmaError
 from ..identifier.assembly import TrialBook
+from ..identifier.design import design_from_trials
 from ..identifier.recorder import TrialRecorder
 from ..identifier.store import ResultStore
 from .common import Diagnostics, Rejections, rig_of, rig_publisher, run_node, steady_timer
@@ -406,7 +402,7 @@ class Identifier(Node):
             return response
         first = min(entries, key=lambda e: e[0].index)[0]
         try:
-            design = self._designed(model, first, mode)
+            design = design_from_trials(model, first, mode, self.settings.config.control)
         except SmaError as exc:
             response.success, response.message = False, f"design refused: {exc}"
             return response
@@ -422,24 +418,6 @@ class Identifier(Node):
         response.message = f"{mode} gain from {len(entries)} trials: {design_summary(design)}"
         self.get_logger().info(response.message)
         return response
-
-    def _designed(self, model, first, mode):
-        """The ``mode`` gain of the averaged ``model``, at the rate and on the layout the design
-        trials announced (``first``: the first of them)."""
-        control = self.settings.config.control
-        fraction, dt = control.target_stiffness_fraction, 1.0 / first.rate_hz
-        if mode not in LAYOUT_LOOPS:  # today's modes; it refuses any other name
-            return design_gain(model, dt, mode, fraction)
-        layout = Layout(first.dofs, first.channels, first.actuator_dofs)
-        return design_layout_gain(
-            dataclasses.replace(model, B=layout.input_matrix()),
-            dt,
-            layout,
-            mode,
-            fraction,
-            mass_factor=control.target_mass_factor,
-            nearest=control.nearest_target,
-        )
 
     def destroy_node(self):
         self._worker.shutdown(wait=True)
