@@ -87,3 +87,29 @@ def test_a_graph_campaign_on_a_layout_equals_the_offline_one(tmp_path, name):
         load_config(config).replace(sensors={"channels": None}, actuators={"dofs": None}),
     )
     assert_results_agree(reidentified, document)
+
+
+def test_a_graph_campaign_of_an_accelerometer_loop_equals_the_offline_one(tmp_path):
+    """every_channel on accelerometers at every mass and one actuator: the driver designs the
+    compensated gain, the controller pairs each sample's two messages, and results.json is the
+    offline stepper campaign's."""
+    config = tmp_path / "every_channel.yaml"
+    config.write_text(
+        "trial: {samples: 1000, trials: 2, seed: 9}\nstructure: {scatter: fixed}\n"
+        "control: {cases: [open_loop, every_channel], target_mass_factor: 2.0}\n"
+        + LAYOUTS["accelerometers_one_shaker"]
+    )
+    offline = run_campaign(load_config(config), simulation="stepper")
+    out = tmp_path / "graph"
+    env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    run = subprocess.run(
+        graph_campaign_command(config, out, "--domain-id", fresh_domain()),
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert run.returncode == 0, run.stderr[-3000:]
+    document = json.loads((out / "results.json").read_text())
+    assert np.shape(document["design"]["gains"]["every_channel"]) == (1, 4)  # compensated
+    assert_results_agree(document, offline)

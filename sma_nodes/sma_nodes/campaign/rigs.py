@@ -198,7 +198,7 @@ class Rig:
         self._wait(
             lambda: (
                 self.client.connected("sma_controller", since)
-                and self.client.connected("plant_simulator", since, readers_accelerations=2)
+                and self.client.connected("plant_simulator", since, accelerations=2)
             ),
             f"the controller to read {self.name(topics.ACCELERATIONS)}",
             lambda: ("connected", [self.node("sma_controller"), self.node("plant_simulator")]),

@@ -154,7 +154,7 @@ class RigClient(Node):
 
     def connected(self, node_name, since=0.0, **readers) -> bool:
         """Whether ``node_name``'s last heartbeat (newer than ``since``) has every input matched
-        and at least the given number of readers at its writers (``readers_sensors=2``, ...).
+        and at least the given number of readers at its writers (``sensors=2``, ...).
 
         Writer-side matching is what a publisher's next message depends on, and
         it lags what graph counts seen from here show.
