@@ -5,11 +5,14 @@ import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.typesys import Stores, get_typestore
 from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
 
 from sma_msgs_py.convert import (
     MessageError,
     SampleCodec,
     SampleKey,
+    acceleration_channels,
+    acceleration_message,
     force_message,
     joint_count,
     read_force,
@@ -192,3 +195,35 @@ def test_a_layout_s_sample_with_a_number_where_it_has_no_sensor_is_refused():
     with pytest.raises(MessageError, match="NaN or inf") as raised:
         read_accelerations(acc, 3, channels)
     assert raised.value.kind == "non_finite"
+
+
+@pytest.mark.parametrize(
+    "channels",
+    [
+        ((1, "acceleration"), (2, "acceleration"), (3, "acceleration")),
+        ((1, "displacement"), (2, "acceleration"), (3, "velocity")),
+    ],
+)
+def test_the_acceleration_codec_reads_what_the_message_builder_writes(channels):
+    """The codec's fast path reads rclpy's bytes of acceleration_message (padding and all) as the
+    message reader does, and its own bytes deserialize to that message."""
+    accelerometers = len(acceleration_channels(channels))
+    key, stamp, values = (
+        SampleKey("rig7", 12, 345),
+        1_234_567_890_123,
+        np.arange(accelerometers) + 0.5,
+    )
+    msg = acceleration_message(key, stamp, values, 3, channels)
+    codec = SampleCodec(3, "acceleration", channels)
+    fast = codec._decode_fast(serialize_message(msg))
+    assert fast is not None and fast.key == key and fast.stamp_ns == stamp
+    np.testing.assert_array_equal(fast.values, values)
+    again = deserialize_message(codec.encode(key, stamp, values), JointTrajectory)
+    assert again.header == msg.header and again.joint_names == msg.joint_names
+    np.testing.assert_array_equal(
+        again.points[0].accelerations, msg.points[0].accelerations
+    )  # NaN where no accelerometer, equal as arrays
+    with pytest.raises(MessageError, match="non_finite|NaN"):
+        codec.decode(
+            serialize_message(acceleration_message(key, stamp, values * np.nan, 3, channels))
+        )

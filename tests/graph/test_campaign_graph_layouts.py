@@ -35,6 +35,20 @@ LAYOUTS = {
 }
 
 
+def _graph_campaign(config, out) -> dict:
+    """``results.json`` of ``sma-rig campaign --graph`` of ``config`` into ``out``."""
+    env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
+    run = subprocess.run(
+        graph_campaign_command(config, out, "--domain-id", fresh_domain()),
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert run.returncode == 0, run.stderr[-3000:]
+    return json.loads((out / "results.json").read_text())
+
+
 def _relative_error(identified, true):
     return np.linalg.norm(np.subtract(identified, true)) / np.linalg.norm(true)
 
@@ -45,16 +59,7 @@ def test_a_graph_campaign_on_a_layout_equals_the_offline_one(tmp_path, name):
     config.write_text(BASE + LAYOUTS[name])
     offline = run_campaign(load_config(config), simulation="stepper")
     out = tmp_path / "graph"
-    env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    run = subprocess.run(
-        graph_campaign_command(config, out, "--domain-id", fresh_domain()),
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=900,
-    )
-    assert run.returncode == 0, run.stderr[-3000:]
-    document = json.loads((out / "results.json").read_text())
+    document = _graph_campaign(config, out)
     assert document["layout"] == offline["layout"]
     assert_results_agree(document, offline)
     # every trial identified from the layout the plant announced, near its truth (a sanity
@@ -101,15 +106,6 @@ def test_a_graph_campaign_of_an_accelerometer_loop_equals_the_offline_one(tmp_pa
     )
     offline = run_campaign(load_config(config), simulation="stepper")
     out = tmp_path / "graph"
-    env = {**os.environ, "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"}
-    run = subprocess.run(
-        graph_campaign_command(config, out, "--domain-id", fresh_domain()),
-        env=env,
-        capture_output=True,
-        text=True,
-        timeout=900,
-    )
-    assert run.returncode == 0, run.stderr[-3000:]
-    document = json.loads((out / "results.json").read_text())
+    document = _graph_campaign(config, out)
     assert np.shape(document["design"]["gains"]["every_channel"]) == (1, 4)  # compensated
     assert_results_agree(document, offline)
