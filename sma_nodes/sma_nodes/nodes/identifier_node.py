@@ -38,11 +38,11 @@ from sma_msgs_py.convert import (
     record_message,
 )
 
-from ..core.control.design import design_gain
 from ..core.experiment.results import (
     average_model,
     comparable,
     compare_populations,
+    design_summary,
     population_summary,
 )
 from ..core.statistics.detection import (
@@ -54,6 +54,7 @@ from ..core.statistics.detection import (
 )
 from ..core.support.errors import SmaError
 from ..identifier.assembly import TrialBook
+from ..identifier.design import design_from_trials
 from ..identifier.recorder import TrialRecorder
 from ..identifier.store import ResultStore
 from .common import Diagnostics, Rejections, rig_of, rig_publisher, run_node, steady_timer
@@ -91,7 +92,8 @@ class Identifier(Node):
             ),
             "design_mode": (
                 "full_state",
-                "gain the design service computes: full_state or position",
+                "gain the design service computes: full_state or position (today's layout), "
+                "every_channel or displacement_channels (the layout of the design trials)",
             ),
             "significance": (
                 DEFAULT_SIGNIFICANCE,
@@ -399,9 +401,8 @@ class Identifier(Node):
             )
             return response
         first = min(entries, key=lambda e: e[0].index)[0]
-        fraction = self.settings.config.control.target_stiffness_fraction
         try:
-            design = design_gain(model, 1.0 / first.rate_hz, mode, fraction)
+            design = design_from_trials(model, first, mode, self.settings.config.control)
         except SmaError as exc:
             response.success, response.message = False, f"design refused: {exc}"
             return response
@@ -411,13 +412,10 @@ class Identifier(Node):
         self._publish(
             self._designed_pub,
             topics.DESIGNED_GAIN,
-            matrices_message(labels.gain_label(mode), {"F": design.gain}),
+            matrices_message(labels.gain_label(mode), {"F": design.controller_gain}),
         )
         response.success = True
-        response.message = (
-            f"{mode} gain from {len(entries)} trials: stiffness error "
-            f"{design.stiffness_error():.2e}, spectral radius {design.spectral_radius:.4f}"
-        )
+        response.message = f"{mode} gain from {len(entries)} trials: {design_summary(design)}"
         self.get_logger().info(response.message)
         return response
 
