@@ -6,13 +6,32 @@ structure: {dofs: 5, mass: 1.0, stiffness: 10.0, damping_alpha: 0.0, damping_bet
 sensors: {rate_hz: 5.0, process_noise: 0.005, measurement_noise: 0.005}
 trial: {samples: 2000, trials: 10, seed: 2004}
 damage: {spring: 3, fraction: 0.005}
-# open_loop runs on every layout; the closed loops of any layout (every_channel,
-# displacement_channels) may be added here once they exist: any case name works
-control: {cases: [open_loop]}
+# the loops of issue 28 on every layout, targets as docs/pod/layout_study.yaml
+control: {cases: [open_loop, every_channel], target_mass_factor: 2.0, nearest_target: true}
 pod:
-  # one grid for every layout, placed wide (0.05 % to 2 %), not from a measured a50
+  # per layout and loop: 0 and 9 even steps over [0.6, 2] x the a50 a 3-repeat pilot of a shared grid
+  # (0.01 % to 2 %) showed; [0.3, 3] x a guess of 3 % (open loop) and 5 % (every_channel) for the one-
+  # actuator layouts, which that pilot's 2 % barely found; and 1 % and 2 % in every grid, where the
+  # localization of every layout and loop is compared
   fractions:
-    open_loop: [0.0, 0.0005, 0.001, 0.0015, 0.002, 0.003, 0.004, 0.006, 0.008, 0.012, 0.02]
+    displacement_everywhere:
+      open_loop: [0.0, 0.0054, 0.00697, 0.00855, 0.01, 0.0101, 0.0117, 0.0133, 0.0148, 0.0164, 0.018, 0.02]
+      every_channel: [0.0, 0.00078, 0.00101, 0.00123, 0.00146, 0.00169, 0.00192, 0.00214, 0.00237, 0.0026, 0.01, 0.02]
+    accelerometers_everywhere:
+      open_loop: [0.0, 0.0009, 0.00116, 0.00143, 0.00169, 0.00195, 0.00221, 0.00247, 0.00274, 0.003, 0.01, 0.02]
+      every_channel: [0.0, 0.0042, 0.00542, 0.00665, 0.00788, 0.0091, 0.01, 0.0103, 0.0115, 0.0128, 0.014, 0.02]
+    accelerometers_tip_actuator:
+      open_loop: [0.0, 0.009, 0.01, 0.0191, 0.02, 0.0293, 0.0394, 0.0495, 0.0596, 0.0698, 0.0799, 0.09]
+      every_channel: [0.0, 0.01, 0.015, 0.02, 0.0319, 0.0488, 0.0656, 0.0825, 0.0994, 0.116, 0.133, 0.15]
+    accelerometers_base_actuator:
+      open_loop: [0.0, 0.009, 0.01, 0.0191, 0.02, 0.0293, 0.0394, 0.0495, 0.0596, 0.0698, 0.0799, 0.09]
+      every_channel: [0.0, 0.01, 0.015, 0.02, 0.0319, 0.0488, 0.0656, 0.0825, 0.0994, 0.116, 0.133, 0.15]
+    mixed:
+      open_loop: [0.0, 0.0021, 0.00271, 0.00332, 0.00394, 0.00455, 0.00516, 0.00577, 0.00639, 0.007, 0.01, 0.02]
+      every_channel: [0.0, 0.0045, 0.00581, 0.00712, 0.00844, 0.00975, 0.01, 0.0111, 0.0124, 0.0137, 0.015, 0.02]
+    sparse:                  # left out (modal data only); a grid all the same
+      open_loop: [0.0, 0.0009, 0.00116, 0.00143, 0.00169, 0.00195, 0.00221, 0.00247, 0.00274, 0.003, 0.01, 0.02]
+      every_channel: [0.0, 0.0042, 0.00542, 0.00665, 0.00788, 0.0091, 0.01, 0.0103, 0.0115, 0.0128, 0.014, 0.02]
   repeats: 10
   significance: 0.01
   link: auto

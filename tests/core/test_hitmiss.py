@@ -152,3 +152,16 @@ def test_a_band_probability_whose_profile_cannot_reproduce_the_fit_has_no_bound(
     assert np.isnan(band[0])
     assert fit.a50 < band[1] < band[2]
     assert band[2] == pytest.approx(fit.a90_95, rel=1e-6)
+
+
+def test_a_fit_whose_bound_overflows_gives_no_number_not_an_error():
+    # a 5-DOF pilot's K22: POD hardly rises with size, so on the log scale the Wald bound's
+    # exponent is beyond a float (the study's analysis stopped there)
+    with (Path(__file__).parent / "data" / "hitmiss_flat.csv").open() as f:
+        rows = list(csv.DictReader(line for line in f if not line.startswith("#")))
+    sizes = np.array([float(r["fraction"]) for r in rows])
+    hits = np.array([r["hit"] == "1" for r in rows])
+    fit = fit_hit_miss(sizes, hits, "probit", "log", limit=1.0)
+    assert fit.params[1] < 0.1  # the flat slope
+    assert fit.a90_95_wald is None and fit.a90_95 is None
+    assert not fit.exists and "beyond the size limit 1" in fit.why

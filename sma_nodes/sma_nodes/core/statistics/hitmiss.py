@@ -70,7 +70,18 @@ def _transform(sizes: ArrayLike, scale: str) -> np.ndarray:
 
 
 def _untransform(t: float, scale: str) -> float:
-    return float(math.exp(t) if scale == "log" else t)
+    """The size of ``t``: ``inf`` where a log-scale value overflows (a degenerate fit's)."""
+    if scale != "log":
+        return float(t)
+    return math.exp(t) if t < _LARGEST_EXPONENT else math.inf
+
+
+#: ``math.exp`` overflows a float above this.
+_LARGEST_EXPONENT = math.log(np.finfo(float).max)
+
+
+def _finite(value: float) -> float | None:
+    return value if math.isfinite(value) else None
 
 
 @dataclass(frozen=True)
@@ -241,10 +252,10 @@ def fit_hit_miss(
     t50, t90 = (q50 - b0) / b1, (q90 - b0) / b1
     gradient = np.array([-1 / b1, -t90 / b1])
     se = float(np.sqrt(gradient @ np.asarray(result.cov_params()) @ gradient))
-    a90 = _untransform(t90, s)
-    fit = replace(
-        fit, a50=_untransform(t50, s), a90=a90, a90_95_wald=_untransform(t90 + _Z95 * se, s)
-    )
+    a50, a90 = _untransform(t50, s), _untransform(t90, s)
+    if not math.isfinite(a90):
+        return replace(fit, why=f"the fit is degenerate: its a90 is e^{t90:.4g}")
+    fit = replace(fit, a50=a50, a90=a90, a90_95_wald=_finite(_untransform(t90 + _Z95 * se, s)))
     limit = 10 * float(sizes.max()) if limit is None else float(limit)
     if not bounds:
         return fit
