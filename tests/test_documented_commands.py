@@ -251,6 +251,16 @@ def _free_port() -> int:
         return probe.getsockname()[1]
 
 
+def _first_of_each(value):
+    """The first :data:`REDUCED_LIST` of a list, of every list in a mapping (per case, per layout and
+    case); anything else (``auto``) as it is."""
+    if isinstance(value, list):
+        return value[:REDUCED_LIST]
+    if isinstance(value, dict):
+        return {k: _first_of_each(v) for k, v in value.items()}
+    return value
+
+
 def _reduced_config(source: Path, directory: Path) -> Path:
     """A copy of config ``source`` at the reduced size (:data:`REDUCED_TRIAL` and the like)."""
     data = yaml.safe_load(source.read_text())
@@ -263,11 +273,8 @@ def _reduced_config(source: Path, directory: Path) -> Path:
         for key in ("grid", "lengths"):
             if key in section:
                 section[key] = {k: v[:REDUCED_LIST] for k, v in section[key].items()}
-        fractions = section.get("fractions")
-        if isinstance(fractions, list):
-            section["fractions"] = fractions[:REDUCED_LIST]
-        elif isinstance(fractions, dict):
-            section["fractions"] = {k: v[:REDUCED_LIST] for k, v in fractions.items()}
+        if "fractions" in section:
+            section["fractions"] = _first_of_each(section["fractions"])
     path = directory / f"reduced_{source.name}"
     path.write_text(yaml.safe_dump(data, sort_keys=False))
     return path
