@@ -145,13 +145,13 @@ def test_a_campaign_on_another_layout_states_it_first_and_identifies_its_truth(t
             "",
             (),
             "sma-rig: error: control.cases: full_state feeds back displacement and velocity on "
-            "every mass; on this layout give control.cases: [open_loop]",
+            "every mass; on this layout use open_loop, every_channel or displacement_channels",
         ),
         (
             "control: {cases: [open_loop, position]}\n",
             ("--graph",),
             "sma-rig: error: control.cases: position feeds back displacement and velocity on "
-            "every mass; on this layout give control.cases: [open_loop]",
+            "every mass; on this layout use open_loop, every_channel or displacement_channels",
         ),
         (
             "control: {cases: [open_loop]}\nactuators: {dofs: [2]}\n"
