@@ -239,7 +239,7 @@ def sensed_structure(
     Raises
     ------
     IdentificationError
-        If the structural modes have no second-order continuous equivalent.
+        As :func:`loop_structure`.
     """
     loop = running_loop(structure, dt, layout, mode, gain, sensed=True)
     return loop_structure(

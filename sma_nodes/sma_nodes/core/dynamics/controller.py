@@ -195,13 +195,8 @@ class ControllerStepper:
 
     Parameters
     ----------
-    mode : str
-        One of :data:`LOOPS`.
-    gain : array_like or None
-        The gain of :class:`FeedbackLaw`: for today's modes ``F`` on the channels fed back
-        (``r x 2N`` for ``full_state``, ``r x N`` for ``position``); for a layout loop ``F``
-        on the whole sensor vector, or the compensated gain. Ignored (None or empty) in
-        ``open_loop``.
+    mode, gain
+        The loop and its gain, as :class:`FeedbackLaw` takes them.
     excitation : ExcitationGenerator
     dofs : int
     force_limit : float, optional
