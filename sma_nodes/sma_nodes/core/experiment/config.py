@@ -34,6 +34,7 @@ __all__ = [
     "NOISE_REFERENCES",
     "Number",
     "choice",
+    "optional",
     "ConfigKey",
     "config_key",
     "config_keys",
@@ -185,14 +186,15 @@ def _dof_list(value):
     return tuple(value)
 
 
-def _optional(check):
+def optional(check: Callable) -> Callable[[Any], Any]:
+    """``check`` for a key that may be null: None stays None, any other value is ``check``'s."""
     return lambda value: None if value is None else check(value)
 
 
 def _layout_key(check: Callable, doc: str) -> Any:
     """A key of the sensor and actuator layout: null by default (today's layout), checked by
     ``check`` otherwise, and fixed while a node runs."""
-    return config_key(None, _optional(check), doc, read_only=True)
+    return config_key(None, optional(check), doc, read_only=True)
 
 
 @dataclass(frozen=True)
@@ -277,7 +279,7 @@ class ControlConfig:
         "design the nearest reachable target where the layout cannot reach it (else refuse)",
     )
     force_limit: float = config_key(
-        None, _optional(Number(0, low_open=True)), "actuator saturation in N (null: none)"
+        None, optional(Number(0, low_open=True)), "actuator saturation in N (null: none)"
     )
 
 

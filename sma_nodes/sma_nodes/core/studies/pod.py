@@ -37,6 +37,7 @@ from ..experiment.config import (
     config_key,
     dotted_keys,
     nested_keys,
+    optional,
     read_yaml,
 )
 from ..experiment.offline_campaign import check_campaign_layout, layout_record
@@ -133,8 +134,6 @@ LAYOUT_KEYS = ("sensors.channels", "actuators.dofs")
 
 
 def _layouts(value):
-    if value is None:
-        return None
     if not isinstance(value, dict) or not value:
         raise ValueError(f"expected a mapping of layout names to layouts, got {value!r}")
     for name, overrides in value.items():
@@ -157,8 +156,6 @@ LENGTH_KEYS = ("trial.samples", "trial.trials")
 
 
 def _lengths(value):
-    if value is None:
-        return None
     if not isinstance(value, dict) or len(value) != 1:
         raise ValueError(
             f"expected one of {', '.join(LENGTH_KEYS)} with a list of values, got {value!r}"
@@ -197,11 +194,13 @@ class PodSettings:
         400, Number(50, integer=True), "campaign resamples of the SMA gain's interval"
     )
     lengths: dict[str, tuple[int, ...]] | None = config_key(
-        None, _lengths, "length of test: the study again at each trial.samples (or trial.trials)"
+        None,
+        optional(_lengths),
+        "length of test: the study again at each trial.samples (or trial.trials)",
     )
     layouts: dict[str, dict] | None = config_key(
         None,
-        _layouts,
+        optional(_layouts),
         "layout study: name -> {sensors.channels, actuators.dofs}; each campaign runs per layout",
     )
 
