@@ -100,23 +100,43 @@ def headline(document: dict) -> str:
     return text
 
 
+def _markdown_table(header: str, rows) -> list:
+    """The lines of a Markdown table: ``header`` (its cells between `` | ``), its rule, then a
+    line per row of cells."""
+    return [
+        f"| {header} |",
+        "|---" * (header.count(" | ") + 1) + "|",
+        *("| " + " | ".join(row) + " |" for row in rows),
+    ]
+
+
+def _failed_section(document: dict) -> list:
+    """The lines of the failed campaigns' section (none if every campaign ran)."""
+    failed = document["campaigns"]["errors"]
+    return ["## Failed campaigns", "", *(f"- {e}" for e in failed), ""] if failed else []
+
+
 def a90_table(document: dict) -> str:
     """The Markdown table of a50, a90 and both a90/95 bounds per loop and changed element."""
     _, changed = _damaged(document)
-    lines = [
-        "| Loop | Element | a50 | a90 | a90/95 (LR) | a90/95 (Wald) | link, scale | hits / n |",
-        "|---|---|---|---|---|---|---|---|",
-    ]
+    rows = []
     for case, fits in document["cases"].items():
         for i in changed:
             fit = fits[element_name(i)]
-            bound = _pct(fit["a90_95"]) if fit["exists"] else "does not exist"
-            lines.append(
-                f"| {case_label(case)} | {element_name(i)} | {_pct(fit['a50'])} | "
-                f"{_pct(fit['a90'])} | {bound} | {_pct(fit['a90_95_wald'])} | "
-                f"{fit['link']}, {fit['scale']} | {fit['hits']} / {fit['n']} |"
+            rows.append(
+                [
+                    case_label(case),
+                    element_name(i),
+                    _pct(fit["a50"]),
+                    _pct(fit["a90"]),
+                    _pct(fit["a90_95"]) if fit["exists"] else "does not exist",
+                    _pct(fit["a90_95_wald"]),
+                    f"{fit['link']}, {fit['scale']}",
+                    f"{fit['hits']} / {fit['n']}",
+                ]
             )
-    return "\n".join(lines)
+    header = "Loop | Element | a50 | a90 | a90/95 (LR) | a90/95 (Wald) | link, scale | hits / n"
+    return "\n".join(_markdown_table(header, rows))
 
 
 def _why_lines(document: dict) -> list:
@@ -130,17 +150,18 @@ def _why_lines(document: dict) -> list:
 
 
 def _false_call_lines(document: dict) -> list:
-    lines = [
-        "| Loop | flags / chances | upper 50 % | upper 95 % |",
-        "|---|---|---|---|",
-    ]
-    notes = []
+    rows, notes = [], []
     for case, calls in document["false_calls"].items():
-        lines.append(
-            f"| {case_label(case)} | {calls['k']} / {calls['n']} | {calls['upper50']:.3g} | "
-            f"{calls['upper95']:.3g} |"
+        rows.append(
+            [
+                case_label(case),
+                f"{calls['k']} / {calls['n']}",
+                f"{calls['upper50']:.3g}",
+                f"{calls['upper95']:.3g}",
+            ]
         )
         notes += [f"- {case_label(case)}: warning: {w}." for w in calls["warnings"]]
+    lines = _markdown_table("Loop | flags / chances | upper 50 % | upper 95 %", rows)
     return lines + ([""] + notes if notes else [])
 
 
@@ -176,16 +197,11 @@ def _length_lines(document: dict) -> list:
     if not lengths:
         return []
     key, values = lengths["key"], lengths["values"]
-    lines = [
-        f"a90/95 on {lengths['element']} against {key}:",
-        "",
-        "| Loop | " + " | ".join(f"{key.split('.')[1]} {v}" for v in values) + " |",
-        "|---|" + "---|" * len(values),
-    ]
-    needs = []
+    rows, needs = [], []
     for case, entry in lengths["cases"].items():
-        cells = [_pct(b) if b is not None else "none" for b in entry["a90_95"]]
-        lines.append(f"| {case_label(case)} | " + " | ".join(cells) + " |")
+        rows.append(
+            [case_label(case), *(_pct(b) if b is not None else "none" for b in entry["a90_95"])]
+        )
         enough = [v for v, b in zip(values, entry["a90_95"]) if b is not None and b <= TARGET_LOSS]
         shortest = " (already the shortest tested)" if enough and enough[0] == values[0] else ""
         needs.append(
@@ -195,6 +211,8 @@ def _length_lines(document: dict) -> list:
             else f"- {case_label(case)}: does not find a {_pct(TARGET_LOSS)} loss at a90/95 at any "
             f"{key} tested (up to {values[-1]})"
         )
+    header = " | ".join(["Loop", *(f"{key.split('.')[1]} {v}" for v in values)])
+    lines = [f"a90/95 on {lengths['element']} against {key}:", "", *_markdown_table(header, rows)]
     return lines + [""] + needs
 
 
@@ -232,9 +250,7 @@ def pod_markdown(document: dict, figures: dict = None) -> str:
     model = _model_lines(document)
     if model:
         lines += ["## Model check", "", *model, ""]
-    failed = document["campaigns"]["errors"]
-    if failed:
-        lines += ["## Failed campaigns", "", *(f"- {e}" for e in failed), ""]
+    lines += _failed_section(document)
     return "\n".join(lines)
 
 
@@ -353,18 +369,21 @@ def _rate_text(rate, counts) -> str:
 def layout_table(document: dict) -> str:
     """The Markdown table of a layout study: per layout and loop, on the damaged spring's element."""
     element = _own_element(document)
-    lines = [
-        f"| Layout | Loop | a90 ({element}) | a90/95 ({element}) | false-call rate | localization |",
-        "|---|---|---|---|---|---|",
+    rows = [
+        [
+            row["layout"],
+            case_label(row["case"]),
+            _pct(row["a90"]),
+            _pct(row["a90_95"]) if row["a90_95"] is not None else "does not exist",
+            _rate_text(row["false_call_rate"], row["false_calls"]),
+            _rate_text(row["localization"], row["located"]),
+        ]
+        for row in document["layout_table"]
     ]
-    for row in document["layout_table"]:
-        lines.append(
-            f"| {row['layout']} | {case_label(row['case'])} | {_pct(row['a90'])} | "
-            f"{_pct(row['a90_95']) if row['a90_95'] is not None else 'does not exist'} | "
-            f"{_rate_text(row['false_call_rate'], row['false_calls'])} | "
-            f"{_rate_text(row['localization'], row['located'])} |"
-        )
-    return "\n".join(lines)
+    header = (
+        f"Layout | Loop | a90 ({element}) | a90/95 ({element}) | false-call rate | localization"
+    )
+    return "\n".join(_markdown_table(header, rows))
 
 
 def excluded_lines(document: dict) -> list:
@@ -405,9 +424,7 @@ def _layout_markdown(document: dict, figures: dict) -> str:
         lines += ["False calls:", "", *_false_call_lines(single), ""]
         if f"pod_curves_{name}" in figures:
             lines += [f"![POD curves, {name}]({figures[f'pod_curves_{name}']})", ""]
-    failed = document["campaigns"]["errors"]
-    if failed:
-        lines += ["## Failed campaigns", "", *(f"- {e}" for e in failed), ""]
+    lines += _failed_section(document)
     return "\n".join(lines)
 
 
