@@ -21,6 +21,7 @@ __all__ = [
     "checked_rig_id",
     "rig_of",
     "rig_publisher",
+    "sample_subscription",
     "Rejections",
     "Diagnostics",
     "steady_timer",
@@ -76,6 +77,14 @@ def rig_of(node) -> str:
 def rig_publisher(node, msg_type, topic: str, qos):
     """A publisher of ``node`` on its rig's ``topic``, named relative to the node's namespace."""
     return node.create_publisher(msg_type, topics.relative(topic), qos)
+
+
+def sample_subscription(node, msg_type, topic: str, callback):
+    """A subscription of ``node`` to the sample stream on its rig's ``topic`` (stream QoS),
+    taken serialized: ``callback`` gets the bytes a sample codec reads, no message object."""
+    return node.create_subscription(
+        msg_type, topics.relative(topic), callback, topics.STREAM_QOS, raw=True
+    )
 
 
 class Rejections:

@@ -46,7 +46,15 @@ from sma_msgs_py.convert import (
 
 from ..core.experiment.trial_setup import POPULATIONS, make_plant, noise_levels
 from ..core.support.errors import SmaError
-from .common import Diagnostics, Rejections, rig_of, rig_publisher, run_node, steady_timer
+from .common import (
+    Diagnostics,
+    Rejections,
+    rig_of,
+    rig_publisher,
+    run_node,
+    sample_subscription,
+    steady_timer,
+)
 from .parameters import ConfigParameters, declare_own
 
 __all__ = ["PlantSimulator", "main"]
@@ -141,14 +149,7 @@ class PlantSimulator(Node):
         self._clock_pub = rig_publisher(self, Clock, topics.CLOCK, topics.CLOCK_QOS)
         self._trial_pub = rig_publisher(self, DiagnosticArray, topics.TRIAL, topics.EVENT_QOS)
         self._truth_pub = rig_publisher(self, Float64MultiArray, topics.TRUTH, topics.EVENT_QOS)
-        # taken serialized and read by the sample codec: no message object per command
-        commands = self.create_subscription(
-            JointState,
-            topics.relative(topics.ACTUATOR),
-            self._on_command,
-            topics.STREAM_QOS,
-            raw=True,
-        )
+        commands = sample_subscription(self, JointState, topics.ACTUATOR, self._on_command)
         self.create_service(Trigger, topics.relative(topics.NEW_TRIAL), self._on_new_trial)
 
         self.now_ns = 0  # sim time, continuous across trials

@@ -46,7 +46,7 @@ from ..core.dynamics.controller import (
 from ..core.dynamics.layout import Layout
 from ..core.experiment.trial_setup import make_controller
 from ..core.support.errors import SmaError
-from .common import Diagnostics, Rejections, rig_of, rig_publisher, run_node
+from .common import Diagnostics, Rejections, rig_of, rig_publisher, run_node, sample_subscription
 from .parameters import ConfigParameters, declare_own
 
 __all__ = ["SmaController", "main"]
@@ -108,14 +108,7 @@ class SmaController(Node):
             self.create_subscription(
                 DiagnosticArray, topics.relative(topics.TRIAL), self._on_trial, topics.EVENT_QOS
             ),
-            # taken serialized and read by the sample codec: no message objects per sample
-            self.create_subscription(
-                JointState,
-                topics.relative(topics.SENSORS),
-                self._on_sensor,
-                topics.STREAM_QOS,
-                raw=True,
-            ),
+            sample_subscription(self, JointState, topics.SENSORS, self._on_sensor),
         ]
         self.create_subscription(
             Float64MultiArray,
@@ -193,13 +186,8 @@ class SmaController(Node):
             mode, gain, self.rig_layout.channels
         ):
             return
-        # taken serialized and read by the codec, as the sensors
-        self._acceleration_input = self.create_subscription(
-            JointTrajectory,
-            topics.relative(topics.ACCELERATIONS),
-            self._on_accelerations,
-            topics.STREAM_QOS,
-            raw=True,
+        self._acceleration_input = sample_subscription(
+            self, JointTrajectory, topics.ACCELERATIONS, self._on_accelerations
         )
         self.diagnostics.inputs.append(self._acceleration_input)
         self.get_logger().info(f"{mode} feeds back accelerometers: reading {topics.ACCELERATIONS}")
@@ -329,18 +317,19 @@ class SmaController(Node):
         )
 
     def _on_sensor(self, data):
-        try:
-            sample = self._sensor_codec.decode(data)
-        except MessageError as exc:
-            return self.rejected(exc.kind, str(exc))
-        self._on_sample(_SENSORS, sample)
+        self._on_message(_SENSORS, self._sensor_codec, data)
 
     def _on_accelerations(self, data):
+        self._on_message(_ACCELERATIONS, self._acceleration_codec, data)
+
+    def _on_message(self, stream, codec, data):
+        """The serialized message ``data`` of ``stream``, read with ``codec``; one it cannot
+        read is rejected."""
         try:
-            sample = self._acceleration_codec.decode(data)
+            sample = codec.decode(data)
         except MessageError as exc:
             return self.rejected(exc.kind, str(exc))
-        self._on_sample(_ACCELERATIONS, sample)
+        self._on_sample(stream, sample)
 
     def _on_sample(self, stream, sample):
         if sample.key.rig != self.rig_id:
