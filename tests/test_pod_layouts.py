@@ -280,10 +280,18 @@ def _refused(tmp_path, capsys, text, message):
     assert not out.exists()
 
 
-@pytest.mark.parametrize("name", ["layout_study", "layout_study_5dof"])
-def test_the_example_layout_studies_are_valid(repo_root, name):
+@pytest.mark.parametrize(
+    "name, scatter",
+    [
+        ("layout_study", "fixed"),
+        ("layout_study_per_trial", "per_trial"),
+        ("layout_study_5dof", "fixed"),
+        ("layout_study_5dof_per_trial", "per_trial"),
+    ],
+)
+def test_the_example_layout_studies_are_valid(repo_root, name, scatter):
     pod = load_pod(repo_root / "docs" / "pod" / f"{name}.yaml")
-    assert pod.cases == ("open_loop",) and pod.base.structure.scatter == "fixed"
+    assert pod.cases == ("open_loop", "every_channel") and pod.base.structure.scatter == scatter
     assert pod.studied_layouts() == (
         "displacement_everywhere",
         "accelerometers_everywhere",
