@@ -127,6 +127,9 @@ class HitMissFit:
 def _fit(t, hits, link):
     with warnings.catch_warnings():
         warnings.simplefilter("error", PerfectSeparationWarning)
+        # the inverse link's exp overflows to 0 or 1 far out on a steep curve: harmless to the
+        # fit, whose deviance decides, but not a message for a user's terminal
+        warnings.simplefilter("ignore", RuntimeWarning)
         return sm.GLM(hits, sm.add_constant(t, has_constant="add"), family=_family(link)).fit()
 
 
