@@ -63,7 +63,10 @@ def _sensors(key):
 
 @pytest.mark.parametrize(
     "values, needed",
-    [([1.0, 2.0], "3 \\(1 x 3\\) or 4 \\(1 x 4\\)"), ([1.0] * 4 + [np.nan], "3 .* or 4 ")],
+    [
+        ([1.0, 2.0], "3 finite values \\(1 x 3\\) or 4 finite values \\(1 x 4\\)"),
+        ([1.0] * 4 + [np.nan], "3 .* or 4 "),
+    ],
 )
 def test_a_gain_of_the_wrong_shape_is_refused_with_one_line(rclpy_context, values, needed):
     with pytest.raises(SmaError, match=f"^a every_channel gain needs {needed}.*got") as refused:
@@ -75,7 +78,7 @@ def test_a_gain_of_the_wrong_shape_is_refused_with_one_line(rclpy_context, value
         assert not result.successful and "\n" not in result.reason
         assert (
             result.reason
-            == "a every_channel gain needs 3 (1 x 3) or 4 (1 x 4) finite values, got 6"
+            == "a every_channel gain needs 3 finite values (1 x 3) or 4 finite values (1 x 4), got 6"
         )
         np.testing.assert_array_equal(controller.gain, GAIN)  # the old gain stays
     finally:

@@ -150,8 +150,8 @@ class SmaController(Node):
             shapes = [(r, q), (r, q + r)]
         fitting = [shape for shape in shapes if shape[0] * shape[1] == F.size]
         if not fitting or not np.all(np.isfinite(F)):
-            needed = " or ".join(f"{a * b} ({a} x {b})" for a, b in shapes)
-            raise SmaError(f"a {mode} gain needs {needed} finite values, got {F.size}")
+            needed = " or ".join(f"{a * b} finite values ({a} x {b})" for a, b in shapes)
+            raise SmaError(f"a {mode} gain needs {needed}, got {F.size}")
         F = F.reshape(fitting[0])
         if mode in LAYOUT_LOOPS:  # a compensated gain whose loop has no solution u[k]
             FeedbackLaw(mode, F, self.rig_layout.inputs, self.rig_layout.outputs)
