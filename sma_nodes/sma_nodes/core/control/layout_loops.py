@@ -16,6 +16,7 @@ whose extra poles sit near ``-f`` (negative real: no continuous equivalent).
 """
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..dynamics.controller import FeedbackLaw, compensated_gain
 from ..dynamics.layout import Layout, output_equation
@@ -153,7 +154,10 @@ def spectral_radius(loop: DiscreteModel) -> float:
 
 
 def loop_structure(
-    loop: DiscreteModel, input_matrix: np.ndarray, **sensing
+    loop: DiscreteModel,
+    input_matrix: np.ndarray,
+    output_dofs: np.ndarray | None = None,
+    output_orders: np.ndarray | None = None,
 ) -> tuple[SecondOrderModel, np.ndarray]:
     """The effective ``M``, ``D``, ``K`` of a loop's ``2N`` structural modes, and the others.
 
@@ -165,9 +169,8 @@ def loop_structure(
         force) are left out.
     input_matrix : ndarray, shape (N, r)
         The actuators.
-    **sensing
-        ``output_dofs`` and ``output_orders`` of :func:`cbsi`, for a loop whose outputs are
-        not the displacements.
+    output_dofs, output_orders : ndarray, optional
+        As :func:`cbsi` takes them, for a loop whose outputs are not the displacements.
 
     Returns
     -------
@@ -185,15 +188,20 @@ def loop_structure(
     by_size = np.argsort(-np.abs(modal.eigenvalues), kind="stable")
     structural = 2 * input_matrix.shape[0]
     if by_size.size == structural:
-        return cbsi(modal, input_matrix=input_matrix, **sensing), modal.eigenvalues[:0]
+        return cbsi(modal, input_matrix, output_dofs, output_orders), modal.eigenvalues[:0]
     kept = np.sort(by_size[:structural])
-    return cbsi(modal.select(kept), input_matrix=input_matrix, **sensing), modal.eigenvalues[
+    return cbsi(modal.select(kept), input_matrix, output_dofs, output_orders), modal.eigenvalues[
         by_size[structural:]
     ]
 
 
 def running_loop(
-    structure: Structure, dt: float, layout: Layout, mode: str, gain, sensed: bool = False
+    structure: Structure,
+    dt: float,
+    layout: Layout,
+    mode: str,
+    gain: ArrayLike | None,
+    sensed: bool = False,
 ) -> DiscreteModel:
     """The sampled loop a controller runs: ``structure`` under the gain of any loop.
 
@@ -225,7 +233,7 @@ def running_loop(
 
 
 def sensed_structure(
-    structure: Structure, dt: float, layout: Layout, mode: str, gain
+    structure: Structure, dt: float, layout: Layout, mode: str, gain: ArrayLike | None
 ) -> SecondOrderModel:
     """What a perfect identifier finds in the loop through the layout's own sensors.
 

@@ -15,7 +15,10 @@ That law is linear in ``[y[k]; u[k-1]]``: its gain on that vector, ``[F, -F Da_h
 travels as one matrix through designs, parameters and messages.
 """
 
+from collections.abc import Sequence
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..support.errors import DataError, DesignError
 
@@ -67,7 +70,7 @@ def compensated_gain(gain: np.ndarray, feedthrough: np.ndarray) -> np.ndarray:
     return np.hstack([gain, -gain @ feedthrough])
 
 
-def feeds_back_accelerometers(mode: str, gain, channels) -> bool:
+def feeds_back_accelerometers(mode: str, gain: ArrayLike | None, channels: Sequence) -> bool:
     """Whether the loop's gain acts on an accelerometer of the ``(dof, kind)`` ``channels``.
 
     Only a layout loop does, where a column of ``F`` on an acceleration channel is nonzero:
@@ -110,7 +113,7 @@ class FeedbackLaw:
         compensated law whose ``I + F Da_hat`` is singular.
     """
 
-    def __init__(self, mode: str, gain, inputs: int, outputs: int):
+    def __init__(self, mode: str, gain: ArrayLike | None, inputs: int, outputs: int):
         if mode not in LOOPS:
             raise DesignError(f"unknown feedback mode {mode!r}; expected one of {', '.join(LOOPS)}")
         self.mode = mode
@@ -150,7 +153,9 @@ class FeedbackLaw:
             self.sensor_gain = solve @ F[:, :outputs]
             self.history_gain = solve @ F[:, outputs:]
 
-    def command(self, excitation: np.ndarray, measured: np.ndarray, previous: np.ndarray):
+    def command(
+        self, excitation: np.ndarray, measured: np.ndarray, previous: np.ndarray
+    ) -> np.ndarray:
         """``u[k]`` before saturation, from ``u_c[k]``, ``y[k]`` and the last command ``u[k-1]``."""
         if self.history_gain is None:
             return excitation - self.sensor_gain @ measured
@@ -160,7 +165,9 @@ class FeedbackLaw:
             - self.history_gain @ previous
         )
 
-    def sensed_loop(self, A: np.ndarray, B: np.ndarray, C: np.ndarray):
+    def sensed_loop(
+        self, A: np.ndarray, B: np.ndarray, C: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
         """The noise-free loop ``(A_cl, B_cl)`` of a sampled plant ``(A, B, C)`` from ``u_c``.
 
         Its state is the plant's: with compensation the plant must hold the last force as its

@@ -17,6 +17,7 @@ from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from ..control.design import GainDesign, check_loop, design_gain, verified_loop
 from ..control.layout_design import (
@@ -145,7 +146,7 @@ def design_case(
     return layout_design
 
 
-def check_running_loop(config: CampaignConfig, mode: str, gain) -> float:
+def check_running_loop(config: CampaignConfig, mode: str, gain: ArrayLike | None) -> float:
     """Spectral radius of a layout loop on the nominal structure; refuse one that fails there.
 
     Raises

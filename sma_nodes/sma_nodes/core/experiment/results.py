@@ -23,7 +23,7 @@ from ..control.layout_loops import sensed_structure
 from ..dynamics.controller import FEEDBACK_MODES, FeedbackLaw, feedback_outputs
 from ..dynamics.statespace import sampled_structure
 from ..dynamics.structure import Structure
-from ..identification.cbsi import CBSI_VARIANTS
+from ..identification.cbsi import CBSI_VARIANTS, SecondOrderModel
 from ..identification.identify import identify, stiffness_by_cbsi
 from ..statistics.detection import has_truth
 from ..statistics.pooled_t import pooled_t
@@ -128,7 +128,9 @@ def evaluate_trial(
     )
 
 
-def true_effective_structure(config: CampaignConfig, truth: Structure, mode: str, gain):
+def true_effective_structure(
+    config: CampaignConfig, truth: Structure, mode: str, gain: np.ndarray | None
+) -> SecondOrderModel:
     """What a perfect identifier finds in the loop of ``truth`` under ``mode`` and ``gain``.
 
     Today's modes keep :func:`~sma_nodes.core.control.design.effective_structure`; the layout
@@ -308,7 +310,7 @@ def case_entry(
     }
 
 
-def fed_back_channels(config: CampaignConfig, mode: str, gain) -> int:
+def fed_back_channels(config: CampaignConfig, mode: str, gain: ArrayLike | None) -> int:
     """How many of the layout's sensor channels ``mode`` and ``gain`` feed back."""
     if mode in FEEDBACK_MODES:
         return int(feedback_outputs(mode, config.structure.dofs).shape[0])
