@@ -89,7 +89,13 @@ def run_trial_block(
         start = plant.state
     else:
         closed, drive, start = _compensated_recursion(
-            model, law, excitation, measurement_noise, process_noise, plant.state, controller
+            model,
+            law,
+            excitation,
+            measurement_noise,
+            process_noise,
+            plant.state,
+            controller.previous,
         )
     drive[0] += closed @ start
     with np.errstate(over="ignore", invalid="ignore"):  # a diverging loop goes to the steppers
@@ -113,7 +119,7 @@ def run_trial_block(
 
 
 def _compensated_recursion(
-    model, law, excitation, measurement_noise, process_noise, state, controller
+    model, law, excitation, measurement_noise, process_noise, state, previous
 ):
     """The loop of a compensated law as one recursion on ``[x; u[k-1]]``.
 
@@ -126,4 +132,4 @@ def _compensated_recursion(
     closed = np.block([[A - B @ G @ C, -B @ H], [-G @ C, -H]])
     commanded = excitation @ S.T - measurement_noise @ G.T
     drive = np.hstack([(commanded + process_noise) @ B.T, commanded])
-    return closed, drive, np.concatenate([state, controller.previous])
+    return closed, drive, np.concatenate([state, previous])

@@ -28,11 +28,13 @@ from ..control.layout_design import (
 )
 from ..control.layout_loops import loop_structure, running_loop, spectral_radius
 from ..dynamics.controller import FEEDBACK_MODES, LAYOUT_LOOPS
+from ..dynamics.layout import Layout
 from ..dynamics.simulate import DEFAULT_SIMULATION, simulate_trial
 from ..dynamics.statespace import sampled_structure
+from ..dynamics.structure import Structure
 from ..support.environment import limit_blas_threads, worker_context
 from ..support.errors import ConfigError, SmaError
-from .config import CampaignConfig
+from .config import CampaignConfig, ControlConfig
 from .results import (
     TrialResult,
     average_model,
@@ -52,6 +54,7 @@ from .trial_setup import (
 __all__ = [
     "run_population_trial",
     "design_case",
+    "design_loop",
     "check_running_loop",
     "check_campaign_layout",
     "layout_record",
@@ -125,25 +128,43 @@ def design_case(
     if model is None:
         reason = design_trials[0].note if design_trials else "the design population is empty"
         raise SmaError(f"no design trial could be identified: {reason}")
-    control = config.control
+    design = design_loop(model, config.dt, config.layout, mode, config.control)
     if mode in FEEDBACK_MODES:
-        design = design_gain(model, config.dt, mode, control.target_stiffness_fraction)
         check_loop(_nominal_model(config), design.gain, mode)
-        return design
-    # the mass factor is the layout's where an actuator carries an accelerometer, and
-    # every_channel feeds it back: a study over layouts gives all of them one config
-    assigns_mass = mode == "every_channel" and assignable_block(config.layout, "acceleration").dofs
-    layout_design = design_layout_gain(
-        dataclasses.replace(model, B=config.layout.input_matrix()),
-        config.dt,
-        config.layout,
+    else:
+        check_running_loop(config, mode, design.controller_gain)
+    return design
+
+
+def design_loop(
+    model: Structure, dt: float, layout: Layout, mode: str, control: ControlConfig
+) -> GainDesign | LayoutDesign:
+    """The ``mode`` gain of the design ``model``: the one design rule of campaigns and identifiers.
+
+    Today's modes by :func:`~sma_nodes.core.control.design.design_gain`; the layout loops by
+    :func:`~sma_nodes.core.control.layout_design.design_layout_gain` on the layout's actuators,
+    with ``control.nearest_target``, and ``control.target_mass_factor`` where every_channel
+    feeds back an accelerometer collocated with an actuator (1 elsewhere: a study over layouts
+    gives all of them one config).
+
+    Raises
+    ------
+    DesignError
+        One line: an unknown mode, or a gain that cannot be designed.
+    """
+    fraction = control.target_stiffness_fraction
+    if mode not in LAYOUT_LOOPS:  # today's modes; design_gain refuses any other name
+        return design_gain(model, dt, mode, fraction)
+    assigns_mass = mode == "every_channel" and assignable_block(layout, "acceleration").dofs
+    return design_layout_gain(
+        dataclasses.replace(model, B=layout.input_matrix()),
+        dt,
+        layout,
         mode,
-        control.target_stiffness_fraction,
+        fraction,
         mass_factor=control.target_mass_factor if assigns_mass else 1.0,
         nearest=control.nearest_target,
     )
-    check_running_loop(config, mode, layout_design.controller_gain)
-    return layout_design
 
 
 def check_running_loop(config: CampaignConfig, mode: str, gain: ArrayLike | None) -> float:
