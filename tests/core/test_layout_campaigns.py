@@ -223,11 +223,11 @@ def _identified_like(model, index, scale=2e-3):
     return dataclasses.replace(model, M=M, D=D, K=K)
 
 
-def test_a_target_the_sampled_loop_cannot_reach_is_met_in_least_squares_where_allowed():
+def test_a_target_the_solver_cannot_reach_is_met_in_least_squares_where_allowed():
     config = _config("mixed, every actuator")
-    model = _identified_like(nominal_structure(config), 11)
-    # 0.05 K on K11 is out of reach (K11 > 10): the nearest K11 and D33 the bound allows are not
-    # reached exactly by this model's sampled loop
+    # 0.05 K on K11 is out of reach (K11 > 10): the nearest K11 and D33 the bound allows lie
+    # near it, where the exact solve from the continuous start stopped in a local minimum for
+    # 4 of these 40 identified-like models on one CPU (which ones depends on its rounding)
     exact = design_layout_gain(
         nominal_structure(config),
         config.dt,
@@ -239,11 +239,15 @@ def test_a_target_the_sampled_loop_cannot_reach_is_met_in_least_squares_where_al
     )
     assert "least squares on the assigned entries" not in exact.choice
     assert exact.assignment_error() < 1e-9
-    arguments = (model, config.dt, config.layout, "every_channel", 0.05)
-    design = design_layout_gain(*arguments, mass_factor=2.0, nearest=True)
-    assert "only in least squares on the assigned entries: largest miss" in design.choice
-    miss = float(design.choice.rsplit("largest miss ", 1)[1].split(" ")[0])
-    assert 1e-3 < miss < 0.5
-    # the miss it states is the design's own, on the assigned blocks
-    assert design.assignment_error() == pytest.approx(miss, rel=1e-2)
-    assert design.spectral_radius < 1
+    for index in range(40):
+        model = _identified_like(nominal_structure(config), index)
+        arguments = (model, config.dt, config.layout, "every_channel", 0.05)
+        design = design_layout_gain(*arguments, mass_factor=2.0, nearest=True)
+        assert design.spectral_radius < 1
+        if "only in least squares on the assigned entries: largest miss" in design.choice:
+            miss = float(design.choice.rsplit("largest miss ", 1)[1].split(" ")[0])
+            # the miss it states is the design's own, on the assigned blocks
+            assert 1e-3 < miss < 0.5
+            assert design.assignment_error() == pytest.approx(miss, rel=1e-2)
+        else:
+            assert design.assignment_error() < 1e-9, index

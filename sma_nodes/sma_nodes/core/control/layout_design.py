@@ -548,13 +548,15 @@ def design_layout_gain(
 
     solution = root(residual, start, method="hybr", options={"xtol": 1e-13})
     final = np.abs(residual(solution.x)).max()
-    least_squares = not final <= tolerance and nearest
-    if least_squares:
-        # the sampled loop may not reach a target the open-loop bound allows: the nearest it
-        # reaches, in least squares on the assigned entries
+    least_squares = False
+    if not final <= tolerance and nearest:
+        # the solver may not reach a target the open-loop bound allows (near that bound it
+        # can stop in a local minimum, depending on the CPU's rounding): the nearest it
+        # reaches, in least squares on the assigned entries, which may be the target itself
         solution = root(residual, start, method="lm", options={"xtol": 1e-15})
         final = np.abs(residual(solution.x)).max()
-        tolerance = max(tolerance, final) if final < 1.0 else tolerance  # 1e6: no equivalent
+        least_squares = tolerance < final < 1.0  # 1e6: no second-order equivalent
+        tolerance = max(tolerance, final) if least_squares else tolerance
     if not final <= tolerance:
         raise DesignError(
             f"the {loop} design did not converge (relative residual {final:.3g}): {solution.message}"
@@ -564,7 +566,7 @@ def design_layout_gain(
     radius = verified_loop(loop, spectral_radius(loop_of(gain)), lambda: achieved.K)
     if least_squares:
         choices.append(
-            "the sampled loop reaches these targets only in least squares on the assigned "
+            "the solver reaches these targets only in least squares on the assigned "
             f"entries: largest miss {_assignment_error(targets, blocks, achieved):.3g} of its "
             "matrix's largest target"
         )
