@@ -20,10 +20,7 @@ def design_from_trials(
     """The ``mode`` gain of the averaged design ``model``; ``first`` is the first design trial's
     :class:`~sma_msgs_py.convert.TrialInfo` (its rate and layout are the population's).
 
-    Raises
-    ------
-    DesignError
-        One line: an unknown mode, or a gain that cannot be designed.
+    It raises what :func:`~sma_nodes.core.experiment.offline_campaign.design_loop` raises.
     """
     layout = Layout(first.dofs, first.channels, first.actuator_dofs)
     return design_loop(model, 1.0 / first.rate_hz, layout, mode, control)

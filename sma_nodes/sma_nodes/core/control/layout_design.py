@@ -383,6 +383,23 @@ def _reachable_target(
     )
 
 
+def _layout_design(
+    model: Structure,
+    loop: str,
+    gain: np.ndarray,
+    targets: dict,
+    blocks: dict,
+    achieved: SecondOrderModel,
+    radius: float,
+    choice: str,
+    feedthrough: np.ndarray | None = None,
+) -> LayoutDesign:
+    """The :class:`LayoutDesign`, its spillover measured off the blocks' assigned cells."""
+    assigned = {name: block.cells for name, block in blocks.items()}
+    spill = spillover(model, achieved, assigned)
+    return LayoutDesign(loop, gain, targets, blocks, achieved, spill, radius, choice, feedthrough)
+
+
 def _todays_design(model: Structure, dt: float, layout: Layout, loop: str, fraction, tolerance):
     """:func:`design_gain` on today's layout, as a :class:`LayoutDesign`."""
     today = design_gain(model, dt, _TODAYS_MODE[loop], fraction, tolerance=tolerance)
@@ -394,16 +411,9 @@ def _todays_design(model: Structure, dt: float, layout: Layout, loop: str, fract
     if today.target_D is not None:
         blocks["D"] = assignable_block(layout, "velocity")
         targets["D"] = today.target_D
-    assigned = {name: block.cells for name, block in blocks.items()}
-    return LayoutDesign(
-        loop,
-        gain,
-        targets,
-        blocks,
-        today.achieved,
-        spillover(model, today.achieved, assigned),
-        today.spectral_radius,
-        "the target itself (today's layout: every entry assignable)",
+    choice = "the target itself (today's layout: every entry assignable)"
+    return _layout_design(
+        model, loop, gain, targets, blocks, today.achieved, today.spectral_radius, choice
     )
 
 
@@ -570,15 +580,6 @@ def design_layout_gain(
             f"entries: largest miss {_assignment_error(targets, blocks, achieved):.3g} of its "
             "matrix's largest target"
         )
-    assigned = {name: block.cells for name, block in blocks.items()}
-    return LayoutDesign(
-        loop,
-        gain,
-        targets,
-        blocks,
-        achieved,
-        spillover(model, achieved, assigned),
-        radius,
-        "; ".join(choices),
-        feedthrough if "M" in blocks else None,
+    return _layout_design(
+        model, loop, gain, targets, blocks, achieved, radius, "; ".join(choices), feedthrough
     )

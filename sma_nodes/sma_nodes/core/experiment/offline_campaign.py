@@ -103,6 +103,7 @@ def design_case(
     Parameters
     ----------
     config : CampaignConfig
+        The experiment; its ``control`` section and layout shape the design.
     design_trials : list of TrialResult
         The design population, in any order (it is averaged in index order).
     mode : str
@@ -268,6 +269,7 @@ def run_campaign(
     Parameters
     ----------
     config : CampaignConfig
+        The experiment: structure, trials, damage, layout, identification and loops.
     progress : callable, optional
         ``progress(case, population, trial, trials, samples_per_s, eta_s, done, total)``
         after every trial (``done`` of ``total`` trials of the whole campaign).
