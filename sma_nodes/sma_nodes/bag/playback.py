@@ -123,17 +123,9 @@ def plan_playback(
     """
     selected = [t for t in topics if t]
     excluded = [t for t in exclude_topics if t]
-    for kind, names in (("topics", selected), ("exclude_topics", excluded)):
-        unknown = sorted(set(names) - set(bag.topics))
-        if unknown:
-            raise BagError(
-                f"{bag.directory}: {kind}: no topic {unknown[0]} in the bag "
-                f"(it has {', '.join(bag.topics)})"
-            )
     remaps = parse_remaps(remap)
-    unknown = sorted(set(remaps) - set(bag.topics))
-    if unknown:
-        raise BagError(f"{bag.directory}: remap: no topic {unknown[0]} in the bag")
+    for kind, names in (("topics", selected), ("exclude_topics", excluded), ("remap", remaps)):
+        bag.check_topics(names, f"{kind}: ")
     for name, value in (
         ("start_offset", start_offset),
         ("playback_duration", playback_duration),

@@ -143,6 +143,15 @@ class Bag:
     def duration_ns(self) -> int:
         return self.metadata.duration_ns
 
+    def check_topics(self, names: Iterable[str], where: str = "") -> None:
+        """Refuse, in one line naming the bag and ``where``, names that are not its topics."""
+        unknown = sorted(set(names) - set(self.topics))
+        if unknown:
+            raise BagError(
+                f"{self.directory}: {where}no topic {', '.join(unknown)} in the bag "
+                f"(it has {', '.join(self.topics)})"
+            )
+
     def messages(
         self, topics: Iterable[str] | None = None, trials: Iterable | None = None
     ) -> Iterator[BagMessage]:
@@ -154,12 +163,7 @@ class Bag:
         wanted = None
         if topics is not None:
             wanted = [topics] if isinstance(topics, str) else list(topics)
-            unknown = sorted(set(wanted) - set(self.topics))
-            if unknown:
-                raise BagError(
-                    f"{self.directory}: no topic {', '.join(unknown)} in the bag "
-                    f"(topics: {', '.join(self.topics)})"
-                )
+            self.check_topics(wanted)
         files = [f for f in self.files if f.message_count]
         if trials is not None:
             ids = {str(t) for t in ([trials] if isinstance(trials, (str, int)) else trials)}
