@@ -5,7 +5,7 @@ import pytest
 
 from sma_nodes.core.dynamics.statespace import DiscreteModel, modal_form, sampled_structure
 from sma_nodes.core.dynamics.structure import Structure, chain_structure
-from sma_nodes.core.identification.cbsi import cbsi, normal_mode_cbsi
+from sma_nodes.core.identification.cbsi import cbsi
 from sma_nodes.core.identification.era import era
 from sma_nodes.core.support.errors import IdentificationError
 
@@ -30,7 +30,7 @@ def _relative(a, b):
 def test_normal_mode_cbsi_is_exact_on_proportional_damping(dofs):
     rng = np.random.default_rng(200 + dofs)
     structure = random_chain(rng, dofs)  # D = alpha M + beta K
-    identified = normal_mode_cbsi(_modal(structure))
+    identified = cbsi(_modal(structure), method="normal_mode")
     for name in ("M", "D", "K"):
         assert _relative(getattr(identified, name), getattr(structure, name)) < 1e-6, name
     assert identified.velocity_feedthrough < 1e-6
@@ -39,7 +39,7 @@ def test_normal_mode_cbsi_is_exact_on_proportional_damping(dofs):
 def test_normal_mode_cbsi_honours_input_and_sensor_matrices(paper_structure):
     B_in = np.diag([2.0, 1.0, 0.5])
     structure = Structure(paper_structure.M, paper_structure.D, paper_structure.K, B_in)
-    identified = normal_mode_cbsi(_modal(structure), input_matrix=B_in)
+    identified = cbsi(_modal(structure), input_matrix=B_in, method="normal_mode")
     assert _relative(identified.K, structure.K) < 1e-6
     assert _relative(identified.M, structure.M) < 1e-6
 
@@ -50,7 +50,7 @@ def test_normal_mode_cbsi_misreads_non_proportional_damping():
     structure = Structure(base.M, D, base.K, base.B)
     modal = _modal(structure)
     assert _relative(cbsi(modal).K, structure.K) < 1e-6
-    assert _relative(normal_mode_cbsi(modal).K, structure.K) > 1e-3
+    assert _relative(cbsi(modal, method="normal_mode").K, structure.K) > 1e-3
 
 
 def test_normal_mode_cbsi_is_exact_on_overdamped_proportional_modes():
@@ -61,7 +61,7 @@ def test_normal_mode_cbsi_is_exact_on_overdamped_proportional_modes():
     assert np.sum(np.abs(modal.eigenvalues.imag) < 1e-12) >= 4, (
         "the test structure must have overdamped modes"
     )
-    identified = normal_mode_cbsi(modal)
+    identified = cbsi(modal, method="normal_mode")
     for name in ("M", "D", "K"):
         assert _relative(getattr(identified, name), getattr(structure, name)) < 1e-6, name
 
@@ -71,7 +71,7 @@ def test_normal_mode_cbsi_rejects_poles_that_form_no_modes(paper_structure):
     upper = np.flatnonzero(modal.eigenvalues.imag > 0)
     unpaired = modal.select(upper[:2])  # two complex poles of different modes, no conjugates
     with pytest.raises(IdentificationError, match="do not form them"):
-        normal_mode_cbsi(unpaired)
+        cbsi(unpaired, method="normal_mode")
 
 
 def test_a_normal_mode_campaign_uses_the_normal_mode_variant():
@@ -87,3 +87,8 @@ def test_a_normal_mode_campaign_uses_the_normal_mode_variant():
     for case, result in document["cases"].items():
         assert result["cbsi_variants"]["normal_mode"]["T"] == result["T"], case
         assert result["cbsi_variants"]["general"]["T"] != result["T"], case
+
+
+def test_cbsi_refuses_an_unknown_method(paper_structure):
+    with pytest.raises(ValueError, match="method must be one of general, normal_mode, got 'modal'"):
+        cbsi(_modal(paper_structure), method="modal")

@@ -41,6 +41,7 @@ from dataclasses import InitVar, dataclass, field
 from pathlib import Path
 from typing import Any, BinaryIO
 
+from ..core.support.errors import prefixed
 from . import yamlfmt
 from .cdr import CdrError, length_function
 from .errors import BagError
@@ -129,10 +130,8 @@ def _trial_record_info(info: dict, where: str) -> dict:
     clash = sorted(set(info) & RESERVED_TRIAL_KEYS)
     if clash:
         raise BagError(f"{where}: {', '.join(clash)} are reserved record keys")
-    try:
+    with prefixed("", ValueError, BagError):
         return stringify(info, where)
-    except ValueError as exc:
-        raise BagError(str(exc)) from None
 
 
 class BagWriter:
@@ -200,10 +199,8 @@ class BagWriter:
             raise BagError("a bag needs at least one topic")
         self._lengths = [t.length if trim_cdr else None for t in self._topics]
         custom = {} if custom_data is None else dict(custom_data)
-        try:
+        with prefixed("", ValueError, BagError):
             custom = stringify(custom, "custom_data")
-        except ValueError as exc:
-            raise BagError(str(exc)) from None
         if custom.get("rig_bag", RIG_BAG_FORMAT) != RIG_BAG_FORMAT:
             raise BagError(f"custom_data rig_bag is reserved (it is {RIG_BAG_FORMAT!r})")
         custom["rig_bag"] = RIG_BAG_FORMAT

@@ -15,7 +15,7 @@ from rclpy.signals import SignalHandlerOptions
 from sma_msgs_py import topics
 
 from ..core.support.environment import limit_blas_threads
-from ..core.support.errors import SmaError, report_user_error
+from ..core.support.errors import SmaError, prefixed, report_user_error
 
 __all__ = [
     "checked_rig_id",
@@ -42,10 +42,8 @@ def checked_rig_id(rig: str) -> str:
     SmaError
         If it cannot, with the reason.
     """
-    try:
+    with prefixed("", ValueError, SmaError):
         return topics.check_rig_id(rig)
-    except ValueError as exc:
-        raise SmaError(str(exc)) from None
 
 
 def rig_of(node) -> str:

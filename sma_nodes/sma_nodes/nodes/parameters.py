@@ -28,7 +28,7 @@ from ..core.experiment.config import (
     config_keys,
     nested_keys,
 )
-from ..core.support.errors import ConfigError, SmaError
+from ..core.support.errors import ConfigError, SmaError, prefixed
 
 __all__ = ["CHANNELS", "ConfigParameters", "declare_own", "ros_value", "config_value"]
 
@@ -56,10 +56,8 @@ def ros_value(value, name: str = ""):
 def config_value(key: ConfigKey, value):
     """A ROS parameter value of ``key`` back as the config value (:func:`ros_value` undone)."""
     if key.name == CHANNELS.split(".")[1] and isinstance(value, str):
-        try:
+        with prefixed(f"{CHANNELS}: ", ValueError, ConfigError):
             return [list(c) for c in labels.parse_channels(value, None)] or None
-        except ValueError as exc:
-            raise ConfigError(f"{CHANNELS}: {exc}") from None
     if key.default is None and value == _ROS_NONE:
         return None
     if isinstance(value, (list, tuple)) or type(value).__name__ == "array":
@@ -96,10 +94,8 @@ def declare_own(
             read_only=read_only if isinstance(read_only, bool) else name in read_only,
             dynamic_typing=name in dynamic_typing,
         )
-        try:
+        with prefixed(f"parameter {name}: ", ParameterException, SmaError):
             node.declare_parameter(name, default, descriptor)
-        except ParameterException as exc:
-            raise SmaError(f"parameter {name}: {exc}") from None
 
 
 def _descriptor(key: ConfigKey, default) -> ParameterDescriptor:

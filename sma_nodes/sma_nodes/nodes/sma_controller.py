@@ -45,7 +45,7 @@ from ..core.dynamics.controller import (
 )
 from ..core.dynamics.layout import Layout
 from ..core.experiment.trial_setup import make_controller
-from ..core.support.errors import SmaError
+from ..core.support.errors import SmaError, prefixed
 from .common import Diagnostics, Rejections, rig_of, rig_publisher, run_node, sample_subscription
 from .parameters import ConfigParameters, declare_own
 
@@ -303,10 +303,8 @@ class SmaController(Node):
             sensors={"channels": [list(c) for c in layout.channels] if declared else None},
             actuators={"dofs": list(layout.actuators) if declared else None},
         )
-        try:
+        with prefixed(f"on its layout {layout.describe()}, "):
             return make_controller(config, mode, self.gain, info.population, info.index)
-        except SmaError as exc:
-            raise SmaError(f"on its layout {layout.describe()}, {exc}") from None
 
     def _unanswered(self, stream, sample, why):
         self.rejected(

@@ -14,10 +14,10 @@ import yaml
 
 from ..dynamics.controller import LOOPS
 from ..dynamics.layout import Identifiability, Layout, identifiability
-from ..identification.cbsi import CBSI_VARIANTS
+from ..identification.cbsi import CBSI_METHODS
 from ..identification.era import ERA_METHODS
 from ..identification.okid import minimum_samples
-from ..support.errors import ConfigError
+from ..support.errors import ConfigError, prefixed
 
 __all__ = [
     "StructureConfig",
@@ -301,7 +301,7 @@ class IdentificationConfig:
     )
     cbsi: str = config_key(
         "general",
-        choice(tuple(CBSI_VARIANTS)),
+        choice(CBSI_METHODS),
         "general (any damping) or normal_mode (proportional damping)",
     )
 
@@ -380,10 +380,8 @@ def check_section(cls: type, values: dict | None, source: str, name: str) -> Any
     checks = {key.name: key.check for key in config_keys(cls)}
     checked = {}
     for key, value in values.items():
-        try:
+        with prefixed(f"{source}: {name}.{key}: ", ValueError, ConfigError):
             checked[key] = checks[key](value)
-        except ValueError as exc:
-            raise ConfigError(f"{source}: {name}.{key}: {exc}") from None
     return cls(**checked)
 
 
@@ -413,10 +411,8 @@ def _check_consistency(config: CampaignConfig, source: str) -> None:
         raise ConfigError(
             f"{source}: damage.spring: must be in 1..{dofs}, got {config.damage.spring}"
         )
-    try:
+    with prefixed(f"{source}: "):
         layout = config.layout
-    except ConfigError as exc:
-        raise ConfigError(f"{source}: {exc}") from None
     outputs = len(layout.identified_channels)
     ident = config.identification
     if ident.validation_orders[0] <= 2 * dofs:

@@ -23,7 +23,7 @@ from ..control.layout_loops import sensed_structure
 from ..dynamics.controller import FEEDBACK_MODES, FeedbackLaw, feedback_outputs
 from ..dynamics.statespace import sampled_structure
 from ..dynamics.structure import Structure
-from ..identification.cbsi import CBSI_VARIANTS, SecondOrderModel
+from ..identification.cbsi import CBSI_METHODS, SecondOrderModel
 from ..identification.identify import identify, stiffness_by_cbsi
 from ..statistics.detection import has_truth
 from ..statistics.pooled_t import pooled_t
@@ -180,7 +180,7 @@ def population_summary(results: Iterable[TrialResult]) -> dict:
                 for r in good
                 if r.K_diag_by_cbsi and r.K_diag_by_cbsi[name] is not None
             ]
-            for name in CBSI_VARIANTS
+            for name in CBSI_METHODS
         },
         "trials": [r.to_dict() for r in results],
     }
@@ -341,6 +341,7 @@ def build_document(
     Parameters
     ----------
     config : CampaignConfig
+        What ran; the document's ``config`` is its :meth:`~CampaignConfig.to_dict`.
     design_trials : list of TrialResult, or None
         The design population, whose :func:`average_model` is the design
         model; None: no ``design`` entry.

@@ -16,8 +16,8 @@ than DOF (``r < N``), ``M^-1 B_in`` gives only ``r`` columns of ``M^-1``;
 the symmetry of ``M``, ``K = M (M^-1 K)`` and ``D = M (M^-1 D)`` closes the
 solve, provided every mode is excited by an actuator.
 
-:func:`normal_mode_cbsi` is the classical real-mode extraction of the
-paper's era instead: it assumes proportional damping (real mode shapes), so
+``cbsi(..., method="normal_mode")`` is the classical real-mode extraction of
+the paper's era instead: it assumes proportional damping (real mode shapes), so
 it is exact there and misreads non-proportional damping elsewhere.
 """
 
@@ -29,7 +29,7 @@ from numpy.typing import ArrayLike
 from ..dynamics.statespace import ModalModel, check_conditioned
 from ..support.errors import IdentificationError
 
-__all__ = ["SecondOrderModel", "cbsi", "normal_mode_cbsi", "CBSI_VARIANTS"]
+__all__ = ["SecondOrderModel", "cbsi", "CBSI_METHODS"]
 
 
 @dataclass(frozen=True)
@@ -144,12 +144,17 @@ def _symmetric_mass(
     )
 
 
+#: ``identification.cbsi``: the extractions :func:`cbsi` offers.
+CBSI_METHODS = ("general", "normal_mode")
+
+
 def cbsi(
     modal: ModalModel,
     input_matrix: ArrayLike | None = None,
     output_dofs: ArrayLike | None = None,
     output_orders: ArrayLike | None = None,
     max_condition: float = 1e12,
+    method: str = "general",
 ) -> SecondOrderModel:
     """Mass, damping and stiffness matrices from a discrete modal model.
 
@@ -166,15 +171,49 @@ def cbsi(
     output_orders : array_like of int, shape (q,), optional
         The derivative each output reads: 0 displacement, 1 velocity, 2
         acceleration (displacements by default).
+    max_condition : float
+        Largest condition number of the transform (or mode shapes) taken as regular.
+    method : {"general", "normal_mode"}
+        ``general``: the basis-free transform of the module docstring, for any damping;
+        ``normal_mode``: the classical real-mode extraction, exact for proportional
+        damping only (see Notes).
 
     Raises
     ------
     IdentificationError
         If the order is odd, fewer DOF than N are sensed, the transform or
-        the mass matrix is singular, or the actuators leave a mode unexcited.
+        the mass matrix is singular, or the actuators leave a mode unexcited;
+        with ``normal_mode``, if the poles do not form N modes or a mode has
+        no real shape (its ``phi phi^T`` is not positive).
+    ValueError
+        If ``method`` is not one of :data:`CBSI_METHODS`.
+
+    Notes
+    -----
+    ``normal_mode`` reads each mode, a pole pair ``(s1, s2)`` (conjugate, or two real
+    poles of an overdamped mode paired by their opposite residues), as one real
+    normal mode ``q'' + 2 zeta w q' + w^2 q = phi^T B_in u`` with
+    ``w^2 = s1 s2`` and ``2 zeta w = -(s1 + s2)``. With proportional damping
+    the displacement residues are ``R1 = -R2`` and
+    ``phi phi^T B_in = (R1 - R2)(s1 - s2) / 2``, which gives the
+    mass-normalized shape ``phi``; the part ``R1 + R2`` that non-proportional
+    damping adds is dropped. Then ``M = (Phi Phi^T)^-1``,
+    ``K = Phi^-T diag(w^2) Phi^-1`` and ``D = Phi^-T diag(2 zeta w) Phi^-1``:
+    exact for proportional damping, a misreading of any other. With fewer
+    actuators than DOF, ``phi phi^T B_in`` is ``N x r`` of rank one: ``phi``
+    is its left singular vector, scaled so that ``phi phi^T B_in`` fits it
+    (a collocated actuator makes ``phi^T B_in`` non-zero).
     """
+    if method not in CBSI_METHODS:
+        raise ValueError(f"method must be one of {', '.join(CBSI_METHODS)}, got {method!r}")
     dofs, B_in, Cd = _influence_matrices(modal, input_matrix, output_dofs)
     s, Bc, displacement_shapes = _displacement_shapes(modal, output_orders)
+    extract = _general_extraction if method == "general" else _normal_mode_extraction
+    return extract(dofs, B_in, Cd, s, Bc, displacement_shapes, max_condition)
+
+
+def _general_extraction(dofs, B_in, Cd, s, Bc, displacement_shapes, max_condition):
+    """``method="general"`` of :func:`cbsi`: the transform to ``[z; z']``."""
     shapes = np.linalg.pinv(Cd) @ displacement_shapes
     S = np.vstack([shapes, shapes * s])
     check_conditioned(S, max_condition, "the modal-to-physical transform is singular")
@@ -247,39 +286,8 @@ def _normal_shape(shape_input: np.ndarray, B_in: np.ndarray) -> tuple[float, np.
     return float(np.vdot(fitted, shape_input) / np.vdot(fitted, fitted)), direction
 
 
-def normal_mode_cbsi(
-    modal: ModalModel,
-    input_matrix: ArrayLike | None = None,
-    output_dofs: ArrayLike | None = None,
-    output_orders: ArrayLike | None = None,
-    max_condition: float = 1e12,
-) -> SecondOrderModel:
-    """Mass, damping and stiffness matrices by the classical normal-mode extraction.
-
-    Each mode, a pole pair ``(s1, s2)`` (conjugate, or two real poles of an
-    overdamped mode paired by their opposite residues), is read as one real
-    normal mode ``q'' + 2 zeta w q' + w^2 q = phi^T B_in u`` with
-    ``w^2 = s1 s2`` and ``2 zeta w = -(s1 + s2)``. With proportional damping
-    the displacement residues are ``R1 = -R2`` and
-    ``phi phi^T B_in = (R1 - R2)(s1 - s2) / 2``, which gives the
-    mass-normalized shape ``phi``; the part ``R1 + R2`` that non-proportional
-    damping adds is dropped. Then ``M = (Phi Phi^T)^-1``,
-    ``K = Phi^-T diag(w^2) Phi^-1`` and ``D = Phi^-T diag(2 zeta w) Phi^-1``:
-    exact for proportional damping, a misreading of any other. With fewer
-    actuators than DOF, ``phi phi^T B_in`` is ``N x r`` of rank one: ``phi``
-    is its left singular vector, scaled so that ``phi phi^T B_in`` fits it
-    (a collocated actuator makes ``phi^T B_in`` non-zero).
-
-    Parameters are those of :func:`cbsi`.
-
-    Raises
-    ------
-    IdentificationError
-        As :func:`cbsi`, and if the poles do not form N modes or a mode has
-        no real shape (its ``phi phi^T`` is not positive).
-    """
-    dofs, B_in, Cd = _influence_matrices(modal, input_matrix, output_dofs)
-    s, Bc, displacement_shapes = _displacement_shapes(modal, output_orders)
+def _normal_mode_extraction(dofs, B_in, Cd, s, Bc, displacement_shapes, max_condition):
+    """``method="normal_mode"`` of :func:`cbsi` (its Notes)."""
     residues = displacement_shapes.T[:, :, None] * Bc[:, None, :]  # continuous c_i b_i^T
     pairs = _mode_pairs(s, residues)
     if len(pairs) != dofs:
@@ -312,7 +320,3 @@ def normal_mode_cbsi(
             np.linalg.norm(to_dofs @ dropped) / np.linalg.norm(np.linalg.inv(M) @ B_in)
         ),
     )
-
-
-#: ``identification.cbsi`` -> the extraction it names.
-CBSI_VARIANTS = {"general": cbsi, "normal_mode": normal_mode_cbsi}

@@ -7,7 +7,7 @@ from numpy.typing import ArrayLike
 
 from ..dynamics.layout import Layout
 from ..support.errors import IdentificationError
-from .cbsi import CBSI_VARIANTS, SecondOrderModel
+from .cbsi import CBSI_METHODS, SecondOrderModel, cbsi
 from .era import EraResult, EraSettings, robust_era
 from .okid import check_io, okid
 
@@ -24,7 +24,7 @@ class IdentificationSettings:
         OKID observer order ``p``.
     era : EraSettings
     cbsi : str
-        The CBSI variant, a key of :data:`~sma_nodes.core.identification.cbsi.CBSI_VARIANTS`.
+        The CBSI variant, one of :data:`~sma_nodes.core.identification.cbsi.CBSI_METHODS`.
     """
 
     observer_order: int = 10
@@ -117,16 +117,16 @@ def identify(
         )
     markov = okid(u, y, settings.observer_order, era_settings.rows + era_settings.cols + delay)
     result = robust_era(markov, 2 * dofs, dt, era_settings, delay=delay)
-    extract = CBSI_VARIANTS[settings.cbsi]
-    return TrialIdentification(model=extract(result.modal, **sensing), era=result, sensing=sensing)
+    model = cbsi(result.modal, **sensing, method=settings.cbsi)
+    return TrialIdentification(model=model, era=result, sensing=sensing)
 
 
 def stiffness_by_cbsi(identification: TrialIdentification) -> dict:
     """The identified ``K`` diagonal under every CBSI variant (None where one fails)."""
     out = {}
-    for name, extract in CBSI_VARIANTS.items():
+    for name in CBSI_METHODS:
         try:
-            model = extract(identification.era.modal, **identification.sensing)
+            model = cbsi(identification.era.modal, **identification.sensing, method=name)
             out[name] = model.K.diagonal().tolist()
         except IdentificationError:
             out[name] = None

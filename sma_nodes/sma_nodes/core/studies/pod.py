@@ -58,7 +58,7 @@ from ..statistics.hitmiss import (
     t_test_pod,
 )
 from ..statistics.pooled_t import pooled_variance
-from ..support.errors import ConfigError, SmaError
+from ..support.errors import ConfigError, SmaError, prefixed
 from .sweep import campaign_seed, significance_key
 
 __all__ = [
@@ -93,10 +93,8 @@ def _check_list(values, check, where: str, what: str):
     if not isinstance(values, list) or not values:
         raise ValueError(f"{where}expected a non-empty list of {what}, got {values!r}")
     for item in values:
-        try:
+        with prefixed(where, ValueError):
             check(item)
-        except ValueError as exc:
-            raise ValueError(f"{where}{exc}") from None
 
 
 def _fraction_list(value, where=""):
@@ -363,10 +361,8 @@ def pod_from_dict(data: object, source: str = "pod") -> Pod:
         raise ConfigError(
             f"{source}: pod.fractions: a mapping of cases per layout needs pod.layouts"
         )
-    try:
+    with prefixed(f"{source}: "):
         check_campaign_layout(base)
-    except ConfigError as exc:
-        raise ConfigError(f"{source}: {exc}") from None
     for dotted, values in (settings.lengths or {}).items():
         section, key = dotted.split(".", 1)
         for value in values:
@@ -435,10 +431,8 @@ def _check_layout_study(pod: Pod, source: str) -> None:
         if config.identifiability.level != "full":
             continue  # reported by Pod.excluded, not run
         runs = pod.at_layout(name).grids()
-        try:
+        with prefixed(f"{where}: "):
             check_campaign_layout(config.replace(control={"cases": list(runs)}))
-        except ConfigError as exc:
-            raise ConfigError(f"{where}: {exc}") from None
     if not pod.studied_layouts():
         raise ConfigError(
             f"{source}: pod.layouts: none identifies M, D and K in full, so no campaign can run"

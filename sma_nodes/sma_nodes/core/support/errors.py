@@ -5,6 +5,8 @@ so callers (the CLI, the nodes) can report it without a traceback.
 """
 
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 __all__ = [
     "SmaError",
@@ -14,6 +16,7 @@ __all__ = [
     "DesignError",
     "ConfigError",
     "report_user_error",
+    "prefixed",
 ]
 
 
@@ -45,3 +48,18 @@ def report_user_error(prog: str, error: SmaError) -> int:
     """Tell a user mistake in one line on stderr, ``<prog>: error: <what>``; its exit code, 2."""
     print(f"{prog}: error: {error}", file=sys.stderr)
     return 2
+
+
+@contextmanager
+def prefixed(
+    where: str, catch: type[Exception] = SmaError, raise_as: type[Exception] | None = None
+) -> Iterator[None]:
+    """Re-raise a ``catch`` error of the body as one line that starts with ``where``.
+
+    It is raised as ``raise_as`` (default: the error's own type), without the chained
+    traceback: the message says where and what, as every user error does.
+    """
+    try:
+        yield
+    except catch as exc:
+        raise (raise_as or type(exc))(f"{where}{exc}") from None
