@@ -23,7 +23,11 @@ import control  # noqa: E402
 import numpy as np  # noqa: E402
 from provenance import recorded  # noqa: E402
 
-from sma_nodes.core.control.design import design_gain, effective_structure  # noqa: E402
+from sma_nodes.core.control.design import (  # noqa: E402
+    closed_loop,
+    design_gain,
+    effective_structure,
+)
 from sma_nodes.core.dynamics.block import run_trial_block  # noqa: E402
 from sma_nodes.core.dynamics.statespace import DiscreteModel, modal_form  # noqa: E402
 from sma_nodes.core.dynamics.steppers import run_steppers  # noqa: E402
@@ -112,7 +116,7 @@ def main(argv=None):
         plant, make_controller(config, "open_loop", None, "healthy", 0), config.trial.samples
     )
     simulation = time.perf_counter() - start
-    K_true = effective_structure(plant.model, None, "open_loop").K
+    K_true = effective_structure(closed_loop(plant.model, None, "open_loop")).K
     u, y, dt = record.excitation, record.displacements, config.dt
     settings = identification_settings(config)
 

@@ -1,7 +1,12 @@
 import numpy as np
 import pytest
 
-from sma_nodes.core.control.design import check_loop, design_gain, effective_structure
+from sma_nodes.core.control.design import (
+    check_loop,
+    closed_loop,
+    design_gain,
+    effective_structure,
+)
 from sma_nodes.core.dynamics.statespace import sampled_structure
 from sma_nodes.core.support.errors import DesignError
 
@@ -9,7 +14,9 @@ from sma_nodes.core.support.errors import DesignError
 @pytest.mark.parametrize("mode", ["full_state", "position"])
 def test_sampled_loop_has_the_assigned_stiffness(paper_structure, mode):
     design = design_gain(paper_structure, 0.2, mode, 0.05)
-    achieved = effective_structure(sampled_structure(paper_structure, 0.2), design.gain, mode)
+    achieved = effective_structure(
+        closed_loop(sampled_structure(paper_structure, 0.2), design.gain, mode)
+    )
     target = 0.05 * paper_structure.K
     # within 1 % of every nonzero element, and of the largest for the zero ones
     assert np.all(
@@ -24,7 +31,9 @@ def test_sampled_loop_has_the_assigned_stiffness(paper_structure, mode):
 
 def test_the_continuous_design_misses_at_5_hz(paper_structure):
     naive = np.hstack([(0.05 - 1) * paper_structure.K, (np.sqrt(0.05) - 1) * paper_structure.D])
-    achieved = effective_structure(sampled_structure(paper_structure, 0.2), naive, "full_state")
+    achieved = effective_structure(
+        closed_loop(sampled_structure(paper_structure, 0.2), naive, "full_state")
+    )
     target_D = np.sqrt(0.05) * paper_structure.D
     # the hold acts like a half-sample delay: several times the damping target
     assert np.trace(achieved.D) > 5 * np.trace(target_D)
@@ -41,13 +50,13 @@ def test_position_design_leaves_the_damping_to_the_loop(paper_structure):
 def test_a_destabilising_gain_is_refused(paper_structure):
     plant = sampled_structure(paper_structure, 0.2)
     with pytest.raises(DesignError, match="not positive definite|unstable"):
-        check_loop(plant, -1.1 * paper_structure.K, "position")
+        check_loop(closed_loop(plant, -1.1 * paper_structure.K, "position"), "position")
 
 
 def test_a_gain_that_overshoots_the_sampled_loop_is_refused(paper_structure):
     plant = sampled_structure(paper_structure, 0.2)
     with pytest.raises(DesignError, match="unstable"):
-        check_loop(plant, 8.0 * np.eye(3), "position")
+        check_loop(closed_loop(plant, 8.0 * np.eye(3), "position"), "position")
 
 
 @pytest.mark.parametrize(

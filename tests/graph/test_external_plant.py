@@ -9,7 +9,7 @@ import pytest
 from sma_msgs_py import topics
 from sma_nodes.bag import open_bag
 from sma_nodes.campaign.launcher import start_node, write_params_file
-from sma_nodes.core.control.design import effective_structure
+from sma_nodes.core.control.design import closed_loop, effective_structure
 from sma_nodes.core.dynamics.statespace import sampled_structure
 from sma_nodes.core.dynamics.structure import Structure
 from sma_nodes.identifier.recorder import bag_name
@@ -139,9 +139,8 @@ def test_the_example_rig_is_identified_in_open_loop_and_under_sma(tmp_path):
     store = ResultStore(rig.results)
     stored = store.load_trials()
     gain = np.asarray(store.load_design("full_state")["gain"])
-    loop = effective_structure(
-        sampled_structure(Structure(M=M, D=D, K=K, B=np.eye(3)), dt), gain, "full_state"
-    )
+    plant = sampled_structure(Structure(M=M, D=D, K=K, B=np.eye(3)), dt)
+    loop = effective_structure(closed_loop(plant, gain, "full_state"))
     expected = {
         "design": true,
         "full_state/healthy": {"M": loop.M, "D": loop.D, "K": loop.K},

@@ -80,26 +80,21 @@ def closed_loop(plant: DiscreteModel, gain: np.ndarray | None, mode: str) -> Dis
 
 
 def effective_structure(
-    plant: DiscreteModel,
-    gain: np.ndarray | None,
-    mode: str,
-    input_matrix: np.ndarray | None = None,
+    loop: DiscreteModel, input_matrix: np.ndarray | None = None
 ) -> SecondOrderModel:
-    """The effective ``M``, ``D``, ``K`` a perfect identifier finds for the loop.
+    """The effective ``M``, ``D``, ``K`` a perfect identifier finds in ``loop``.
 
-    This is the paper's ``Kbar`` for a digital loop; for ``open_loop`` it is
-    the structure itself.
+    ``loop`` is a :func:`closed_loop`, ``input_matrix`` its actuators' ``B_in`` (identity by
+    default). This is the paper's ``Kbar`` for a digital loop; for ``open_loop`` it is the
+    structure itself.
     """
-    return cbsi(modal_form(closed_loop(plant, gain, mode)), input_matrix=input_matrix)
+    return cbsi(modal_form(loop), input_matrix=input_matrix)
 
 
-def check_loop(
-    plant: DiscreteModel,
-    gain: np.ndarray | None,
-    mode: str,
-    input_matrix: np.ndarray | None = None,
-) -> float:
-    """Spectral radius of the sampled loop (``input_matrix``: the actuators, as in :func:`effective_structure`).
+def check_loop(loop: DiscreteModel, mode: str, input_matrix: np.ndarray | None = None) -> float:
+    """Spectral radius of ``loop``, the :func:`closed_loop` of ``mode``.
+
+    ``input_matrix`` as in :func:`effective_structure`.
 
     Raises
     ------
@@ -107,10 +102,8 @@ def check_loop(
         If the loop is unstable, or its effective stiffness is not positive
         definite (the structure would lose its static stiffness).
     """
-    radius = float(np.max(np.abs(np.linalg.eigvals(closed_loop(plant, gain, mode).A))))
-    return verified_loop(
-        mode, radius, lambda: effective_structure(plant, gain, mode, input_matrix=input_matrix).K
-    )
+    radius = float(np.max(np.abs(np.linalg.eigvals(loop.A))))
+    return verified_loop(mode, radius, lambda: effective_structure(loop, input_matrix).K)
 
 
 def verified_loop(
@@ -218,7 +211,7 @@ def design_gain(
     def residual(theta):
         F = theta.reshape(start.shape)
         try:
-            achieved = effective_structure(plant, F, mode, input_matrix=model.B)
+            achieved = effective_structure(closed_loop(plant, F, mode), model.B)
         except SmaError:
             return np.full(start.size, 1e6)
         parts = [achieved.K - target_K]
@@ -233,6 +226,7 @@ def design_gain(
         raise DesignError(
             f"the {mode} design did not converge (relative residual {final:.3g}): {solution.message}"
         )
-    radius = check_loop(plant, gain, mode)
-    achieved = effective_structure(plant, gain, mode, input_matrix=model.B)
+    loop = closed_loop(plant, gain, mode)
+    radius = check_loop(loop, mode)
+    achieved = effective_structure(loop, model.B)
     return GainDesign(mode, gain, target_K, target_D, achieved, radius)

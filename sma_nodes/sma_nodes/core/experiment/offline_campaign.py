@@ -19,7 +19,7 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..control.design import GainDesign, check_loop, design_gain, verified_loop
+from ..control.design import GainDesign, check_loop, closed_loop, design_gain, verified_loop
 from ..control.layout_design import (
     LayoutDesign,
     assignable_block,
@@ -131,7 +131,7 @@ def design_case(
         raise SmaError(f"no design trial could be identified: {reason}")
     design = design_loop(model, config.dt, config.layout, mode, config.control)
     if mode in FEEDBACK_MODES:
-        check_loop(_nominal_model(config), design.gain, mode)
+        check_loop(closed_loop(_nominal_model(config), design.gain, mode), mode)
     else:
         check_running_loop(config, mode, design.controller_gain)
     return design
@@ -307,7 +307,8 @@ def run_campaign(
         for mode in cases:
             gain = designs[mode].controller_gain if mode in designs else None
             if gain is None:
-                check_loop(_nominal_model(config), None, mode, config.layout.input_matrix())
+                nominal = closed_loop(_nominal_model(config), None, mode)
+                check_loop(nominal, mode, config.layout.input_matrix())
             noise = noise_levels(config, mode, gain)
             healthy, damaged = (
                 _run_population(pool, config, mode, gain, pop, noise, tracker, mode, simulation)

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from ..control.design import GainDesign, effective_structure
+from ..control.design import GainDesign, closed_loop, effective_structure
 from ..control.layout_design import LayoutDesign
 from ..control.layout_loops import sensed_structure
 from ..dynamics.controller import FEEDBACK_MODES, FeedbackLaw, feedback_outputs
@@ -139,7 +139,7 @@ def true_effective_structure(
     """
     if mode in FEEDBACK_MODES:
         return effective_structure(
-            sampled_structure(truth, config.dt), gain, mode, input_matrix=truth.B
+            closed_loop(sampled_structure(truth, config.dt), gain, mode), truth.B
         )
     return sensed_structure(truth, config.dt, config.layout, mode, gain)
 
