@@ -265,6 +265,11 @@ def _log_time(message: Message) -> int:
     return message.log_time
 
 
+def _disagree(path: Path, holds: str, says: str) -> CorruptBagError:
+    """A file and ``metadata.yaml`` that disagree, each fact said alike."""
+    return CorruptBagError(f"{path}: {holds}, {METADATA_FILE} says {says}")
+
+
 def open_bag(directory: str | Path, *, verify: bool = True) -> Bag:
     """Open and check a rig bag directory.
 
@@ -296,9 +301,9 @@ def open_bag(directory: str | Path, *, verify: bool = True) -> Bag:
             ) from None
         stats = check.statistics
         if stats.message_count != entry.message_count:
-            raise CorruptBagError(
-                f"{path}: holds {stats.message_count} messages, {METADATA_FILE} "
-                f"says {entry.message_count} (run `sma-rig bag repair`)"
+            repair = "(run `sma-rig bag repair`)"
+            raise _disagree(
+                path, f"holds {stats.message_count} messages", f"{entry.message_count} {repair}"
             )
         for channel in check.summary.channels.values():
             known = topics.get(channel.topic)
@@ -306,10 +311,7 @@ def open_bag(directory: str | Path, *, verify: bool = True) -> Bag:
             if known is None:
                 raise CorruptBagError(f"{path}: topic {channel.topic} is not in {METADATA_FILE}")
             if schema.name != known.type:
-                raise CorruptBagError(
-                    f"{path}: topic {channel.topic} has type {schema.name}, "
-                    f"{METADATA_FILE} says {known.type}"
-                )
+                raise _disagree(path, f"topic {channel.topic} has type {schema.name}", known.type)
         counts = _topic_counts(check)
         for name, count in counts.items():
             totals[name] += count
