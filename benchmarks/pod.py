@@ -23,7 +23,7 @@ from provenance import recorded  # noqa: E402
 
 from sma_nodes.campaign.pod import run_pod  # noqa: E402
 from sma_nodes.campaign.sweep import SweepProgress, run_sweep_campaign  # noqa: E402
-from sma_nodes.core.experiment.config import read_yaml  # noqa: E402
+from sma_nodes.core.experiment.keys import read_yaml  # noqa: E402
 from sma_nodes.core.experiment.offline_campaign import default_jobs  # noqa: E402
 from sma_nodes.core.studies.pod import pod_from_dict  # noqa: E402
 

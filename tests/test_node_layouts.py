@@ -15,7 +15,8 @@ from sma_msgs_py.convert import (
     read_trial,
     trial_message,
 )
-from sma_nodes.core.experiment.config import CampaignConfig, config_keys
+from sma_nodes.core.experiment.config import CampaignConfig
+from sma_nodes.core.experiment.keys import config_keys
 from sma_nodes.core.experiment.trial_setup import make_controller
 from sma_nodes.core.support.errors import SmaError
 from sma_nodes.nodes.parameters import config_value, ros_value

@@ -46,7 +46,8 @@ from sma_msgs_py import labels, topics
 from sma_msgs_py.convert import MessageError, read_record
 
 from ..core.dynamics.controller import feeds_back_accelerometers
-from ..core.experiment.config import CampaignConfig, dotted_keys
+from ..core.experiment.config import CampaignConfig
+from ..core.experiment.keys import dotted_keys
 from ..core.experiment.offline_campaign import design_case, layout_record
 from ..core.experiment.results import build_document, case_entry, design_summary
 from ..core.experiment.trial_setup import campaign_damage, noise_levels

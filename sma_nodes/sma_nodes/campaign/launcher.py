@@ -16,7 +16,7 @@ from pathlib import Path
 
 from sma_msgs_py import topics
 
-from ..core.experiment.config import nested_keys
+from ..core.experiment.keys import nested_keys
 from ..core.support.errors import SmaError
 
 __all__ = [

@@ -21,13 +21,8 @@ from rclpy.exceptions import ParameterException
 
 from sma_msgs_py import labels
 
-from ..core.experiment.config import (
-    CampaignConfig,
-    ConfigKey,
-    config_from_dict,
-    config_keys,
-    nested_keys,
-)
+from ..core.experiment.config import CampaignConfig, config_from_dict
+from ..core.experiment.keys import ConfigKey, config_keys, nested_keys
 from ..core.support.errors import ConfigError, SmaError, prefixed
 
 __all__ = ["CHANNELS", "ConfigParameters", "declare_own", "ros_value", "config_value"]

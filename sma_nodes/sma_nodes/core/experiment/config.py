@@ -1,16 +1,15 @@
 """The campaign configuration: its YAML schema, defaults and validation.
 
 Every key is checked; an unknown key, a wrong type or a value out of range
-raises :class:`ConfigError` naming the file, the key and the problem.
+raises :class:`ConfigError` naming the file, the key and the problem. The sections are
+declared and checked with :mod:`.keys`.
 """
 
 import dataclasses
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
-
-import yaml
 
 from ..dynamics.controller import LOOPS
 from ..dynamics.layout import Identifiability, Layout, identifiability
@@ -18,6 +17,7 @@ from ..identification.cbsi import CBSI_METHODS
 from ..identification.era import ERA_METHODS
 from ..identification.okid import minimum_samples
 from ..support.errors import ConfigError, prefixed
+from .keys import Number, check_section, checked_fields, choice, config_key, optional, read_yaml
 
 __all__ = [
     "StructureConfig",
@@ -29,18 +29,8 @@ __all__ = [
     "IdentificationConfig",
     "CampaignConfig",
     "load_config",
-    "read_yaml",
     "config_from_dict",
     "NOISE_REFERENCES",
-    "Number",
-    "choice",
-    "optional",
-    "ConfigKey",
-    "config_key",
-    "config_keys",
-    "check_section",
-    "dotted_keys",
-    "nested_keys",
 ]
 
 #: ``open_loop_signal`` (default): each sensor's noise std is the fraction
@@ -51,98 +41,11 @@ __all__ = [
 NOISE_REFERENCES = ("open_loop_signal", "loop_signal")
 
 
-@dataclass(frozen=True)
-class Number:
-    """A number check with its bounds: one value, or the range a ROS parameter shows.
-
-    ``Number(0, 1, high_open=True)(value)`` returns ``value`` if ``0 <= value < 1``,
-    else raises ``ValueError`` saying why.
-    """
-
-    low: float | None = None
-    high: float | None = None
-    low_open: bool = False
-    high_open: bool = False
-    integer: bool = False
-
-    def __call__(self, value):
-        if (
-            isinstance(value, bool)
-            or not isinstance(value, (int, float))
-            or (self.integer and not isinstance(value, int))
-        ):
-            raise ValueError(
-                f"expected {'an integer' if self.integer else 'a number'}, got {value!r}"
-            )
-        low, high = self.low, self.high
-        if low is not None and (value <= low if self.low_open else value < low):
-            raise ValueError(f"must be {'>' if self.low_open else '>='} {low}, got {value}")
-        if high is not None and (value >= high if self.high_open else value > high):
-            raise ValueError(f"must be {'<' if self.high_open else '<='} {high}, got {value}")
-        return value
-
-
-@dataclass(frozen=True)
-class ConfigKey:
-    """One key of a config section, as the loader checks it and a ROS parameter declares it.
-
-    Attributes
-    ----------
-    name : str
-        The key in its section (``samples``).
-    default : object
-        Its default; None for an optional key (``force_limit``: no limit).
-    check : callable
-        ``check(value)`` returns the value to store or raises ``ValueError``
-        saying why; a :class:`Number` also gives the key's type and bounds.
-    doc : str
-    read_only : bool
-        Fixed while a node runs (the plant and the controller are sized by it).
-    """
-
-    name: str
-    default: object
-    check: object
-    doc: str
-    read_only: bool = False
-
-    @property
-    def number(self) -> "Number | None":
-        """The key's type and bounds, when it is one plain number."""
-        return self.check if isinstance(self.check, Number) else None
-
-
-def config_key(default: Any, check: Callable, doc: str, read_only: bool = False) -> Any:
-    """A config dataclass field: its default and its :class:`ConfigKey` (see :func:`config_keys`)."""
-    return field(default=default, metadata={"check": check, "doc": doc, "read_only": read_only})
-
-
-def config_keys(section: Any) -> list:
-    """The :class:`ConfigKey` of every key of a config section (a class or an instance)."""
-    return [
-        ConfigKey(
-            f.name, f.default, f.metadata["check"], f.metadata["doc"], f.metadata["read_only"]
-        )
-        for f in dataclasses.fields(section)
-    ]
-
-
 def _positive_or_list(value):
     items = value if isinstance(value, list) else [value]
     for item in items:
         Number(0, low_open=True)(item)
     return value
-
-
-def choice(options: Sequence[str]) -> Callable[[Any], Any]:
-    """A check that a value is one of ``options``: returns it, or raises ``ValueError``."""
-
-    def check(value):
-        if value not in options:
-            raise ValueError(f"expected one of {', '.join(options)}, got {value!r}")
-        return value
-
-    return check
 
 
 def _cases(value):
@@ -184,11 +87,6 @@ def _dof_list(value):
     if not isinstance(value, list):
         raise ValueError(f"expected a list of DOFs, got {value!r}")
     return tuple(value)
-
-
-def optional(check: Callable) -> Callable[[Any], Any]:
-    """``check`` for a key that may be null: None stays None, any other value is ``check``'s."""
-    return lambda value: None if value is None else check(value)
 
 
 def _layout_key(check: Callable, doc: str) -> Any:
@@ -353,42 +251,10 @@ def _plain(value):
     return [_plain(item) for item in value] if isinstance(value, tuple) else value
 
 
-def _fields_of(cls, values, where: str, prefix: str, kind: str) -> dict:
-    """The dataclass fields of ``cls``, after checking ``values`` names only those."""
-    if not isinstance(values, dict):
-        raise ConfigError(f"{where}: expected a mapping, got {values!r}")
-    known = {f.name: f for f in dataclasses.fields(cls)}
-    unknown = sorted(set(values) - set(known))
-    if unknown:
-        raise ConfigError(
-            f"{prefix}{unknown[0]}: unknown {kind}; known {kind}s are {', '.join(known)}"
-        )
-    return known
-
-
-def check_section(cls: type, values: dict | None, source: str, name: str) -> Any:
-    """The config section ``cls`` built from the mapping ``values`` (None: every default).
-
-    Raises
-    ------
-    ConfigError
-        For a key ``cls`` does not have or a value its check rejects, naming
-        ``source``, the section ``name`` and the key.
-    """
-    values = {} if values is None else values
-    _fields_of(cls, values, f"{source}: {name}", f"{source}: {name}.", "key")
-    checks = {key.name: key.check for key in config_keys(cls)}
-    checked = {}
-    for key, value in values.items():
-        with prefixed(f"{source}: {name}.{key}: ", ValueError, ConfigError):
-            checked[key] = checks[key](value)
-    return cls(**checked)
-
-
 def config_from_dict(data: dict | None, source: str = "config") -> CampaignConfig:
     """Validate a parsed configuration; ``source`` prefixes every error message."""
     data = {} if data is None else data
-    sections = _fields_of(CampaignConfig, data, source, f"{source}: ", "section")
+    sections = checked_fields(CampaignConfig, data, source, f"{source}: ", "section")
     config = CampaignConfig(
         **{
             name: check_section(sections[name].default_factory, data.get(name), source, name)
@@ -442,65 +308,3 @@ def load_config(path: str | Path) -> CampaignConfig:
         If the file is missing, is not YAML, or fails validation.
     """
     return config_from_dict(read_yaml(path), source=str(path))
-
-
-def read_yaml(path: str | Path) -> Any:
-    """The parsed content of a YAML file; :class:`ConfigError` if unreadable or not YAML."""
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise ConfigError(f"{path}: cannot read: {exc.strerror}") from None
-    try:
-        return yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        # one line: the problem and where, without the excerpt PyYAML draws under it
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        mark = getattr(exc, "problem_mark", None)
-        where = f" (line {mark.line + 1}, column {mark.column + 1})" if mark is not None else ""
-        raise ConfigError(f"{path}: not valid YAML: {problem}{where}") from None
-
-
-def dotted_keys(data: Mapping[str, Mapping[str, Any]]) -> dict:
-    """``{section: {key: value}}`` as ``{"section.key": value}``, the parameters' and grids' names.
-
-    Parameters
-    ----------
-    data : mapping
-        A config dict (:meth:`CampaignConfig.to_dict`) or a part of one.
-
-    Returns
-    -------
-    dict
-        One entry per key, sections in order.
-    """
-    return {
-        f"{section}.{key}": value
-        for section, values in data.items()
-        for key, value in values.items()
-    }
-
-
-def nested_keys(dotted: Mapping[str, Any], into: dict | None = None) -> dict:
-    """``{"a.b.c": value}`` nested as ``{"a": {"b": {"c": value}}}``: :func:`dotted_keys` undone.
-
-    Parameters
-    ----------
-    dotted : mapping
-        Values by dotted name; a name without a dot (``use_sim_time``) stays at the top.
-    into : dict, optional
-        Nested dict to write into (changed in place); a new one by default.
-
-    Returns
-    -------
-    dict
-        ``into`` with the values written in.
-    """
-    out = {} if into is None else into
-    for name, value in dotted.items():
-        *parents, leaf = name.split(".")
-        node = out
-        for part in parents:
-            node = node.setdefault(part, {})
-        node[leaf] = value
-    return out

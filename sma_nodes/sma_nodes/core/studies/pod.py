@@ -28,12 +28,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..experiment.config import (
-    CampaignConfig,
+from ..experiment.config import CampaignConfig, config_from_dict
+from ..experiment.keys import (
     Number,
     check_section,
     choice,
-    config_from_dict,
     config_key,
     dotted_keys,
     nested_keys,

@@ -36,16 +36,8 @@ from typing import Any
 import numpy as np
 from statsmodels.stats.proportion import proportion_confint
 
-from ..experiment.config import (
-    CampaignConfig,
-    Number,
-    check_section,
-    choice,
-    config_from_dict,
-    config_key,
-    nested_keys,
-    read_yaml,
-)
+from ..experiment.config import CampaignConfig, config_from_dict
+from ..experiment.keys import Number, check_section, choice, config_key, nested_keys, read_yaml
 from ..experiment.offline_campaign import check_campaign_layout
 from ..statistics.detection import DEFAULT_SIGNIFICANCE, detected_elements, signed_t, true_t
 from ..support.errors import ConfigError
@@ -83,7 +75,7 @@ def significance_key(meaning: str) -> Any:
     Returns
     -------
     dataclasses.Field
-        A :func:`~sma_nodes.core.experiment.config.config_key` in (0, 1), by default
+        A :func:`~sma_nodes.core.experiment.keys.config_key` in (0, 1), by default
         :data:`~sma_nodes.core.statistics.detection.DEFAULT_SIGNIFICANCE`.
     """
     return config_key(
