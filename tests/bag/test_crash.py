@@ -176,6 +176,7 @@ def test_sigkill_before_the_first_chunk_drops_the_empty_trial(tmp_path):
     directory = record_and_kill(tmp_path, "started")
     report = repair_bag(directory)
     assert [(f.file, f.action) for f in report.files][-1] == ("trials_3.mcap", "dropped")
+    assert report.dropped_trials == ["3"]
     assert not (directory / "trials_3.mcap").exists()
     bag = open_bag(directory)
     assert [t.trial_id for t in bag.trials] == ["0", "1", "2"]

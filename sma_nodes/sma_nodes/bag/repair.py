@@ -112,6 +112,11 @@ class RepairReport:
     def changed(self) -> bool:
         return self.metadata_rewritten or any(f.action != "kept" for f in self.files)
 
+    @property
+    def dropped_trials(self) -> list:
+        """The trial ids (a file's name where it had none) of the files dropped, in order."""
+        return [f.trial_id or f.file for f in self.by_action("dropped")]
+
     def by_action(self, action: str) -> list:
         return [f for f in self.files if f.action == action]
 
@@ -221,7 +226,6 @@ def _repair(directory: Path, old: BagMetadata | None, old_text: str | None) -> R
     )
 
     kept: list = []
-    dropped_trials: list = []
     for path in candidates:
         is_listed = path.name in listed
         try:
@@ -231,7 +235,7 @@ def _repair(directory: Path, old: BagMetadata | None, old_text: str | None) -> R
             problem = str(exc)
             if problem.startswith(str(path)):
                 problem = problem[len(str(path)) :].lstrip(": ")
-            item = _salvage(path, problem, is_listed, report, dropped_trials)
+            item = _salvage(path, problem, is_listed, report)
             if item is not None:
                 kept.append(item)
             continue
@@ -269,16 +273,16 @@ def _repair(directory: Path, old: BagMetadata | None, old_text: str | None) -> R
 
     custom = dict(old.custom_data) if old is not None else _custom_from_files(kept)
     if not custom.get("rig_bag"):
-        if not kept and not dropped_trials:
+        if not kept and not report.dropped_trials:
             raise NotARigBagError(
                 f"{directory} is not a bag: it has no {METADATA_FILE} "
                 "and no MCAP files of a rig bag"
             )
         custom["rig_bag"] = "1"
-    if dropped_trials:
+    if report.dropped_trials:
         before = [t for t in custom.get("rig_dropped_trials", "").split(",") if t]
         custom["rig_dropped_trials"] = ",".join(
-            before + [t for t in dropped_trials if t not in before]
+            before + [t for t in report.dropped_trials if t not in before]
         )
 
     topics = _topics(old, kept)
@@ -309,9 +313,7 @@ def _repair(directory: Path, old: BagMetadata | None, old_text: str | None) -> R
     return report
 
 
-def _salvage(
-    path: Path, problem: str, is_listed: bool, report: RepairReport, dropped_trials: list
-) -> _Kept | None:
+def _salvage(path: Path, problem: str, is_listed: bool, report: RepairReport) -> _Kept | None:
     scan = scan_file(path)
     if scan.header is None:
         report.files.append(FileRepair(path.name, "ignored", f"{problem}; left alone"))
@@ -338,7 +340,6 @@ def _salvage(
                 status="aborted",
             )
         )
-        dropped_trials.append(trial_id or path.name)
         return None
     if end is None:
         status = "aborted"
