@@ -15,6 +15,7 @@ from ..dynamics.controller import LOOPS
 from ..dynamics.layout import Identifiability, Layout, identifiability
 from ..identification.cbsi import CBSI_METHODS
 from ..identification.era import ERA_METHODS
+from ..identification.identify import IdentificationSettings
 from ..identification.okid import minimum_samples
 from ..support.errors import ConfigError, prefixed
 from .keys import Number, check_section, checked_fields, choice, config_key, optional, read_yaml
@@ -181,24 +182,42 @@ class ControlConfig:
     )
 
 
+#: The core's identification defaults, the identification section's too (one home).
+_CORE = IdentificationSettings()
+
+
 @dataclass(frozen=True)
 class IdentificationConfig:
-    observer_order: int = config_key(10, Number(1, integer=True), "OKID observer order p")
-    hankel_rows: int = config_key(60, Number(1, integer=True), "ERA block rows")
-    hankel_cols: int = config_key(60, Number(1, integer=True), "ERA block columns")
-    validation_orders: tuple = config_key((12, 16), _orders, "the two higher ERA orders compared")
+    """The identification's keys; their defaults are the core's :class:`IdentificationSettings`."""
+
+    observer_order: int = config_key(
+        _CORE.observer_order, Number(1, integer=True), "OKID observer order p"
+    )
+    hankel_rows: int = config_key(_CORE.era.rows, Number(1, integer=True), "ERA block rows")
+    hankel_cols: int = config_key(_CORE.era.cols, Number(1, integer=True), "ERA block columns")
+    validation_orders: tuple = config_key(
+        _CORE.era.validation_orders, _orders, "the two higher ERA orders compared"
+    )
     era_method: str = config_key(
-        "minimal", choice(ERA_METHODS), "minimal (validated) or extracted (paper's literal step)"
+        _CORE.era.method,
+        choice(ERA_METHODS),
+        "minimal (validated) or extracted (paper's literal step)",
     )
     eigenvalue_tolerance: float = config_key(
-        0.05, Number(0, low_open=True), "mode matching: relative eigenvalue distance"
+        _CORE.era.eigenvalue_tolerance,
+        Number(0, low_open=True),
+        "mode matching: relative eigenvalue distance",
     )
-    mac_threshold: float = config_key(0.9, Number(0, 1), "mode matching: smallest input/output MAC")
+    mac_threshold: float = config_key(
+        _CORE.era.mac_threshold, Number(0, 1), "mode matching: smallest input/output MAC"
+    )
     residue_tolerance: float = config_key(
-        0.2, Number(0, low_open=True), "mode matching: relative residue size"
+        _CORE.era.residue_tolerance,
+        Number(0, low_open=True),
+        "mode matching: relative residue size",
     )
     cbsi: str = config_key(
-        "general",
+        _CORE.cbsi,
         choice(CBSI_METHODS),
         "general (any damping) or normal_mode (proportional damping)",
     )
