@@ -176,6 +176,13 @@ def test_open_bag_topics_trials_and_ordered_messages(bag_dir):
         bag.messages(trials=[7])
 
 
+def test_the_writer_returns_the_trials_a_reader_finds(tmp_path):
+    writer = write_sample_bag(tmp_path / "trials", trials=2, samples=5)
+    read = open_bag(tmp_path / "trials").trials
+    assert writer.trials == read and len(read) == 2
+    assert read[1].info == {"case": "open_loop", "seed": "2005", "quality": "good"}
+
+
 def test_messages_of_overlapping_files_are_merged_in_log_time(tmp_path):
     directory = tmp_path / "overlap"
     topic = TopicInfo("/clock", "rosgraph_msgs/msg/Clock")

@@ -65,6 +65,7 @@ from .records import (
     TrialRecord,
     end_record,
     stringify,
+    trial_from_records,
 )
 from .schema import check_type_hash, message_type, split_type
 
@@ -111,7 +112,7 @@ class _Trial:
     stream: BinaryIO
     mcap: Any  # the file's MCAP writer
     ntopics: InitVar[int]
-    start_info: dict
+    start_record: dict  # the rig_trial start record written at the file's head
     add: Callable = field(init=False)  # mcap.add_message, looked up once
     counts: list = field(init=False)  # messages per topic
     first: int | None = field(init=False, default=None)  # log times of the first and last
@@ -355,18 +356,16 @@ class BagWriter:
             trial_id_text = str(trial_id)
             opening = FileEntry(path.name, 0, 0, 0)
             # Small records first: a file cut short keeps the trial's identity.
-            mcap.add_metadata(
-                RIG_TRIAL,
-                {
-                    "event": "start",
-                    "trial_id": trial_id_text,
-                    LABEL_KEY: label,
-                    "file_index": str(index),
-                    "status": "recording",
-                    "wall_time_ns": str(time.time_ns()),
-                    **extra,
-                },
-            )
+            start = {
+                "event": "start",
+                "trial_id": trial_id_text,
+                LABEL_KEY: label,
+                "file_index": str(index),
+                "status": "recording",
+                "wall_time_ns": str(time.time_ns()),
+                **extra,
+            }
+            mcap.add_metadata(RIG_TRIAL, start)
             mcap.add_metadata(
                 RIG_BAG, {**self._custom, "rig_bag_name": self._name, "rig_file_index": str(index)}
             )
@@ -377,7 +376,7 @@ class BagWriter:
             path.unlink(missing_ok=True)
             raise
         self._trial = _Trial(
-            trial_id_text, label, index, path, stream, mcap, len(self._topics), extra
+            trial_id_text, label, index, path, stream, mcap, len(self._topics), start
         )
         return path
 
@@ -482,17 +481,11 @@ class BagWriter:
             self._trial = None
         self._files.append(entry)
         write_metadata(self._dir, self._metadata())
-        done = TrialRecord(
-            trial_id=trial.trial_id,
-            label=trial.label,
-            status=status,
-            file=trial.path.name,
-            file_index=trial.index,
-            message_count=trial.count,
-            first_log_time_ns=trial.first,
-            last_log_time_ns=trial.last,
-            info={**trial.start_info, **extra},
+        # what a reader finds in the file: the trial read off the records just written
+        done = trial_from_records(
+            [trial.start_record, record], entry.path, trial.index, trial.count
         )
+        assert done is not None  # the file has its start and end records
         self._trials.append(done)
         return done
 
