@@ -8,6 +8,7 @@ the announced rate, that the plant waits for each command (lockstep), and that t
 completes with every sample. It needs the rig's controller stopped: it is the controller.
 """
 
+import contextlib
 import threading
 import time
 from dataclasses import dataclass
@@ -53,6 +54,8 @@ class Clause:
 
 #: The node name of an endpoint whose node discovery has not told yet.
 _UNKNOWN = "_NODE_NAME_UNKNOWN_"
+#: How long discovery may take to name a writer that has already answered the plant.
+_DISCOVERY_S = 3.0
 
 
 class _Failed(Exception):
@@ -196,14 +199,19 @@ class _Check:
         plant = "/".join(part.strip("/") for part in self.plant_node)
         return f"the plant {plant} writes, reads and serves every required name"
 
-    def _alone(self):
-        """Raise if another node writes the rig's commands: this check must be its controller."""
+    def _other_writers(self) -> list:
+        """The writers of the rig's commands other than this check."""
         node = self.node
-        others = [
+        return [
             i
             for i in node.get_publishers_info_by_topic(node.name(topics.ACTUATOR))
             if i.node_name != node.get_name()
         ]
+
+    def _alone(self):
+        """Raise if another node writes the rig's commands: this check must be its controller."""
+        node = self.node
+        others = self._other_writers()
         if others:
             other = others[0]
             who = (
@@ -380,7 +388,11 @@ class _Check:
             raise _Failed(f"no sensor sample within {self.timeout_s:g} s of the announcement")
         # lockstep: sample 1 must wait for sample 0's command, however long that takes
         if node.wait(received(2), self.hold_s):
-            self._alone()  # another controller, discovered only now, may have answered
+            # another controller may have answered, one that discovery names only a moment
+            # after its command reached the plant: give it that moment before blaming the plant
+            with contextlib.suppress(TimeoutError):
+                wait_until(lambda: bool(self._other_writers()), _DISCOVERY_S, "a controller")
+            self._alone()
             gap = node.samples[1][0] - node.samples[0][0]
             lockstep = (
                 False,
