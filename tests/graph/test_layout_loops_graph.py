@@ -1,7 +1,8 @@
 """The layout loop every_channel on the three nodes in one process, lockstep: the controller pairs
 each sample's accelerations with its sensors and answers with the compensated gain, and what the
 graph produces equals the offline stepper trial number for number, its identification too; the
-trial's bag holds that gain and re-identifies to the live result."""
+trial's bag holds that gain and re-identifies to the live result. The identifier designs that loop
+from the layout's own design trials, and the controller runs it from the topic."""
 
 import dataclasses
 
@@ -22,7 +23,8 @@ from sma_nodes.bag import open_bag
 from sma_nodes.core.control.layout_design import design_layout_gain
 from sma_nodes.core.dynamics.simulate import simulate_trial
 from sma_nodes.core.experiment.config import CampaignConfig
-from sma_nodes.core.experiment.offline_campaign import run_population_trial
+from sma_nodes.core.experiment.offline_campaign import design_loop, run_population_trial
+from sma_nodes.core.experiment.results import average_model, design_summary
 from sma_nodes.core.experiment.trial_setup import (
     make_controller,
     make_plant,
@@ -51,6 +53,16 @@ def _close(got, expected):
     got, expected = np.asarray(got), np.asarray(expected)
     assert got.shape == expected.shape
     assert np.linalg.norm(got - expected) <= 1e-12 * np.linalg.norm(expected)
+
+
+def _identified_as_offline(live, config, gain, noise):
+    """The graph's identification of healthy trial 0 equals the offline stepper trial's."""
+    offline = run_population_trial(
+        config, "every_channel", gain, "healthy", 0, noise, simulation="stepper"
+    )
+    assert live.quality == offline.quality != "failed", live.note
+    for matrix in ("M", "D", "K", "K_true"):
+        _close(getattr(live, matrix), getattr(offline, matrix))
 
 
 @pytest.mark.parametrize("name", LAYOUTS)
@@ -146,13 +158,8 @@ def test_every_channel_through_the_graph_equals_the_offline_stepper(tmp_path, na
         _close(forces[topics.ACTUATOR], record.command)
         _close(forces[topics.EXCITATION], record.excitation)
         assert np.abs(record.command - record.excitation).max() > 1e-3  # the loop does feed back
-        ((info, result),) = identifier.populations[LABEL]
-        offline = run_population_trial(
-            config, "every_channel", gain, "healthy", 0, noise, simulation="stepper"
-        )
-        assert result.quality == offline.quality != "failed", result.note
-        for matrix in ("M", "D", "K", "K_true"):
-            _close(getattr(result, matrix), getattr(offline, matrix))
+        ((_, result),) = identifier.populations[LABEL]
+        _identified_as_offline(result, config, gain, noise)
         print(name, f"identified {result.quality}, K {np.diag(result.K).round(4).tolist()}")
     finally:
         graph.close()
@@ -168,3 +175,73 @@ def test_every_channel_through_the_graph_equals_the_offline_stepper(tmp_path, na
     _, ((_, again),) = identify_bag(bag_path, config)
     for matrix in ("M", "D", "K", "K_true"):
         np.testing.assert_array_equal(getattr(again, matrix), getattr(result, matrix))
+
+
+def test_the_identifier_designs_every_channel_and_the_controller_runs_it_from_the_topic(tmp_path):
+    channels, actuators = LAYOUTS["accelerometers, one actuator"]
+    config = CampaignConfig().replace(
+        trial={"samples": SAMPLES, "seed": SEED},
+        sensors={"channels": channels},
+        actuators={"dofs": actuators},
+        control={"target_mass_factor": 2.0},  # accelerometers alone assign M only
+    )
+    layout = config.layout
+    rig_layout = {CHANNELS: ",".join(f"{d}:{k}" for d, k in channels), "actuators.dofs": actuators}
+    common = {"trial.samples": SAMPLES, "trial.seed": SEED, **rig_layout}
+    graph = InProcessGraph()
+    plant = graph.add(PlantSimulator, common)
+    controller = graph.add(SmaController, common)
+    identifier = graph.add(
+        Identifier,
+        {**rig_layout, "design_mode": "every_channel", "control.target_mass_factor": 2.0},
+    )
+    probe = graph.add(Probe, subscriptions=SAMPLE_STREAMS)
+    graph.start()
+    try:
+        wait_until(
+            lambda: (
+                probe.matched([topics.SENSORS, topics.ACTUATOR, topics.EXCITATION])
+                and plant._acceleration_pub.get_subscription_count() >= 1  # the identifier
+                and plant._sensor_pub.get_subscription_count() >= 3
+            ),
+            20,
+            "the rig to connect",
+        )
+        open_noise = noise_levels(config, "open_loop", None)
+        noise = {"measurement_noise_std": open_noise[0].tolist()}
+        noise["process_noise_std"] = open_noise[1].tolist()
+        run_trials(probe, plant, "design", "design", [0, 1], **noise)
+        wait_until(lambda: len(identifier.populations.get("design", [])) == 2, 120, "identified")
+        response = probe.call(topics.DESIGN_GAIN)
+        assert response.success, response.message
+        assert response.message.startswith("every_channel gain from 2 trials")
+        # the one design rule of campaigns, on the model the identifier averaged
+        model = average_model([r for _, r in identifier.populations["design"] if r.ok])
+        expected = design_loop(model, config.dt, layout, "every_channel", config.control)
+        gain = expected.controller_gain
+        assert gain.shape == (layout.inputs, layout.outputs + layout.inputs)  # compensated
+        assert np.abs(gain).max() > 1e-3  # it doubles the mass at the actuator
+        np.testing.assert_array_equal(identifier.design.controller_gain, gain)
+
+        wait_until(
+            lambda: controller.designed_mode == "every_channel", 10, "the designed gain to arrive"
+        )
+        result = probe.set_remote("sma_controller", mode="every_channel", gain_source="topic")
+        assert result.successful, result.reason
+        np.testing.assert_array_equal(controller.gain, gain)
+        wait_until(
+            lambda: plant._acceleration_pub.get_subscription_count() >= 2,  # and the controller
+            20,
+            "the controller to read the accelerations",
+        )
+        closed = noise_levels(config, "every_channel", gain)
+        noise = {"measurement_noise_std": closed[0].tolist()}
+        noise["process_noise_std"] = closed[1].tolist()
+        run_trials(probe, plant, LABEL, "healthy", [0], **noise)
+        wait_until(lambda: len(identifier.populations.get(LABEL, [])) == 1, 120, "identified")
+        assert controller.rejected.counts == {}
+        ((_, live),) = identifier.populations[LABEL]
+        _identified_as_offline(live, config, gain, closed)
+        print(design_summary(expected), f"K {np.diag(live.K).round(4).tolist()}")
+    finally:
+        graph.close()
