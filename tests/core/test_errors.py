@@ -19,6 +19,13 @@ def test_a_caught_error_is_raised_as_the_type_asked_for():
             raise ValueError("must be > 0")
 
 
+def test_a_tuple_of_types_is_caught():
+    for error in (OSError("unreachable"), ValueError("not an address")):
+        with pytest.raises(SmaError, match=f"^scheduler x: {error}$"):
+            with prefixed("scheduler x: ", (OSError, ValueError), SmaError):
+                raise error
+
+
 def test_other_errors_pass_unchanged():
     with pytest.raises(KeyError):
         with prefixed("where: ", ValueError):

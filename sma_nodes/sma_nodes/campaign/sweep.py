@@ -21,7 +21,7 @@ from ..core.experiment.offline_campaign import run_campaign
 from ..core.studies.sweep import Sweep, campaign_detections, point_summary
 from ..core.support.atomic import write_json
 from ..core.support.environment import limit_blas_threads, worker_context
-from ..core.support.errors import SmaError
+from ..core.support.errors import SmaError, prefixed
 
 __all__ = [
     "campaign_key",
@@ -102,10 +102,9 @@ def _dask(tasks, address: str):
     """``(index, record)`` of every task as it finishes, on the Dask cluster at ``address``."""
     from distributed import Client, as_completed
 
-    try:
+    unreachable = (OSError, ValueError)  # unreachable, or not an address
+    with prefixed(f"cannot reach the Dask scheduler at {address}: ", unreachable, SmaError):
         client = Client(address, timeout="10s")
-    except (OSError, ValueError) as exc:  # unreachable, or not an address
-        raise SmaError(f"cannot reach the Dask scheduler at {address}: {exc}") from None
     futures = {
         client.submit(run_sweep_campaign, config_dict, pure=False): index
         for index, config_dict in tasks

@@ -214,7 +214,8 @@ def init_rclpy(args=None, context=None, domain_id=None) -> None:
     """
     if security_requested():
         os.environ["ROS_SECURITY_STRATEGY"] = "Enforce"
-    try:
+    # rcl refuses the command line: a -p it cannot parse, say
+    with prefixed("rcl refused to start: ", RCLError, SmaError):
         _unless_security_failed(
             rclpy.init,
             args=args,
@@ -222,8 +223,6 @@ def init_rclpy(args=None, context=None, domain_id=None) -> None:
             domain_id=domain_id,
             signal_handler_options=SignalHandlerOptions.NO,
         )
-    except RCLError as exc:  # rcl refuses the command line: a -p it cannot parse, say
-        raise SmaError(f"rcl refused to start: {exc}") from None
 
 
 def create_node(node_class, **kwargs):

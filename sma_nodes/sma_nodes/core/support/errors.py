@@ -52,9 +52,12 @@ def report_user_error(prog: str, error: SmaError) -> int:
 
 @contextmanager
 def prefixed(
-    where: str, catch: type[Exception] = SmaError, raise_as: type[Exception] | None = None
+    where: str,
+    catch: type[Exception] | tuple[type[Exception], ...] = SmaError,
+    raise_as: type[Exception] | None = None,
 ) -> Iterator[None]:
-    """Re-raise a ``catch`` error of the body as one line that starts with ``where``.
+    """Re-raise a ``catch`` error (a type, or a tuple of them) of the body as one line that
+    starts with ``where``.
 
     It is raised as ``raise_as`` (default: the error's own type), without the chained
     traceback: the message says where and what, as every user error does.
